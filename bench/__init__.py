@@ -1,0 +1,1 @@
+"""``make bench``: benchmarks that print medians and ratios (never timed tests)."""
