@@ -53,8 +53,12 @@ class RoomModel:
                 "points_xy, weights, last_seen_s and sightings must have the same length, got "
                 f"{n}, {len(w)}, {len(seen)}, {len(sight)}"
             )
-        for name, arr in (("points_xy", pts), ("weights", w), ("last_seen_s", seen),
-                          ("sightings", sight)):
+        for name, arr in (
+            ("points_xy", pts),
+            ("weights", w),
+            ("last_seen_s", seen),
+            ("sightings", sight),
+        ):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
