@@ -1,0 +1,28 @@
+# roomrec daemon image. Build from the repository root:
+#   docker build -f docker/Dockerfile -t roomrec .
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    ROOMREC_HOST=0.0.0.0 \
+    ROOMREC_PORT=8080
+
+WORKDIR /app
+COPY pyproject.toml README.md alembic.ini* ./
+COPY roomrec_core ./roomrec_core
+COPY service ./service
+COPY migrations ./migrations
+# Editable install: the daemon finds migrations/ beside service/ in /app.
+RUN pip install -e '.[postgres]'
+
+RUN useradd --system --uid 10001 --home-dir /data --shell /usr/sbin/nologin roomrec \
+    && mkdir -p /data && chown roomrec /data
+USER roomrec
+VOLUME ["/data"]
+EXPOSE 8080
+
+HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+    CMD ["python", "-c", "import urllib.request,sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:8080/healthz', timeout=4).status != 200)"]
+
+CMD ["roomrec", "serve", "--db", "/data/roomrec.db", "--host", "0.0.0.0", "--port", "8080"]
