@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
 
-from roomrec_core.geometry import FloatArray, as_points
+from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import CELL_SIZE_M, occupied_cells
 
 
@@ -82,3 +84,291 @@ class RoomModel:
 
     def __len__(self) -> int:
         return len(self.points_xy)
+
+
+WEIGHT_SCHEMES: tuple[str, ...] = ("increment", "recency", "time_decay", "use_decay")
+
+
+@dataclass(frozen=True)
+class MaintenanceConfig:
+    """How model-point weights evolve as data is merged (memo, Section 6).
+
+    Attributes
+    ----------
+    scheme : {"increment", "recency", "time_decay", "use_decay"}
+        ``increment``: the memo's scheme; a new point weighs 1 and gains 1 each time a
+        data point overlaps it. Weights never fall, so nothing is ever pruned at the
+        default threshold; a vanished point only fades *relative* to the others.
+        ``recency``: the current data weighs more than memory; at each merge the
+        existing weights are divided by ``recency_gain`` and overlapped points gain 1
+        (an exponential memory: a point seen every time tends to
+        ``recency_gain / (recency_gain - 1)``, a point no longer seen halves per use
+        with the default gain).
+        ``time_decay``: as ``increment``, but weights fade with the clock time since
+        the point was last seen, halving every ``half_life_s``.
+        ``use_decay``: as ``increment``, but the weight of every point not seen in a
+        use of the model is multiplied by ``use_decay_factor``.
+    half_life_s : float
+        Half-life of a weight under ``time_decay``, seconds.
+    use_decay_factor : float
+        Weight multiplier, per use, for points not seen in that use (``use_decay``), in (0, 1].
+    recency_gain : float
+        How much more the current data counts than memory (``recency``), at least 1.
+    prune_below : float
+        Points whose (current) weight falls below this are dropped; non-negative.
+    match_radius_m : float
+        A model point is overlapped by a data point within this distance, metres.
+    """
+
+    scheme: str = "increment"
+    half_life_s: float = 7 * 86400.0
+    use_decay_factor: float = 0.9
+    recency_gain: float = 2.0
+    prune_below: float = 0.3
+    match_radius_m: float = CELL_SIZE_M
+
+    def __post_init__(self) -> None:
+        if self.scheme not in WEIGHT_SCHEMES:
+            raise ValueError(
+                f"scheme must be one of {', '.join(WEIGHT_SCHEMES)}, got {self.scheme!r}"
+            )
+        if not (math.isfinite(self.half_life_s) and self.half_life_s > 0):
+            raise ValueError(
+                f"half_life_s must be a positive number of seconds, got {self.half_life_s}"
+            )
+        if not (0.0 < self.use_decay_factor <= 1.0):
+            raise ValueError(
+                "use_decay_factor must be in (0, 1] (1 disables the decay), "
+                f"got {self.use_decay_factor}"
+            )
+        if not (math.isfinite(self.recency_gain) and self.recency_gain >= 1.0):
+            raise ValueError(
+                "recency_gain must be at least 1 (1 makes it the increment scheme), "
+                f"got {self.recency_gain}"
+            )
+        if not (math.isfinite(self.prune_below) and self.prune_below >= 0.0):
+            raise ValueError(
+                "prune_below must be a non-negative weight (0 disables pruning), "
+                f"got {self.prune_below}"
+            )
+        if not (math.isfinite(self.match_radius_m) and self.match_radius_m > 0):
+            raise ValueError(
+                f"match_radius_m must be a positive distance in metres, got {self.match_radius_m}"
+            )
+
+
+DEFAULT_CONFIG = MaintenanceConfig()
+
+
+def _decayed(
+    weights: FloatArray, last_seen_s: FloatArray, now_s: float, config: MaintenanceConfig
+) -> FloatArray:
+    """Weights as of ``now_s``: time decay for ``time_decay``, unchanged otherwise."""
+    if config.scheme != "time_decay":
+        return np.array(weights, dtype=np.float64)
+    age_s = np.maximum(float(now_s) - last_seen_s, 0.0)
+    out: FloatArray = weights * np.exp2(-age_s / config.half_life_s)
+    return out
+
+
+def current_weights(
+    model: RoomModel, *, now_s: float, config: MaintenanceConfig = DEFAULT_CONFIG
+) -> FloatArray:
+    """The model's point weights at clock time ``now_s``, shape (N,).
+
+    Under ``time_decay`` the stored weights are the weights as of each point's
+    ``last_seen_s`` and fade from there, halving every ``half_life_s``; for the other
+    schemes the stored weights are returned unchanged.
+    """
+    return _decayed(model.weights, model.last_seen_s, now_s, config)
+
+
+def prune(model: RoomModel, *, min_weight: float) -> RoomModel:
+    """Drop the points whose stored weight is below ``min_weight`` (and any non-positive)."""
+    if not (math.isfinite(min_weight) and min_weight >= 0.0):
+        raise ValueError(f"min_weight must be a non-negative weight, got {min_weight}")
+    keep = (model.weights >= min_weight) & (model.weights > 0.0)
+    return _subset(model, keep)
+
+
+def apply_decay(
+    model: RoomModel, *, now_s: float, config: MaintenanceConfig = DEFAULT_CONFIG
+) -> RoomModel:
+    """Apply the scheme's decay at ``now_s`` and prune the points that fell below threshold.
+
+    Points whose current weight (see ``current_weights``) is below
+    ``config.prune_below`` are removed. Under ``time_decay`` the weights of the kept
+    points stay anchored at their ``last_seen_s`` (the decay is a function of the
+    clock), so the decay job may run any number of times without decaying a point
+    twice; read ``current_weights`` for the decayed values. ``uses`` is unchanged.
+    """
+    now = _decayed(model.weights, model.last_seen_s, now_s, config)
+    keep = (now >= config.prune_below) & (now > 0.0)
+    return _subset(model, keep)
+
+
+def merge_scan(
+    model: RoomModel,
+    data_points_xy: ArrayLike,
+    room_from_scan: Pose2,
+    *,
+    now_s: float,
+    config: MaintenanceConfig = DEFAULT_CONFIG,
+) -> RoomModel:
+    """Merge one recognized scan into the model (memo, Sections 5 and 6).
+
+    Parameters
+    ----------
+    model : RoomModel
+        The model, in the room frame.
+    data_points_xy : array_like, shape (N, 2)
+        The scan's groundplane points in the scan frame, metres.
+    room_from_scan : Pose2
+        The scan frame in the room frame (``Match.pose``).
+    now_s : float
+        Clock time of the scan, seconds since the epoch.
+    config : MaintenanceConfig
+        Weighting scheme, pruning threshold and overlap radius.
+
+    Returns
+    -------
+    RoomModel
+        A new model: each model point overlapped by data gains weight per the scheme,
+        moves to the running mean of its sightings and is marked seen at ``now_s``;
+        data cells that overlap nothing enter with weight 1; ``uses`` grows by one;
+        points below ``config.prune_below`` are dropped.
+    """
+    # 1. The data as the memo's grid cells (in the scan frame), then in the room frame.
+    cells = occupied_cells(data_points_xy, cell_size_m=model.cell_size_m)
+    data_room = room_from_scan.apply(cells)
+
+    # 2. Which model point each data cell overlaps (its nearest within the radius).
+    owner = _overlaps(model.points_xy, data_room, config.match_radius_m)
+    n = len(model)
+    hit_count = np.bincount(owner[owner >= 0], minlength=n).astype(np.float64)
+    hit = hit_count > 0
+    hit_sum = np.zeros((n, 2))
+    np.add.at(hit_sum, owner[owner >= 0], data_room[owner >= 0])
+
+    # 3. Weights per scheme, as of now.
+    w = _decayed(model.weights, model.last_seen_s, now_s, config)
+    if config.scheme == "recency":
+        w = w / config.recency_gain
+    elif config.scheme == "use_decay":
+        w = np.where(hit, w, w * config.use_decay_factor)
+    w = w + hit.astype(np.float64)
+    if config.scheme == "time_decay":
+        # Points not seen keep their weight anchored at their own last sighting.
+        w = np.where(hit, w, model.weights)
+
+    # 4. Refine the overlapped points' locations: running mean over sightings, one
+    #    sighting per scan at the mean of the cells that overlap the point.
+    sightings = model.sightings + hit
+    seen_mean = hit_sum / np.maximum(hit_count, 1.0)[:, None]
+    points = np.where(
+        hit[:, None],
+        (model.points_xy * model.sightings[:, None] + seen_mean) / sightings[:, None],
+        model.points_xy,
+    )
+    last_seen = np.where(hit, float(now_s), model.last_seen_s)
+
+    # 5. New points for the cells that overlap nothing.
+    fresh = data_room[owner < 0]
+    k = len(fresh)
+    merged = RoomModel(
+        points_xy=np.vstack([points, fresh]),
+        weights=np.concatenate([w, np.ones(k)]),
+        last_seen_s=np.concatenate([last_seen, np.full(k, float(now_s))]),
+        sightings=np.concatenate([sightings, np.ones(k)]),
+        uses=model.uses + 1,
+        cell_size_m=model.cell_size_m,
+    )
+
+    # 6. Low-weight pruning.
+    return apply_decay(merged, now_s=now_s, config=config)
+
+
+def merge_models(
+    survivor: RoomModel,
+    absorbed: RoomModel,
+    survivor_from_absorbed: Pose2,
+    *,
+    config: MaintenanceConfig = DEFAULT_CONFIG,
+) -> RoomModel:
+    """Combine two models of the same place, the way model and data are combined.
+
+    The absorbed model's points are brought into the survivor's frame. Where an
+    absorbed point overlaps a survivor point (within ``config.match_radius_m``) the
+    two become one point: weights add, the location is the mean weighted by
+    sightings, sightings add and ``last_seen_s`` is the later one. Other absorbed
+    points are kept as they are. ``uses`` add. Under ``time_decay`` weights are
+    first brought to a common time (the later ``last_seen_s``) before adding. Points
+    whose stored weight is below ``config.prune_below`` are dropped.
+
+    Returns
+    -------
+    RoomModel
+        The merged model, in the survivor's frame.
+    """
+    other = survivor_from_absorbed.apply(absorbed.points_xy)
+    owner = _overlaps(survivor.points_xy, other, config.match_radius_m)
+    into = owner >= 0
+
+    # Latest sighting per survivor point, over itself and what folds into it.
+    last_seen = np.array(survivor.last_seen_s, dtype=np.float64)
+    np.maximum.at(last_seen, owner[into], absorbed.last_seen_s[into])
+
+    # Weights (under time_decay carried to that common time), then summed.
+    w = np.array(survivor.weights, dtype=np.float64)
+    w_other = np.array(absorbed.weights, dtype=np.float64)
+    if config.scheme == "time_decay":
+        w = _age_to(survivor.weights, survivor.last_seen_s, last_seen, config)
+        w_other[into] = _age_to(
+            absorbed.weights[into], absorbed.last_seen_s[into], last_seen[owner[into]], config
+        )
+    np.add.at(w, owner[into], w_other[into])
+
+    # Locations: mean weighted by sightings.
+    s = np.array(survivor.sightings, dtype=np.float64)
+    acc = survivor.points_xy * s[:, None]
+    np.add.at(acc, owner[into], other[into] * absorbed.sightings[into, None])
+    np.add.at(s, owner[into], absorbed.sightings[into])
+    points = acc / s[:, None]
+
+    merged = RoomModel(
+        points_xy=np.vstack([points, other[~into]]),
+        weights=np.concatenate([w, w_other[~into]]),
+        last_seen_s=np.concatenate([last_seen, absorbed.last_seen_s[~into]]),
+        sightings=np.concatenate([s, absorbed.sightings[~into]]),
+        uses=survivor.uses + absorbed.uses,
+        cell_size_m=survivor.cell_size_m,
+    )
+    return prune(merged, min_weight=config.prune_below)
+
+
+def _age_to(
+    weights: FloatArray, last_seen_s: FloatArray, to_s: FloatArray, config: MaintenanceConfig
+) -> FloatArray:
+    """Time-decayed weights carried from ``last_seen_s`` to ``to_s`` (element-wise)."""
+    age_s = np.maximum(to_s - last_seen_s, 0.0)
+    out: FloatArray = weights * np.exp2(-age_s / config.half_life_s)
+    return out
+
+
+def _overlaps(model_xy: FloatArray, data_xy: FloatArray, radius_m: float) -> np.ndarray:
+    """For each data point, the index of its nearest model point within ``radius_m``, else -1."""
+    if len(model_xy) == 0 or len(data_xy) == 0:
+        return np.full(len(data_xy), -1, dtype=np.int64)
+    dist, idx = cKDTree(model_xy).query(data_xy, distance_upper_bound=radius_m)
+    return np.where(np.isfinite(dist), idx, -1).astype(np.int64)
+
+
+def _subset(model: RoomModel, keep: np.ndarray) -> RoomModel:
+    return RoomModel(
+        points_xy=model.points_xy[keep],
+        weights=model.weights[keep],
+        last_seen_s=model.last_seen_s[keep],
+        sightings=model.sightings[keep],
+        uses=model.uses,
+        cell_size_m=model.cell_size_m,
+    )
