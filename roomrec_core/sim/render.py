@@ -1,0 +1,457 @@
+"""Rectified stereo renders of a simulated room, with the true visible features.
+
+A ray caster per image column: walls are vertical planes (and free-standing features
+thin vertical posts), so each column's ray hits one surface at one depth; each row of
+that column is then floor, surface or ceiling by its elevation angle. Columns are
+supersampled so edges land at sub-pixel positions, as a real camera would see them.
+
+Painting (see ``VerticalFeature.intensity``): going counter-clockwise along the wall
+polygon, the panel from one wall feature to the next has the first feature's grey
+level over that feature's height range ``[z_bottom_m, z_top_m]`` and the wall's base
+grey level elsewhere, so every vertical intensity edge on a wall is a feature (door
+frames and windows become bands). A feature farther than ``wall_snap_m`` from every
+wall is a post of radius ``post_radius_m`` in its own grey level.
+
+Rig geometry (the same one :func:`roomrec_core.stereo.extract_segments` assumes): the
+left camera's optical centre is on the robot's vertical axis at ``camera.height_m``
+above the floor, looking along the robot's x axis; the right camera is
+``camera.baseline_m`` to its right (the robot's -y). View ``k`` of a scan is taken at
+heading ``2 pi k / n_views`` counter-clockwise from view 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core.sim.rooms import SimRoom, VerticalFeature
+from roomrec_core.stereo import Camera, StereoView
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How a render looks.
+
+    Attributes
+    ----------
+    noise_sigma : float
+        Standard deviation of the additive Gaussian image noise, grey levels (0..255).
+    blur_sigma_px : float
+        Gaussian lens blur in pixels; 0 for none.
+    texture_amplitude : float
+        Amplitude of the smooth surface texture, as a fraction of full scale.
+    wall_intensity : float
+        Base grey level (0..1) of the walls outside the features' height bands.
+    floor_intensity, ceiling_intensity : float
+        Grey levels (0..1) of floor and ceiling.
+    supersample : int
+        Rays per image column (anti-aliasing across columns).
+    wall_snap_m : float
+        A feature within this distance of a wall is painted on the wall.
+    post_radius_m : float
+        Radius of the post drawn for a free-standing feature.
+    """
+
+    noise_sigma: float = 1.5
+    blur_sigma_px: float = 0.0
+    texture_amplitude: float = 0.02
+    wall_intensity: float = 0.55
+    floor_intensity: float = 0.25
+    ceiling_intensity: float = 0.9
+    supersample: int = 4
+    wall_snap_m: float = 0.02
+    post_radius_m: float = 0.05
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """A room prepared for ray casting (room frame)."""
+
+    wall_start: FloatArray  # (K, 2)
+    wall_vec: FloatArray  # (K, 2)
+    wall_s0: FloatArray  # (K,) perimeter coordinate of each wall's start
+    perimeter_m: float
+    panel_s: FloatArray  # (P,) sorted perimeter coordinate of the wall features
+    panel_level: FloatArray  # (P,) grey level of the panel starting there
+    panel_z: FloatArray  # (P, 2) height band of that panel's paint
+    post_xy: FloatArray  # (Q, 2)
+    post_level: FloatArray  # (Q,)
+    post_z: FloatArray  # (Q, 2)
+    height_m: float
+    phases: FloatArray  # (4,) texture phases
+
+
+def _wall_coordinates(room: SimRoom) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    walls = np.asarray(room.walls_xy, dtype=np.float64)
+    if walls.ndim != 2 or walls.shape[1] != 2 or len(walls) < 3:
+        raise ValueError(f"room.walls_xy must be a (K>=3, 2) polygon, got {walls.shape}")
+    start = walls
+    vec = np.roll(walls, -1, axis=0) - walls
+    length = np.linalg.norm(vec, axis=1)
+    s0 = np.concatenate([[0.0], np.cumsum(length)[:-1]])
+    return start, vec, s0, float(length.sum())
+
+
+def _project_to_walls(
+    xy: FloatArray, start: FloatArray, vec: FloatArray, s0: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Perimeter coordinate (N,) and distance (N,) of each point's nearest wall point."""
+    rel = xy[:, None, :] - start[None, :, :]
+    lam = np.clip(
+        np.einsum("nkd,kd->nk", rel, vec) / np.einsum("kd,kd->k", vec, vec)[None, :], 0.0, 1.0
+    )
+    foot = start[None] + lam[..., None] * vec[None]
+    dist = np.linalg.norm(xy[:, None, :] - foot, axis=2)
+    k = np.argmin(dist, axis=1)
+    rows = np.arange(len(xy))
+    length = np.linalg.norm(vec, axis=1)
+    return s0[k] + lam[rows, k] * length[k], dist[rows, k]
+
+
+def _prepare(room: SimRoom, settings: RenderSettings, rng: np.random.Generator) -> _Scene:
+    start, vec, s0, perimeter = _wall_coordinates(room)
+    feats = room.features
+    xy = np.array([[f.x_m, f.y_m] for f in feats], dtype=np.float64).reshape(-1, 2)
+    level = np.array([f.intensity for f in feats], dtype=np.float64)
+    z = np.array([[f.z_bottom_m, f.z_top_m] for f in feats], dtype=np.float64).reshape(-1, 2)
+    s, dist = _project_to_walls(xy, start, vec, s0)
+    on_wall = dist <= settings.wall_snap_m
+    order = np.argsort(s[on_wall], kind="stable")
+    return _Scene(
+        wall_start=start,
+        wall_vec=vec,
+        wall_s0=s0,
+        perimeter_m=perimeter,
+        panel_s=s[on_wall][order],
+        panel_level=level[on_wall][order],
+        panel_z=z[on_wall][order],
+        post_xy=xy[~on_wall],
+        post_level=level[~on_wall],
+        post_z=z[~on_wall],
+        height_m=float(room.height_m),
+        phases=rng.uniform(0.0, 2.0 * math.pi, size=4),
+    )
+
+
+def _cast(
+    scene: _Scene, origin_xy: FloatArray, dirs_xy: FloatArray, post_radius_m: float
+) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
+    """Cast horizontal rays; returns depth (R,), hit code (R,) and perimeter coordinate (R,).
+
+    ``dirs_xy`` have unit forward component, so the ray parameter is the camera depth.
+    Hit code ``-1`` is a wall, ``q >= 0`` is post ``q``, ``-2`` is nothing.
+    """
+    a = scene.wall_start - origin_xy  # (K, 2)
+    b = scene.wall_vec
+    # Solve origin + t d = start + lam b for each ray and wall (2-D cross products).
+    den = dirs_xy[:, 0:1] * b[None, :, 1] - dirs_xy[:, 1:2] * b[None, :, 0]  # (R, K)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (a[None, :, 0] * b[None, :, 1] - a[None, :, 1] * b[None, :, 0]) / den
+        lam = (a[None, :, 0] * dirs_xy[:, 1:2] - a[None, :, 1] * dirs_xy[:, 0:1]) / den
+    ok = (np.abs(den) > 1e-12) & (t > 1e-6) & (lam >= 0.0) & (lam < 1.0)
+    t = np.where(ok, t, np.inf)
+    k = np.argmin(t, axis=1)
+    rows = np.arange(len(dirs_xy))
+    depth = t[rows, k]
+    s = scene.wall_s0[k] + lam[rows, k] * np.linalg.norm(b[k], axis=1)
+    code = np.where(np.isfinite(depth), -1, -2).astype(np.int64)
+    if len(scene.post_xy):
+        # Ray-circle intersection with each post (nearest root).
+        rel = scene.post_xy - origin_xy  # (Q, 2)
+        dd = np.einsum("rd,rd->r", dirs_xy, dirs_xy)[:, None]
+        proj = dirs_xy @ rel.T  # (R, Q)
+        disc = proj**2 - dd * (np.einsum("qd,qd->q", rel, rel)[None, :] - post_radius_m**2)
+        with np.errstate(invalid="ignore"):
+            tq = (proj - np.sqrt(disc)) / dd
+        tq = np.where((disc >= 0) & (tq > 1e-6), tq, np.inf)
+        q = np.argmin(tq, axis=1)
+        tbest = tq[rows, q]
+        closer = tbest < depth
+        depth = np.where(closer, tbest, depth)
+        code = np.where(closer, q, code)
+    return depth, code, s
+
+
+def _render_image(
+    scene: _Scene,
+    origin_xy: FloatArray,
+    yaw_rad: float,
+    camera: Camera,
+    width: int,
+    height: int,
+    settings: RenderSettings,
+    rng: np.random.Generator,
+) -> NDArray[np.uint8]:
+    ss = max(1, int(settings.supersample))
+    u = (np.arange(width * ss) + 0.5) / ss - 0.5  # sub-column centres, pixels
+    lateral = -(u - camera.cx) / camera.fx  # robot-left per unit forward
+    c, s_ = math.cos(yaw_rad), math.sin(yaw_rad)
+    dirs = np.stack([c - s_ * lateral, s_ + c * lateral], axis=1)
+    depth, code, s = _cast(scene, origin_xy, dirs, settings.post_radius_m)
+
+    # Colour of each sub-column as a function of height: a panel or a post.
+    level = np.full(len(u), settings.wall_intensity)
+    z_band = np.zeros((len(u), 2))
+    if len(scene.panel_s):
+        j = np.searchsorted(scene.panel_s, s, side="right") - 1  # -1 wraps to the last panel
+        level = scene.panel_level[j]
+        z_band = scene.panel_z[j]
+    is_post = code >= 0
+    if np.any(is_post):
+        level = np.where(is_post, scene.post_level[np.maximum(code, 0)], level)
+        z_band = np.where(is_post[:, None], scene.post_z[np.maximum(code, 0)], z_band)
+    depth = np.where(np.isfinite(depth), depth, 1e3)
+
+    v = np.arange(height, dtype=np.float64)[:, None]  # rows
+    tan_down = (v - camera.cy) / camera.fy  # (H, 1)
+    z = camera.height_m - depth[None, :] * tan_down  # (H, W*ss) height of the wall hit
+    # Horizontal texture coordinate along the surface (perimeter or post angle).
+    along = np.where(is_post, depth, s)[None, :]
+    amp = settings.texture_amplitude
+    ph = scene.phases
+    inside = (z >= z_band[None, :, 0]) & (z <= z_band[None, :, 1])
+    wall = np.where(inside, level[None, :], settings.wall_intensity)
+    wall = wall + amp * np.sin(2 * math.pi * along / 0.11 + ph[0]) * np.sin(
+        2 * math.pi * z / 0.13 + ph[1]
+    )
+    # Floor and ceiling: where the ray leaves the room vertically before the wall.
+    with np.errstate(divide="ignore"):
+        t_plane = np.where(
+            tan_down > 0, camera.height_m / tan_down, (camera.height_m - scene.height_m) / tan_down
+        )  # (H, 1) depth of the floor/ceiling hit
+    px = origin_xy[0] + t_plane * dirs[None, :, 0]
+    py = origin_xy[1] + t_plane * dirs[None, :, 1]
+    plane_tex = (
+        amp * np.sin(2 * math.pi * px / 0.17 + ph[2]) * np.sin(2 * math.pi * py / 0.19 + ph[3])
+    )
+    img = np.where(
+        z < 0.0,
+        settings.floor_intensity + plane_tex,
+        np.where(z > scene.height_m, settings.ceiling_intensity + plane_tex, wall),
+    )
+    img = img.reshape(height, width, ss).mean(axis=2) * 255.0
+    if settings.blur_sigma_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), settings.blur_sigma_px)
+    if settings.noise_sigma > 0:
+        img = img + rng.normal(0.0, settings.noise_sigma, size=img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def render_view(
+    room: SimRoom,
+    room_from_robot: Pose2,
+    camera: Camera,
+    rng: np.random.Generator,
+    *,
+    width: int = 640,
+    height: int = 480,
+    heading_rad: float = 0.0,
+    settings: RenderSettings = RenderSettings(),
+) -> StereoView:
+    """Render one rectified stereo pair of ``room``.
+
+    Parameters
+    ----------
+    room : SimRoom
+        The room (room frame, metres).
+    room_from_robot : Pose2
+        Where the robot stands in the room (its pose at ``heading_rad`` = 0).
+    camera : Camera
+        The rig; ``fx, fy, cx, cy`` must fit ``width`` x ``height``.
+    rng : numpy.random.Generator
+        Source of texture phases and image noise.
+    width, height : int
+        Image size in pixels.
+    heading_rad : float
+        Counter-clockwise rotation of the robot from ``room_from_robot``; stored in the view.
+    settings : RenderSettings
+        Noise, blur, texture and grey levels.
+
+    Returns
+    -------
+    StereoView
+        Grayscale uint8 images of shape (height, width).
+    """
+    return render_scan(
+        room,
+        room_from_robot.compose(Pose2(0.0, 0.0, heading_rad)),
+        camera,
+        rng,
+        n_views=1,
+        width=width,
+        height=height,
+        settings=settings,
+        first_heading_rad=heading_rad,
+    )[0]
+
+
+def render_scan(
+    room: SimRoom,
+    room_from_scan: Pose2,
+    camera: Camera,
+    rng: np.random.Generator,
+    *,
+    n_views: int = 18,
+    width: int = 640,
+    height: int = 480,
+    settings: RenderSettings = RenderSettings(),
+    first_heading_rad: float = 0.0,
+) -> list[StereoView]:
+    """Render a 360-degree stereo scan: ``n_views`` pairs at equal heading steps.
+
+    Parameters
+    ----------
+    room : SimRoom
+        The room (room frame, metres).
+    room_from_scan : Pose2
+        The scan frame (the robot at view 0) expressed in the room frame.
+    camera : Camera
+        The rig (see the module docstring for where the cameras sit on the robot).
+    rng : numpy.random.Generator
+        Source of texture phases and image noise.
+    n_views : int
+        Number of views; view ``k`` is at heading ``2 pi k / n_views``.
+    width, height : int
+        Image size in pixels.
+    settings : RenderSettings
+        Noise, blur, texture and grey levels.
+    first_heading_rad : float
+        Heading stored in the first view (used by :func:`render_view`).
+
+    Returns
+    -------
+    list of StereoView
+        One rectified grayscale pair per view; ``heading_rad`` relative to the scan frame.
+    """
+    if n_views < 1:
+        raise ValueError(f"n_views must be at least 1, got {n_views}")
+    if width < 8 or height < 8:
+        raise ValueError(f"image size must be at least 8x8 pixels, got {width}x{height}")
+    scene = _prepare(room, settings, rng)
+    origin = np.array([room_from_scan.x, room_from_scan.y])
+    views = []
+    for k in range(n_views):
+        heading = 2.0 * math.pi * k / n_views
+        yaw = room_from_scan.theta + heading
+        right_origin = origin + camera.baseline_m * np.array([math.sin(yaw), -math.cos(yaw)])
+        left = _render_image(scene, origin, yaw, camera, width, height, settings, rng)
+        right = _render_image(scene, right_origin, yaw, camera, width, height, settings, rng)
+        views.append(StereoView(heading_rad=first_heading_rad + heading, left=left, right=right))
+    return views
+
+
+def default_camera(
+    *,
+    width: int = 640,
+    height: int = 480,
+    fov_deg: float = 55.0,
+    baseline_m: float = 0.15,
+    height_m: float = 1.2,
+) -> Camera:
+    """A rig like the memo's: ``fov_deg`` horizontal field of view, square pixels, centred."""
+    fx = 0.5 * width / math.tan(math.radians(fov_deg) / 2.0)
+    return Camera(
+        fx=fx,
+        fy=fx,
+        cx=(width - 1) / 2.0,
+        cy=(height - 1) / 2.0,
+        baseline_m=baseline_m,
+        height_m=height_m,
+    )
+
+
+def visible_features(
+    room: SimRoom,
+    room_from_scan: Pose2,
+    camera: Camera,
+    *,
+    n_views: int = 18,
+    width: int = 640,
+    height: int = 480,
+    settings: RenderSettings = RenderSettings(),
+    min_length_m: float = 0.61,
+    min_contrast: float = 0.05,
+) -> NDArray[np.int64]:
+    """Indices into ``room.features`` of the features a scan's images really show.
+
+    A feature counts when, in at least one view, it lies inside the image, is not hidden
+    behind a nearer surface (seen from the left camera), and shows a vertical intensity
+    edge of at least ``min_contrast`` over at least ``min_length_m`` of its height within
+    the image rows (the memo's filter would drop anything shorter).
+    """
+    scene = _prepare(room, settings, np.random.default_rng(0))
+    feats = room.features
+    if not feats:
+        return np.empty(0, dtype=np.int64)
+    xy = np.array([[f.x_m, f.y_m] for f in feats], dtype=np.float64)
+    s, dist = _project_to_walls(xy, scene.wall_start, scene.wall_vec, scene.wall_s0)
+    on_wall = dist <= settings.wall_snap_m
+    origin = np.array([room_from_scan.x, room_from_scan.y])
+    rel = xy - origin
+    # Occlusion: cast the ray towards each feature; it must reach the feature.
+    rng_m = np.linalg.norm(rel, axis=1)
+    depth_any, _, _ = _cast(
+        scene, origin, rel / np.maximum(rng_m, 1e-9)[:, None], settings.post_radius_m
+    )
+    clearance = np.where(on_wall, 0.03, settings.post_radius_m + 0.03)
+    unoccluded = depth_any >= rng_m - clearance
+    edge_bands = [
+        _edge_band(scene, i, feats, s, on_wall, settings, min_contrast) for i in range(len(feats))
+    ]
+    seen = np.zeros(len(feats), dtype=bool)
+    for k in range(n_views):
+        yaw = room_from_scan.theta + 2.0 * math.pi * k / n_views
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        fwd = rel[:, 0] * c + rel[:, 1] * s_
+        left = -rel[:, 0] * s_ + rel[:, 1] * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = camera.cx - camera.fx * left / fwd
+        in_image = (fwd > 0.1) & (u >= 2) & (u <= width - 3)
+        z_lo = camera.height_m - (height - 1 - camera.cy) / camera.fy * fwd
+        z_hi = camera.height_m + camera.cy / camera.fy * fwd
+        for i in np.nonzero(in_image & unoccluded & ~seen)[0]:
+            for lo, hi in edge_bands[i]:
+                if min(hi, z_hi[i]) - max(lo, z_lo[i]) >= min_length_m:
+                    seen[i] = True
+                    break
+    return np.nonzero(seen)[0].astype(np.int64)
+
+
+def _edge_band(
+    scene: _Scene,
+    i: int,
+    feats: tuple[VerticalFeature, ...],
+    s: FloatArray,
+    on_wall: NDArray[np.bool_],
+    settings: RenderSettings,
+    min_contrast: float,
+) -> list[tuple[float, float]]:
+    """Height intervals where feature ``i`` shows an intensity edge (room frame, metres)."""
+    f = feats[i]
+    if not on_wall[i]:
+        return [(max(f.z_bottom_m, 0.0), min(f.z_top_m, scene.height_m))]
+    # The panel clockwise of feature i: the previous wall feature along the perimeter.
+    j = int(np.searchsorted(scene.panel_s, s[i], side="left")) - 1
+    prev_level, prev_z = scene.panel_level[j], scene.panel_z[j]
+    cuts = sorted(
+        {0.0, scene.height_m, *np.clip([*prev_z, f.z_bottom_m, f.z_top_m], 0.0, scene.height_m)}
+    )
+    bands: list[tuple[float, float]] = []
+    for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+        mid = 0.5 * (lo + hi)
+        a = prev_level if prev_z[0] <= mid <= prev_z[1] else settings.wall_intensity
+        b = f.intensity if f.z_bottom_m <= mid <= f.z_top_m else settings.wall_intensity
+        if abs(a - b) >= min_contrast:
+            if bands and abs(bands[-1][1] - lo) < 1e-9:
+                bands[-1] = (bands[-1][0], hi)
+            else:
+                bands.append((lo, hi))
+    return bands
+
+
+__all__ = ["RenderSettings", "default_camera", "render_scan", "render_view", "visible_features"]
