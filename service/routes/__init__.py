@@ -1,0 +1,17 @@
+"""One router per resource; each is thin: parse, call the core or the store, shape the answer."""
+
+from fastapi import APIRouter
+
+from service.routes import admin, dashboard, map, robots, rooms, scans, system
+
+ROUTERS: tuple[APIRouter, ...] = (
+    scans.router,
+    rooms.router,
+    map.router,
+    robots.router,
+    admin.router,
+    system.router,
+    dashboard.router,
+)
+
+__all__ = ["ROUTERS"]

@@ -1,0 +1,107 @@
+"""``create_app(settings)``: the daemon's FastAPI app. Nothing is built at import time."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.routing import APIRoute
+
+from service import db, errors
+from service.deps import AppState
+from service.jobs import Jobs
+from service.limits import BodySizeLimit
+from service.metrics import Metrics
+from service.pipeline import Pipeline
+from service.routes import ROUTERS
+from service.settings import Settings
+from service.store import Clock, Store, utc_now
+from service.workers import Workers
+
+log = logging.getLogger("roomrec")
+
+DESCRIPTION = (
+    "World model for mobile robots: recognizes which known room a robot is in from a "
+    "360-degree scan of vertical edges, returns its pose, maintains weighted room models "
+    "and a topological map (after MIT AI Memo 1186). Units: metres, radians; frames: REP-103."
+)
+
+
+def operation_id(route: APIRoute) -> str:
+    """Stable operation ids: ``<tag>-<function-name>``."""
+    tag = route.tags[0] if route.tags else "default"
+    return f"{tag}-{route.name.replace('_', '-')}"
+
+
+def build_state(settings: Settings, *, clock: Clock = utc_now) -> AppState:
+    """Connect to the database, migrate it, and build what the routes use."""
+    engine = db.make_engine(
+        settings.db_url,
+        busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+        synchronous=settings.sqlite_synchronous,
+    )
+    db.upgrade(engine)
+    store = Store(engine, clock=clock)
+    metrics = Metrics(count_rooms=store.count_active_rooms)
+    workers = Workers(count=settings.workers, kind=settings.worker_kind)
+    pipeline = Pipeline(store=store, settings=settings, workers=workers, metrics=metrics)
+    jobs = Jobs(store=store, settings=settings, metrics=metrics)
+    return AppState(
+        settings=settings,
+        engine=engine,
+        store=store,
+        workers=workers,
+        metrics=metrics,
+        pipeline=pipeline,
+        jobs=jobs,
+    )
+
+
+def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> FastAPI:
+    """The daemon's app for ``settings`` (from the environment when omitted).
+
+    The database is opened and migrated when the app starts (its lifespan), and the
+    scheduled jobs run while it is up. ``clock`` replaces the system clock (tests).
+    """
+    settings = settings if settings is not None else Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        state = build_state(settings, clock=clock)
+        app.state.roomrec = state
+        tasks = []
+        for interval_s, job in (
+            (settings.merge_interval_s, state.jobs.merge_duplicates),
+            (settings.decay_interval_s, state.jobs.decay),
+        ):
+            if interval_s > 0:
+                tasks.append(asyncio.create_task(state.jobs.every(interval_s, job)))
+        log.info("roomrec up on %s", state.engine.url.render_as_string(hide_password=True))
+        try:
+            yield
+        finally:
+            for task in tasks:
+                task.cancel()
+            for task in tasks:
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
+            app.state.roomrec = None
+            state.workers.shutdown()
+            state.engine.dispose()
+
+    app = FastAPI(
+        title="roomrec",
+        version="1",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        generate_unique_id_function=operation_id,
+    )
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    errors.install(app)
+    for router in ROUTERS:
+        app.include_router(router)
+    return app

@@ -1,0 +1,81 @@
+"""The app's state and the dependencies routes ask for."""
+
+from __future__ import annotations
+
+import hmac
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request
+from sqlalchemy import Engine
+
+from service.jobs import Jobs
+from service.metrics import Metrics
+from service.pipeline import Pipeline
+from service.settings import Settings
+from service.store import Store
+from service.workers import Workers
+
+
+@dataclass(eq=False)
+class AppState:
+    """Everything one running app holds (built in the lifespan, torn down after)."""
+
+    settings: Settings
+    engine: Engine
+    store: Store
+    workers: Workers
+    metrics: Metrics
+    pipeline: Pipeline
+    jobs: Jobs
+
+
+def get_state(request: Request) -> AppState:
+    state: AppState | None = getattr(request.app.state, "roomrec", None)
+    if state is None:
+        raise HTTPException(503, detail="the daemon is starting or stopping; retry shortly")
+    return state
+
+
+StateDep = Annotated[AppState, Depends(get_state)]
+
+
+def get_store(state: StateDep) -> Store:
+    return state.store
+
+
+def get_settings(state: StateDep) -> Settings:
+    return state.settings
+
+
+def get_pipeline(state: StateDep) -> Pipeline:
+    return state.pipeline
+
+
+def get_jobs(state: StateDep) -> Jobs:
+    return state.jobs
+
+
+StoreDep = Annotated[Store, Depends(get_store)]
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+PipelineDep = Annotated[Pipeline, Depends(get_pipeline)]
+JobsDep = Annotated[Jobs, Depends(get_jobs)]
+
+
+def require_admin(request: Request, settings: SettingsDep) -> None:
+    """When ``admin_token`` is set, require ``Authorization: Bearer <token>``."""
+    if settings.admin_token is None:
+        return
+    header = request.headers.get("authorization", "")
+    scheme, _, token = header.partition(" ")
+    if scheme.lower() != "bearer" or not token:
+        raise HTTPException(
+            401,
+            detail="this endpoint needs the admin token: send 'Authorization: Bearer <token>'",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    if not hmac.compare_digest(token.encode(), settings.admin_token.get_secret_value().encode()):
+        raise HTTPException(403, detail="the admin token is wrong")
+
+
+AdminDep = Depends(require_admin)

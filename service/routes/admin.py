@@ -1,0 +1,49 @@
+"""Administration: run the jobs now, read the merge history and the statistics."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from starlette.concurrency import run_in_threadpool
+
+from service import schemas as s
+from service import shapes
+from service.deps import AdminDep, JobsDep, StoreDep
+from service.routes.errors import ADMIN_ERRORS
+
+router = APIRouter(
+    prefix="/v1/admin", tags=["admin"], dependencies=[AdminDep], responses=ADMIN_ERRORS
+)
+
+
+@router.post("/jobs/merge-duplicates")
+async def run_merge_duplicates(jobs: JobsDep) -> s.MergeJobOut:
+    """Run the duplicate merge now and answer when it is done."""
+    return s.MergeJobOut(**await run_in_threadpool(jobs.merge_duplicates, trigger="admin"))
+
+
+@router.post("/jobs/decay")
+async def run_decay(jobs: JobsDep) -> s.DecayJobOut:
+    """Apply time decay and low-weight pruning now."""
+    return s.DecayJobOut(**await run_in_threadpool(jobs.decay, trigger="admin"))
+
+
+@router.get("/merges")
+def list_merges(store: StoreDep) -> list[s.MergeOut]:
+    """Every merge of duplicate rooms, oldest first; ``transform`` maps absorbed -> survivor."""
+    return [
+        s.MergeOut(
+            survivor=m.survivor,
+            absorbed=m.absorbed,
+            survivor_origin_scan_id=m.survivor_origin_scan_id,
+            absorbed_origin_scan_id=m.absorbed_origin_scan_id,
+            transform=shapes.pose(m.transform),
+            at=m.at,
+        )
+        for m in store.merges()
+    ]
+
+
+@router.get("/stats")
+def get_stats(store: StoreDep) -> s.StatsOut:
+    """Counts of rooms, points, scans by outcome, robots, edges, merges; last job runs."""
+    return s.StatsOut(**store.stats())

@@ -1,0 +1,25 @@
+"""Robots: where each one was last recognized."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from service import schemas as s
+from service import shapes
+from service.deps import StoreDep
+from service.routes.errors import ERRORS
+
+router = APIRouter(prefix="/v1/robots", tags=["robots"], responses=ERRORS)
+
+
+@router.get("/{robot_id}")
+def get_robot(robot_id: str, store: StoreDep) -> s.RobotOut:
+    """The robot's current room and pose in it, and its last scan."""
+    r = store.get_robot(robot_id)
+    return s.RobotOut(
+        robot_id=r.robot_id,
+        room_id=r.room_id,
+        pose=shapes.pose(r.pose),
+        last_scan_id=r.last_scan_id,
+        updated_at=r.updated_at,
+    )

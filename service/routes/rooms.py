@@ -1,0 +1,108 @@
+"""Rooms: their models, names, pictures and annotations."""
+
+from __future__ import annotations
+
+import numpy as np
+from fastapi import APIRouter, Query, Response
+
+from roomrec_core import model as core_model
+from service import images, shapes
+from service import schemas as s
+from service.deps import AdminDep, SettingsDep, StoreDep
+from service.routes.errors import ADMIN_ERRORS, ERRORS
+
+router = APIRouter(prefix="/v1/rooms", tags=["rooms"], responses=ERRORS)
+
+
+def _current_weights(store: StoreDep, settings: SettingsDep, room_id: int) -> tuple:
+    state = store.get_room(room_id)
+    weights = core_model.current_weights(
+        state.model, now_s=store.clock().timestamp(), config=settings.maintenance_config()
+    )
+    return state, weights
+
+
+@router.get("")
+def list_rooms(
+    store: StoreDep,
+    include_merged: bool = Query(False, description="Also list rooms absorbed by a merge."),
+) -> s.RoomList:
+    """The rooms of the world model."""
+    rooms = [shapes.room(r) for r in store.list_rooms(include_merged=include_merged)]
+    return s.RoomList(data=rooms, count=len(rooms))
+
+
+@router.get("/{room_id}")
+def get_room(room_id: int, store: StoreDep, settings: SettingsDep) -> s.RoomDetail:
+    """A room with its model points ``[x, y, weight]`` (current weights) and annotations."""
+    state, weights = _current_weights(store, settings, room_id)
+    pts = np.column_stack([state.model.points_xy, weights]).tolist()
+    return s.RoomDetail(
+        **shapes.room(state.record).model_dump(),
+        points=pts,
+        annotations=[shapes.annotation(a) for a in store.annotations(room_id)],
+    )
+
+
+@router.patch("/{room_id}")
+def update_room(room_id: int, body: s.RoomPatch, store: StoreDep) -> s.RoomOut:
+    """Rename a room."""
+    return shapes.room(store.rename_room(room_id, body.name))
+
+
+@router.delete("/{room_id}", status_code=204, dependencies=[AdminDep], responses=ADMIN_ERRORS)
+def delete_room(room_id: int, store: StoreDep) -> Response:
+    """Delete a room, its annotations and its edges (scans keep their data, room unset)."""
+    store.delete_room(room_id)
+    return Response(status_code=204)
+
+
+@router.get(
+    "/{room_id}/image.svg",
+    response_class=Response,
+    responses={200: {"content": {"image/svg+xml": {}}, "description": "the model, SVG"}},
+)
+def room_image_svg(room_id: int, store: StoreDep, settings: SettingsDep) -> Response:
+    """The weighted model as SVG, darker = heavier."""
+    state, weights = _current_weights(store, settings, room_id)
+    svg = images.room_svg(
+        state.model.points_xy,
+        weights,
+        cell_size_m=state.model.cell_size_m,
+        title=state.record.name or f"room {room_id}",
+    )
+    return Response(svg, media_type="image/svg+xml")
+
+
+@router.get(
+    "/{room_id}/image.png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}, "description": "the model, PNG"}},
+)
+def room_image_png(
+    room_id: int,
+    store: StoreDep,
+    settings: SettingsDep,
+    px_per_m: float = Query(40.0, gt=0, le=400, description="Pixels per metre."),
+) -> Response:
+    """The weighted model as PNG, darker = heavier."""
+    state, weights = _current_weights(store, settings, room_id)
+    png = images.room_png(
+        state.model.points_xy, weights, cell_size_m=state.model.cell_size_m, px_per_m=px_per_m
+    )
+    return Response(png, media_type="image/png")
+
+
+@router.post("/{room_id}/annotations", status_code=201)
+def create_annotation(room_id: int, body: s.AnnotationIn, store: StoreDep) -> s.AnnotationOut:
+    """Mark a place in the room (room frame): a door, a charger, a shelf."""
+    return shapes.annotation(
+        store.add_annotation(room_id, kind=body.kind, label=body.label, x=body.x, y=body.y)
+    )
+
+
+@router.delete("/{room_id}/annotations/{annotation_id}", status_code=204)
+def delete_annotation(room_id: int, annotation_id: int, store: StoreDep) -> Response:
+    """Remove an annotation."""
+    store.delete_annotation(room_id, annotation_id)
+    return Response(status_code=204)

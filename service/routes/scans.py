@@ -1,0 +1,209 @@
+"""Scans: upload (JSON or stereo images), and read back what was stored."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+from fastapi import APIRouter, Request, Response
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import UploadFile
+
+from service import schemas as s
+from service import shapes
+from service.deps import PipelineDep, SettingsDep, StoreDep
+from service.errors import validation_detail
+from service.inputs import Limits, parse_features, parse_stereo
+from service.pipeline import Pipeline, ScanInput, ScanResult
+from service.routes.errors import ERRORS
+from service.settings import Settings
+from service.store import Invalid
+
+router = APIRouter(prefix="/v1/scans", tags=["scans"], responses=ERRORS)
+
+STEREO_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["meta"],
+                    "properties": {
+                        "meta": {
+                            "type": "string",
+                            "description": "JSON: robot_id, taken_at, mode, hint, camera, views "
+                            "(schema StereoMeta)",
+                        }
+                    },
+                    "additionalProperties": {
+                        "type": "string",
+                        "format": "binary",
+                        "description": "an image part (PNG or JPEG) named by views[].left/right",
+                    },
+                }
+            }
+        },
+    }
+}
+
+
+def limits(settings: Settings) -> Limits:
+    return Limits(
+        max_points=settings.max_points,
+        max_coordinate_m=settings.max_coordinate_m,
+        max_stereo_views=settings.max_stereo_views,
+        max_image_side_px=settings.max_image_side_px,
+    )
+
+
+def scan_input(
+    meta: s.ScanMeta,
+    *,
+    hint_given: bool,
+    now: datetime,
+    feature_kind: str,
+    features: np.ndarray,
+    images: tuple[tuple[str, bytes], ...] = (),
+) -> ScanInput:
+    hint_kind = "absent" if not hint_given else ("lost" if meta.hint is None else "room")
+    return ScanInput(
+        robot_id=meta.robot_id,
+        taken_at=meta.taken_at or now,
+        mode=meta.mode,
+        hint_kind=hint_kind,  # type: ignore[arg-type]
+        hint_room_id=meta.hint.room_id if meta.hint is not None else None,
+        feature_kind=feature_kind,  # type: ignore[arg-type]
+        features=features,
+        images=images,
+    )
+
+
+def answer(result: ScanResult, response: Response) -> s.ScanOut:
+    response.status_code = 200 if result.scan_id is None else 201
+    return s.ScanOut(
+        scan_id=result.scan_id,
+        outcome=result.outcome,
+        room_id=result.room_id,
+        pose=shapes.pose(result.pose),
+        match=shapes.match(result.match),
+        candidates=[
+            s.CandidateOut(
+                room_id=c.room_id, matched_fraction=c.matched_fraction, pose=shapes.pose(c.pose)
+            )
+            for c in result.candidates
+        ],
+        searched=result.searched,
+        annotations=[shapes.annotation(a) for a in result.annotations],
+        discriminating=result.discriminating.tolist(),
+    )
+
+
+@router.post(
+    "",
+    status_code=201,
+    responses={200: {"model": s.ScanOut, "description": "mode query: nothing stored"}},
+)
+def create_scan(
+    body: s.ScanIn, response: Response, pipeline: PipelineDep, settings: SettingsDep
+) -> s.ScanOut:
+    """Upload a scan of groundplane points or 3-D segments (see the modes in docs/api.md)."""
+    kind, features = parse_features(body.points, body.segments, limits=limits(settings))
+    scan = scan_input(
+        body,
+        hint_given="hint" in body.model_fields_set,
+        now=pipeline.store.clock(),
+        feature_kind=kind,
+        features=features,
+    )
+    return answer(pipeline.handle(scan), response)
+
+
+@router.post(
+    "/stereo",
+    status_code=201,
+    responses={200: {"model": s.ScanOut, "description": "mode query: nothing stored"}},
+    openapi_extra=STEREO_BODY,
+)
+async def create_stereo_scan(
+    request: Request, response: Response, pipeline: PipelineDep, settings: SettingsDep
+) -> s.ScanOut:
+    """Upload a stereo scan: a ``meta`` JSON part and the views' left and right images."""
+    try:
+        form = await request.form(
+            max_files=2 * settings.max_stereo_views, max_fields=4, max_part_size=1 << 20
+        )
+    except Exception as exc:  # malformed multipart, too many parts
+        raise Invalid(f"the body is not a usable multipart/form-data upload: {exc}") from exc
+    try:
+        raw_meta = form.get("meta")
+        if raw_meta is None:
+            raise Invalid("part 'meta' is missing; send the scan's fields as JSON in part 'meta'")
+        meta_text = (
+            (await raw_meta.read()).decode("utf-8", "replace")
+            if isinstance(raw_meta, UploadFile)
+            else raw_meta
+        )
+        try:
+            meta = s.StereoMeta.model_validate_json(meta_text)
+        except ValidationError as exc:
+            raise Invalid("meta: " + validation_detail(exc.errors())) from exc  # type: ignore[arg-type]
+        parts: dict[str, bytes] = {}
+        for name, value in form.multi_items():
+            if name != "meta" and isinstance(value, UploadFile):
+                parts[name] = await value.read()
+    finally:
+        await form.close()
+    result = await run_in_threadpool(_stereo, pipeline, settings, meta, parts)
+    return answer(result, response)
+
+
+def _stereo(
+    pipeline: Pipeline,
+    settings: Settings,
+    meta: s.StereoMeta,
+    parts: dict[str, bytes],
+) -> ScanResult:
+    views, camera = parse_stereo(meta.views, meta.camera, parts, limits=limits(settings))
+    try:
+        segments = pipeline.workers.extract_segments(views, camera)
+    except ValueError as exc:
+        raise Invalid(f"the stereo views cannot be used: {exc}") from exc
+    kind, features = parse_features(None, np.asarray(segments).tolist(), limits=limits(settings))
+    images: tuple[tuple[str, bytes], ...] = ()
+    if settings.keep_stereo_images:
+        images = tuple(sorted(parts.items()))
+    scan = scan_input(
+        meta,
+        hint_given="hint" in meta.model_fields_set,
+        now=pipeline.store.clock(),
+        feature_kind=kind,
+        features=features,
+        images=images,
+    )
+    return pipeline.handle(scan)
+
+
+@router.get("/{scan_id}")
+def get_scan(scan_id: int, store: StoreDep) -> s.ScanDetail:
+    """A stored scan: its features as uploaded and its outcome."""
+    scan = store.get_scan(scan_id)
+    feats = scan.features.tolist()
+    return s.ScanDetail(
+        id=scan.id,
+        robot_id=scan.robot_id,
+        taken_at=scan.taken_at,
+        received_at=scan.received_at,
+        mode=scan.mode,
+        hint=scan.hint if scan.hint != "lost" else "null",
+        points=feats if scan.feature_kind == "points" else None,
+        segments=feats if scan.feature_kind == "segments" else None,
+        outcome=scan.outcome,
+        searched=scan.searched,
+        room_id=scan.room_id,
+        pose=shapes.pose(scan.pose),
+        match=shapes.match(scan.match),
+        processed_at=scan.processed_at,
+    )

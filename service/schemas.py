@@ -1,0 +1,239 @@
+"""Request and response models of the HTTP API (docs/api.md is the contract)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Mode = Literal["localize", "query", "new_room", "extend_room"]
+
+
+class ErrorOut(BaseModel):
+    detail: str = Field(description="What is wrong and how to fix it.")
+
+
+class Pose(BaseModel):
+    """The scan frame in the room frame: ``p_room = R(theta) @ p_scan + [x, y]``."""
+
+    x: float = Field(description="metres")
+    y: float = Field(description="metres")
+    theta: float = Field(description="radians, counter-clockwise")
+
+
+# ---- scans ---------------------------------------------------------------------------
+
+
+class RoomHint(BaseModel):
+    room_id: int = Field(description="The room the robot believes it is in.")
+
+
+class ScanMeta(BaseModel):
+    """The fields of a scan other than its features."""
+
+    robot_id: str = Field(min_length=1, max_length=200, description="Who took the scan.")
+    taken_at: AwareDatetime | None = Field(
+        None, description="When it was taken (RFC 3339 with a zone); default: server clock."
+    )
+    mode: Mode = Field("localize", description="localize, query, new_room or extend_room.")
+    hint: RoomHint | None = Field(
+        None,
+        description="Absent: the robot's last room and its neighbours; null: the robot is "
+        "lost, every room is searched; {room_id}: that room and its neighbours.",
+    )
+
+
+class ScanIn(ScanMeta):
+    points: list[list[float]] | None = Field(
+        None, description="Groundplane features [[x, y], ...] in the scan frame, metres."
+    )
+    segments: list[list[float]] | None = Field(
+        None,
+        description="3-D segments [[x1, y1, z1, x2, y2, z2], ...] in the scan frame, metres.",
+    )
+
+
+class CameraIn(BaseModel):
+    fx: Finite = Field(description="focal length, pixels")
+    fy: Finite = Field(description="focal length, pixels")
+    cx: Finite = Field(description="principal point, pixels")
+    cy: Finite = Field(description="principal point, pixels")
+    baseline_m: Finite = Field(description="distance between the two cameras, metres")
+    height_m: Finite = Field(description="height of the optical axis above the floor, metres")
+
+
+class StereoViewIn(BaseModel):
+    heading_deg: Finite = Field(description="Counter-clockwise rotation from view 0, degrees.")
+    left: str = Field(min_length=1, description="Name of the part holding the left image.")
+    right: str = Field(min_length=1, description="Name of the part holding the right image.")
+
+
+class StereoMeta(ScanMeta):
+    camera: CameraIn
+    views: list[StereoViewIn] = Field(min_length=1)
+
+
+class MatchOut(BaseModel):
+    matched_fraction: float
+    matched_points: int
+    data_points: int
+    variance: float | None = Field(description="transform variance, m^2")
+
+
+class CandidateOut(BaseModel):
+    room_id: int
+    matched_fraction: float
+    pose: Pose
+
+
+class AnnotationOut(BaseModel):
+    id: int
+    kind: str
+    label: str
+    x: float
+    y: float
+
+
+class ScanOut(BaseModel):
+    scan_id: int | None
+    outcome: Literal["recognized", "new_room", "ambiguous", "unrecognized"]
+    room_id: int | None
+    pose: Pose | None
+    match: MatchOut | None
+    candidates: list[CandidateOut]
+    searched: Literal["hint", "all"] | None
+    annotations: list[AnnotationOut] = Field(description="The room's annotations, scan frame.")
+    discriminating: list[list[float]] = Field(
+        description="(ambiguous only) where, in the scan frame, the candidates differ."
+    )
+
+
+class ScanDetail(BaseModel):
+    id: int
+    robot_id: str
+    taken_at: AwareDatetime
+    received_at: AwareDatetime
+    mode: Mode
+    hint: str = Field(description='"absent", "null" or the hinted room id')
+    points: list[list[float]] | None
+    segments: list[list[float]] | None
+    outcome: str | None = Field(description="null while the scan is being processed")
+    searched: str | None
+    room_id: int | None
+    pose: Pose | None
+    match: MatchOut | None
+    processed_at: AwareDatetime | None
+
+
+# ---- rooms -----------------------------------------------------------------------------
+
+
+class RoomOut(BaseModel):
+    id: int
+    name: str | None
+    n_points: int
+    version: int
+    origin_scan_id: int | None
+    created_at: AwareDatetime
+    updated_at: AwareDatetime
+    merged_into: int | None
+
+
+class RoomList(BaseModel):
+    data: list[RoomOut]
+    count: int
+
+
+class RoomDetail(RoomOut):
+    points: list[list[float]] = Field(description="[[x, y, weight]] in the room frame")
+    annotations: list[AnnotationOut]
+
+
+class RoomPatch(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str | None = Field(max_length=200)
+
+
+class AnnotationIn(BaseModel):
+    kind: str = Field(min_length=1, max_length=50, description='e.g. "door", "charger"')
+    label: str = Field("", max_length=200)
+    x: Finite = Field(description="metres, room frame")
+    y: Finite = Field(description="metres, room frame")
+
+
+# ---- map and robots -------------------------------------------------------------------
+
+
+class MapRoom(BaseModel):
+    id: int
+    name: str | None
+
+
+class EdgeOut(BaseModel):
+    id: int
+    a: int
+    b: int
+    kind: str
+    traversals: int
+
+
+class MapOut(BaseModel):
+    rooms: list[MapRoom]
+    edges: list[EdgeOut]
+
+
+class EdgeIn(BaseModel):
+    a: int
+    b: int
+    kind: str = Field("door", min_length=1, max_length=50)
+
+
+class RobotOut(BaseModel):
+    robot_id: str
+    room_id: int | None
+    pose: Pose | None
+    last_scan_id: int | None
+    updated_at: AwareDatetime
+
+
+# ---- admin ---------------------------------------------------------------------------------
+
+
+class MergeJobOut(BaseModel):
+    merged: int = Field(description="Rooms absorbed into another.")
+    compared: int = Field(description="Pairs of rooms compared.")
+    ran: bool = Field(description="False when another daemon holds the job's lease.")
+
+
+class DecayJobOut(BaseModel):
+    rooms: int = Field(description="Rooms whose model changed.")
+    pruned_points: int
+    ran: bool = Field(description="False when another daemon holds the job's lease.")
+
+
+class MergeOut(BaseModel):
+    survivor: int
+    absorbed: int
+    survivor_origin_scan_id: int | None
+    absorbed_origin_scan_id: int | None
+    transform: Pose = Field(description="Maps the absorbed room's frame into the survivor's.")
+    at: AwareDatetime
+
+
+class StatsOut(BaseModel):
+    rooms: int
+    rooms_merged: int
+    model_points: int
+    scans: int
+    scans_by_outcome: dict[str, int]
+    robots: int
+    edges: int
+    annotations: int
+    merges: int
+    last_job_runs: dict[str, Any]
+
+
+class HealthOut(BaseModel):
+    status: Literal["ok"]
+    database: Literal["ok"]

@@ -1,0 +1,142 @@
+"""The daemon's configuration: one pydantic-settings object, environment prefix ``ROOMREC_``.
+
+Every option of every stage has its default here, and only here; ``Settings`` builds the
+per-stage configurations (the core's ``MaintenanceConfig``, the segment filter) from it.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from roomrec_core.model import MaintenanceConfig
+
+WeightingScheme = Literal["increment", "recency", "time_decay", "use_decay"]
+
+
+class Settings(BaseSettings):
+    """Configuration of the roomrec daemon (environment variables ``ROOMREC_<NAME>``)."""
+
+    model_config = SettingsConfigDict(env_prefix="ROOMREC_", extra="forbid", frozen=True)
+
+    # Where it runs.
+    db_url: str = Field(
+        "sqlite:///./roomrec.db",
+        description="SQLAlchemy database URL (SQLite file by default; PostgreSQL for a fleet).",
+    )
+    host: str = Field("127.0.0.1", description="Address `roomrec serve` listens on.")
+    port: int = Field(8080, ge=0, le=65535, description="Port `roomrec serve` listens on.")
+    log_level: Literal["debug", "info", "warning", "error"] = Field(
+        "info", description="Log level of the daemon's structured logs."
+    )
+    sqlite_busy_timeout_ms: int = Field(
+        10000, ge=0, description="How long SQLite waits for a lock before failing, ms."
+    )
+    sqlite_synchronous: Literal["OFF", "NORMAL", "FULL"] = Field(
+        "FULL",
+        description="SQLite `synchronous` pragma (FULL: an acknowledged scan survives power loss).",
+    )
+
+    # Recognition.
+    recognition_threshold: float = Field(
+        0.7, gt=0, le=1, description="Share of data points a room must match to be recognized."
+    )
+    extend_min_fraction: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="Share of data points an `extend_room` scan must match to be merged.",
+    )
+    search_all_when_unrecognized: bool = Field(
+        True,
+        description="In `localize`, search every room before creating a new one when the "
+        "hinted rooms do not fit.",
+    )
+    min_scan_points: int = Field(
+        3, ge=1, description="Fewest occupied cells a scan needs to found a room."
+    )
+    workers: int = Field(
+        2, ge=1, description="Recognition workers (threads or processes) beside the event loop."
+    )
+    worker_kind: Literal["thread", "process"] = Field(
+        "thread", description="Run recognition in a thread pool or a process pool."
+    )
+    update_retries: int = Field(
+        8,
+        ge=1,
+        description="Attempts at an optimistic model update (recognition re-run on conflict).",
+    )
+
+    # Model maintenance (the core's MaintenanceConfig).
+    weighting_scheme: WeightingScheme = Field(
+        "increment",
+        description="How model weights evolve: increment, recency, time_decay, use_decay.",
+    )
+    half_life_s: float = Field(
+        7 * 86400.0, gt=0, description="Half-life of a point's weight (time_decay), seconds."
+    )
+    use_decay_factor: float = Field(
+        0.9, gt=0, le=1, description="Weight factor per use of the model (use_decay)."
+    )
+    recency_gain: float = Field(
+        2.0, ge=1, description="Weight given to the current data over memory (recency)."
+    )
+    prune_below: float = Field(
+        0.3,
+        ge=0,
+        description="Points whose current weight falls below this are pruned (at merges and "
+        "by the decay job).",
+    )
+    match_radius_m: float = Field(
+        0.3048, gt=0, description="Distance within which a data point overlaps a model point, m."
+    )
+
+    # Input limits.
+    max_points: int = Field(100_000, ge=1, description="Most points or segments in one scan.")
+    max_coordinate_m: float = Field(
+        100.0, gt=0, description="Largest absolute coordinate accepted, metres."
+    )
+    max_body_bytes: int = Field(
+        64 * 1024 * 1024, ge=1024, description="Largest request body accepted (413 above), bytes."
+    )
+    max_stereo_views: int = Field(36, ge=1, description="Most views in one stereo scan.")
+    max_image_side_px: int = Field(
+        4096, ge=16, description="Largest width or height of a stereo image, pixels."
+    )
+    keep_stereo_images: bool = Field(
+        False, description="Keep the uploaded stereo images in the database."
+    )
+
+    # Background jobs.
+    merge_interval_s: float = Field(
+        300.0, ge=0, description="Period of the duplicate-merge job, seconds (0: off)."
+    )
+    decay_interval_s: float = Field(
+        3600.0, ge=0, description="Period of the decay-and-prune job, seconds (0: off)."
+    )
+    duplicate_threshold: float = Field(
+        0.7, gt=0, le=1, description="Share of points two models must match to be duplicates."
+    )
+    job_lease_s: float = Field(
+        600.0, gt=0, description="How long a daemon holds a job's lease before others may run it."
+    )
+
+    # Access.
+    admin_token: SecretStr | None = Field(
+        None,
+        description="Bearer token required by the admin endpoints and room deletion "
+        "(unset: no authentication).",
+    )
+
+    def maintenance_config(self) -> MaintenanceConfig:
+        """The core's model-maintenance configuration."""
+        return MaintenanceConfig(
+            scheme=self.weighting_scheme,
+            half_life_s=self.half_life_s,
+            use_decay_factor=self.use_decay_factor,
+            recency_gain=self.recency_gain,
+            prune_below=self.prune_below,
+            match_radius_m=self.match_radius_m,
+        )

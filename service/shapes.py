@@ -1,0 +1,45 @@
+"""Records of the store -> response models."""
+
+from __future__ import annotations
+
+import math
+
+from roomrec_core import Pose2
+from service import schemas as s
+from service.store import AnnotationRecord, EdgeRecord, MatchRecord, RoomRecord
+
+
+def pose(p: Pose2 | None) -> s.Pose | None:
+    return None if p is None else s.Pose(x=p.x, y=p.y, theta=p.theta)
+
+
+def match(m: MatchRecord | None) -> s.MatchOut | None:
+    if m is None:
+        return None
+    return s.MatchOut(
+        matched_fraction=m.matched_fraction,
+        matched_points=m.matched_points,
+        data_points=m.data_points,
+        variance=m.variance if math.isfinite(m.variance) else None,
+    )
+
+
+def annotation(a: AnnotationRecord) -> s.AnnotationOut:
+    return s.AnnotationOut(id=a.id, kind=a.kind, label=a.label, x=a.x, y=a.y)
+
+
+def room(r: RoomRecord) -> s.RoomOut:
+    return s.RoomOut(
+        id=r.id,
+        name=r.name,
+        n_points=r.n_points,
+        version=r.version,
+        origin_scan_id=r.origin_scan_id,
+        created_at=r.created_at,
+        updated_at=r.updated_at,
+        merged_into=r.merged_into,
+    )
+
+
+def edge(e: EdgeRecord) -> s.EdgeOut:
+    return s.EdgeOut(id=e.id, a=e.a, b=e.b, kind=e.kind, traversals=e.traversals)

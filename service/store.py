@@ -1,0 +1,837 @@
+"""The only code that queries or commits: rooms, scans, robots, the map, merges and jobs.
+
+Every public method is one transaction. Writes that depend on what recognition saw
+(model updates) are optimistic: they check the room's ``version`` and raise
+``VersionConflict`` when another writer got there first; the caller re-runs recognition.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+import numpy as np
+from sqlalchemy import Engine, delete, func, insert, or_, select, text, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from roomrec_core import Pose2, RoomModel
+from roomrec_core.geometry import FloatArray
+from service import tables as t
+from service.db import WRITE_OPTION
+
+Clock = Callable[[], datetime]
+
+
+def utc_now() -> datetime:
+    return datetime.now(UTC)
+
+
+class NotFound(LookupError):
+    """An id that does not exist (answered 404)."""
+
+
+class Invalid(ValueError):
+    """A request that refers to something that cannot be used (answered 422)."""
+
+
+class Conflict(RuntimeError):
+    """A request that clashes with what is stored (answered 409)."""
+
+
+class VersionConflict(RuntimeError):
+    """A room changed between reading its model and writing the update: retry."""
+
+
+def pack(arr: np.ndarray) -> bytes:
+    """Array -> little-endian float64 bytes."""
+    return np.ascontiguousarray(arr, dtype="<f8").tobytes()
+
+
+def unpack(data: bytes, columns: int = 1) -> FloatArray:
+    """Little-endian float64 bytes -> array of shape (N,) or (N, columns)."""
+    arr = np.frombuffer(data, dtype="<f8").astype(np.float64)
+    return arr if columns == 1 else arr.reshape(-1, columns)
+
+
+@dataclass(frozen=True)
+class RoomRecord:
+    id: int
+    name: str | None
+    n_points: int
+    version: int
+    origin_scan_id: int | None
+    created_at: datetime
+    updated_at: datetime
+    merged_into: int | None
+
+
+@dataclass(frozen=True, eq=False)
+class RoomState:
+    """A room's record and its model, as read at ``record.version``."""
+
+    record: RoomRecord
+    model: RoomModel
+
+
+@dataclass(frozen=True)
+class AnnotationRecord:
+    id: int
+    room_id: int
+    kind: str
+    label: str
+    x: float
+    y: float
+
+
+@dataclass(frozen=True)
+class EdgeRecord:
+    id: int
+    a: int
+    b: int
+    kind: str
+    traversals: int
+
+
+@dataclass(frozen=True)
+class RobotRecord:
+    robot_id: str
+    room_id: int | None
+    pose: Pose2 | None
+    last_scan_id: int | None
+    updated_at: datetime
+
+
+@dataclass(frozen=True)
+class MatchRecord:
+    matched_fraction: float
+    matched_points: int
+    data_points: int
+    variance: float
+
+
+@dataclass(frozen=True, eq=False)
+class ScanRecord:
+    id: int
+    robot_id: str
+    taken_at: datetime
+    received_at: datetime
+    mode: str
+    hint: str
+    feature_kind: str
+    features: FloatArray
+    outcome: str | None
+    searched: str | None
+    room_id: int | None
+    pose: Pose2 | None
+    match: MatchRecord | None
+    processed_at: datetime | None
+
+
+@dataclass(frozen=True)
+class MergeRecord:
+    survivor: int
+    absorbed: int
+    survivor_origin_scan_id: int | None
+    absorbed_origin_scan_id: int | None
+    transform: Pose2
+    at: datetime
+
+
+@dataclass(frozen=True)
+class SearchContext:
+    """What the recognition loop needs to pick the rooms to search."""
+
+    robot_room_id: int | None
+    room_ids: tuple[int, ...]
+    edges: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True, eq=False)
+class ModelUpdate:
+    """Replace room ``room_id``'s model, provided it is still at ``expected_version``."""
+
+    room_id: int
+    expected_version: int
+    model: RoomModel
+
+
+def _pose(x: float | None, y: float | None, theta: float | None) -> Pose2 | None:
+    if x is None or y is None or theta is None:
+        return None
+    return Pose2(x, y, theta)
+
+
+def _room_record(row: t.Room) -> RoomRecord:
+    return RoomRecord(
+        id=row.id,
+        name=row.name,
+        n_points=row.n_points,
+        version=row.version,
+        origin_scan_id=row.origin_scan_id,
+        created_at=row.created_at,
+        updated_at=row.updated_at,
+        merged_into=row.merged_into,
+    )
+
+
+def _room_model(row: t.Room) -> RoomModel:
+    return RoomModel(
+        points_xy=unpack(row.points_xy, 2),
+        weights=unpack(row.weights),
+        last_seen_s=unpack(row.last_seen_s),
+        sightings=unpack(row.sightings),
+        uses=row.uses,
+        cell_size_m=row.cell_size_m,
+    )
+
+
+def _model_columns(model: RoomModel) -> dict[str, Any]:
+    return {
+        "points_xy": pack(model.points_xy),
+        "weights": pack(model.weights),
+        "last_seen_s": pack(model.last_seen_s),
+        "sightings": pack(model.sightings),
+        "n_points": len(model),
+        "uses": int(model.uses),
+        "cell_size_m": float(model.cell_size_m),
+    }
+
+
+def _scan_record(row: t.Scan) -> ScanRecord:
+    match = None
+    if row.matched_fraction is not None:
+        match = MatchRecord(
+            matched_fraction=row.matched_fraction,
+            matched_points=row.matched_points or 0,
+            data_points=row.data_points or 0,
+            variance=row.variance if row.variance is not None else 0.0,
+        )
+    return ScanRecord(
+        id=row.id,
+        robot_id=row.robot_id,
+        taken_at=row.taken_at,
+        received_at=row.received_at,
+        mode=row.mode,
+        hint=row.hint,
+        feature_kind=row.feature_kind,
+        features=unpack(row.features, 2 if row.feature_kind == "points" else 6),
+        outcome=row.outcome,
+        searched=row.searched,
+        room_id=row.room_id,
+        pose=_pose(row.pose_x, row.pose_y, row.pose_theta),
+        match=match,
+        processed_at=row.processed_at,
+    )
+
+
+def _annotation_record(row: t.Annotation) -> AnnotationRecord:
+    return AnnotationRecord(row.id, row.room_id, row.kind, row.label, row.x, row.y)
+
+
+def _edge_record(row: t.Edge) -> EdgeRecord:
+    return EdgeRecord(row.id, row.a, row.b, row.kind, row.traversals)
+
+
+class Store:
+    """Persistence of the world model over one SQLAlchemy engine.
+
+    Parameters
+    ----------
+    engine : Engine
+        A migrated database.
+    clock : callable, optional
+        Returns the current time (timezone-aware); the system clock by default.
+    """
+
+    def __init__(self, engine: Engine, *, clock: Clock = utc_now) -> None:
+        self.engine = engine
+        self.clock = clock
+        self._read = sessionmaker(engine, expire_on_commit=False)
+        self._write = sessionmaker(
+            engine.execution_options(**{WRITE_OPTION: True}), expire_on_commit=False
+        )
+
+    @contextmanager
+    def reading(self) -> Iterator[Session]:
+        with self._read() as session, session.begin():
+            yield session
+
+    @contextmanager
+    def writing(self) -> Iterator[Session]:
+        with self._write() as session, session.begin():
+            yield session
+
+    # ---- health and statistics -------------------------------------------------------
+
+    def ping(self) -> None:
+        """Raise when the database does not answer."""
+        with self.reading() as s:
+            s.execute(text("SELECT 1"))
+
+    def stats(self) -> dict[str, Any]:
+        with self.reading() as s:
+            rooms = s.scalar(select(func.count()).select_from(t.Room)) or 0
+            active = (
+                s.scalar(
+                    select(func.count()).select_from(t.Room).where(t.Room.merged_into.is_(None))
+                )
+                or 0
+            )
+            points = (
+                s.scalar(select(func.sum(t.Room.n_points)).where(t.Room.merged_into.is_(None))) or 0
+            )
+            outcomes = dict(
+                s.execute(select(t.Scan.outcome, func.count()).group_by(t.Scan.outcome)).all()
+            )
+            last_runs = {}
+            for job in ("merge-duplicates", "decay"):
+                row = s.scalars(
+                    select(t.JobRun).where(t.JobRun.job == job).order_by(t.JobRun.id.desc())
+                ).first()
+                if row is not None:
+                    last_runs[job] = {
+                        "status": row.status,
+                        "finished_at": row.finished_at.isoformat(),
+                        "detail": json.loads(row.detail),
+                    }
+            return {
+                "rooms": active,
+                "rooms_merged": rooms - active,
+                "model_points": int(points),
+                "scans": sum(outcomes.values()),
+                "scans_by_outcome": {
+                    (k if k is not None else "pending"): v
+                    for k, v in sorted(outcomes.items(), key=lambda kv: str(kv[0]))
+                },
+                "robots": s.scalar(select(func.count()).select_from(t.Robot)) or 0,
+                "edges": s.scalar(select(func.count()).select_from(t.Edge)) or 0,
+                "annotations": s.scalar(select(func.count()).select_from(t.Annotation)) or 0,
+                "merges": s.scalar(select(func.count()).select_from(t.Merge)) or 0,
+                "last_job_runs": last_runs,
+            }
+
+    def count_active_rooms(self) -> int:
+        with self.reading() as s:
+            return (
+                s.scalar(
+                    select(func.count()).select_from(t.Room).where(t.Room.merged_into.is_(None))
+                )
+                or 0
+            )
+
+    # ---- scans ---------------------------------------------------------------------
+
+    def add_scan(
+        self,
+        *,
+        robot_id: str,
+        taken_at: datetime,
+        mode: str,
+        hint: str,
+        feature_kind: str,
+        features: np.ndarray,
+        images: Sequence[tuple[str, bytes]] = (),
+    ) -> int:
+        """Store a scan as uploaded (committed before it is processed); its id."""
+        with self.writing() as s:
+            row = t.Scan(
+                robot_id=robot_id,
+                taken_at=taken_at,
+                received_at=self.clock(),
+                mode=mode,
+                hint=hint,
+                feature_kind=feature_kind,
+                n_features=len(features),
+                features=pack(features),
+            )
+            s.add(row)
+            s.flush()
+            for part, data in images:
+                s.add(t.ScanImage(scan_id=row.id, part=part, data=data))
+            return row.id
+
+    def discard_scan(self, scan_id: int) -> None:
+        """Remove a scan that was refused after it was stored (no other row refers to it)."""
+        with self.writing() as s:
+            s.execute(delete(t.Scan).where(t.Scan.id == scan_id))
+
+    def get_scan(self, scan_id: int) -> ScanRecord:
+        with self.reading() as s:
+            row = s.get(t.Scan, scan_id)
+            if row is None:
+                raise NotFound(f"scan {scan_id} does not exist")
+            return _scan_record(row)
+
+    def recent_scans(self, limit: int = 20) -> list[ScanRecord]:
+        with self.reading() as s:
+            rows = s.scalars(select(t.Scan).order_by(t.Scan.id.desc()).limit(limit)).all()
+            return [_scan_record(r) for r in rows]
+
+    def search_context(self, robot_id: str) -> SearchContext:
+        """The robot's current room, every active room and the map's connections."""
+        with self.reading() as s:
+            robot = s.get(t.Robot, robot_id)
+            ids = s.scalars(
+                select(t.Room.id).where(t.Room.merged_into.is_(None)).order_by(t.Room.id)
+            ).all()
+            edges = s.execute(select(t.Edge.a, t.Edge.b)).all()
+            return SearchContext(
+                robot_room_id=robot.room_id if robot is not None else None,
+                room_ids=tuple(ids),
+                edges=tuple((int(a), int(b)) for a, b in edges),
+            )
+
+    def resolve_room_id(self, room_id: int) -> int:
+        """The active room that ``room_id`` is (following merges); Invalid when unknown."""
+        with self.reading() as s:
+            seen: set[int] = set()
+            current = room_id
+            while True:
+                row = s.get(t.Room, current)
+                if row is None:
+                    raise Invalid(
+                        f"room {room_id} does not exist; GET /v1/rooms lists the rooms, "
+                        "or send hint null when the robot is lost"
+                    )
+                if row.merged_into is None or row.merged_into in seen:
+                    return row.id
+                seen.add(current)
+                current = row.merged_into
+
+    def load_models(self, room_ids: Sequence[int]) -> dict[int, RoomState]:
+        """The active rooms among ``room_ids`` with their models (one consistent read)."""
+        if not room_ids:
+            return {}
+        with self.reading() as s:
+            rows = s.scalars(
+                select(t.Room).where(t.Room.id.in_(list(room_ids)), t.Room.merged_into.is_(None))
+            ).all()
+            return {r.id: RoomState(_room_record(r), _room_model(r)) for r in rows}
+
+    def record_outcome(
+        self,
+        *,
+        scan_id: int,
+        robot_id: str,
+        outcome: str,
+        searched: str | None,
+        room_id: int | None,
+        pose: Pose2 | None,
+        match: MatchRecord | None,
+        model_update: ModelUpdate | None = None,
+        new_room: RoomModel | None = None,
+        move_robot: bool = False,
+        edge_kind: str = "transition",
+    ) -> int | None:
+        """Apply a processed scan in one transaction; the room it ended in.
+
+        The model update (when given) is checked against the room's version and raises
+        ``VersionConflict`` when the room changed (nothing is written then). A new room
+        (``new_room``) is created with the scan as its origin. When ``move_robot``, the
+        robot moves to the room and a change of room becomes (or strengthens) a map edge.
+        """
+        from roomrec_core import world
+
+        now = self.clock()
+        with self.writing() as s:
+            if model_update is not None:
+                res = s.execute(
+                    update(t.Room)
+                    .where(
+                        t.Room.id == model_update.room_id,
+                        t.Room.version == model_update.expected_version,
+                        t.Room.merged_into.is_(None),
+                    )
+                    .values(
+                        version=t.Room.version + 1,
+                        updated_at=now,
+                        **_model_columns(model_update.model),
+                    )
+                    .execution_options(synchronize_session=False)
+                )
+                if res.rowcount != 1:  # type: ignore[attr-defined]
+                    raise VersionConflict(f"room {model_update.room_id} changed; retry")
+            if new_room is not None:
+                row = t.Room(
+                    version=1,
+                    origin_scan_id=scan_id,
+                    created_at=now,
+                    updated_at=now,
+                    **_model_columns(new_room),
+                )
+                s.add(row)
+                s.flush()
+                room_id = row.id
+            s.execute(
+                update(t.Scan)
+                .where(t.Scan.id == scan_id)
+                .values(
+                    outcome=outcome,
+                    searched=searched,
+                    room_id=room_id,
+                    pose_x=pose.x if pose else None,
+                    pose_y=pose.y if pose else None,
+                    pose_theta=pose.theta if pose else None,
+                    matched_fraction=match.matched_fraction if match else None,
+                    matched_points=match.matched_points if match else None,
+                    data_points=match.data_points if match else None,
+                    variance=match.variance if match else None,
+                    processed_at=now,
+                )
+                .execution_options(synchronize_session=False)
+            )
+            robot = s.get(t.Robot, robot_id)
+            if robot is None:
+                robot = t.Robot(robot_id=robot_id, updated_at=now)
+                s.add(robot)
+            previous_room = robot.room_id
+            robot.last_scan_id = scan_id
+            robot.updated_at = now
+            if move_robot and room_id is not None and pose is not None:
+                robot.room_id = room_id
+                robot.pose_x, robot.pose_y, robot.pose_theta = pose.x, pose.y, pose.theta
+                edge = world.transition_edge(previous_room, room_id)
+                if edge is not None:
+                    self._strengthen_edge(s, edge[0], edge[1], edge_kind, now)
+            return room_id
+
+    @staticmethod
+    def _strengthen_edge(s: Session, a: int, b: int, kind: str, now: datetime) -> None:
+        res = s.execute(
+            update(t.Edge)
+            .where(t.Edge.a == a, t.Edge.b == b, t.Edge.kind == kind)
+            .values(traversals=t.Edge.traversals + 1, updated_at=now)
+            .execution_options(synchronize_session=False)
+        )
+        if res.rowcount == 0:  # type: ignore[attr-defined]
+            s.execute(
+                insert(t.Edge).values(
+                    a=a, b=b, kind=kind, traversals=1, created_at=now, updated_at=now
+                )
+            )
+
+    # ---- rooms ---------------------------------------------------------------------
+
+    def list_rooms(self, *, include_merged: bool = False) -> list[RoomRecord]:
+        with self.reading() as s:
+            q = select(t.Room).order_by(t.Room.id)
+            if not include_merged:
+                q = q.where(t.Room.merged_into.is_(None))
+            return [_room_record(r) for r in s.scalars(q).all()]
+
+    def get_room(self, room_id: int) -> RoomState:
+        with self.reading() as s:
+            row = s.get(t.Room, room_id)
+            if row is None:
+                raise NotFound(f"room {room_id} does not exist; GET /v1/rooms lists the rooms")
+            return RoomState(_room_record(row), _room_model(row))
+
+    def rename_room(self, room_id: int, name: str | None) -> RoomRecord:
+        with self.writing() as s:
+            row = s.get(t.Room, room_id)
+            if row is None:
+                raise NotFound(f"room {room_id} does not exist; GET /v1/rooms lists the rooms")
+            row.name = name
+            row.updated_at = self.clock()
+            s.flush()
+            return _room_record(row)
+
+    def delete_room(self, room_id: int) -> None:
+        with self.writing() as s:
+            row = s.get(t.Room, room_id)
+            if row is None:
+                raise NotFound(f"room {room_id} does not exist; GET /v1/rooms lists the rooms")
+            s.delete(row)
+
+    def annotations(self, room_id: int) -> list[AnnotationRecord]:
+        with self.reading() as s:
+            rows = s.scalars(
+                select(t.Annotation)
+                .where(t.Annotation.room_id == room_id)
+                .order_by(t.Annotation.id)
+            ).all()
+            return [_annotation_record(r) for r in rows]
+
+    def add_annotation(
+        self, room_id: int, *, kind: str, label: str, x: float, y: float
+    ) -> AnnotationRecord:
+        with self.writing() as s:
+            room = s.get(t.Room, room_id)
+            if room is None:
+                raise NotFound(f"room {room_id} does not exist; GET /v1/rooms lists the rooms")
+            if room.merged_into is not None:
+                raise Conflict(
+                    f"room {room_id} was merged into room {room.merged_into}; "
+                    f"annotate room {room.merged_into} instead"
+                )
+            row = t.Annotation(
+                room_id=room_id, kind=kind, label=label, x=x, y=y, created_at=self.clock()
+            )
+            s.add(row)
+            s.flush()
+            return _annotation_record(row)
+
+    def delete_annotation(self, room_id: int, annotation_id: int) -> None:
+        with self.writing() as s:
+            row = s.get(t.Annotation, annotation_id)
+            if row is None or row.room_id != room_id:
+                raise NotFound(f"room {room_id} has no annotation {annotation_id}")
+            s.delete(row)
+
+    # ---- map and robots --------------------------------------------------------------
+
+    def world_map(self) -> tuple[list[RoomRecord], list[EdgeRecord]]:
+        with self.reading() as s:
+            rooms = s.scalars(
+                select(t.Room).where(t.Room.merged_into.is_(None)).order_by(t.Room.id)
+            ).all()
+            edges = s.scalars(select(t.Edge).order_by(t.Edge.id)).all()
+            return [_room_record(r) for r in rooms], [_edge_record(e) for e in edges]
+
+    def add_edge(self, a: int, b: int, kind: str) -> EdgeRecord:
+        if a == b:
+            raise Invalid(f"an edge needs two different rooms, got a = b = {a}")
+        lo, hi = min(a, b), max(a, b)
+        now = self.clock()
+        try:
+            with self.writing() as s:
+                for rid in (lo, hi):
+                    room = s.get(t.Room, rid)
+                    if room is None:
+                        raise Invalid(f"room {rid} does not exist; GET /v1/rooms lists the rooms")
+                    if room.merged_into is not None:
+                        raise Invalid(
+                            f"room {rid} was merged into room {room.merged_into}; use that id"
+                        )
+                exists = s.scalar(
+                    select(t.Edge.id).where(t.Edge.a == lo, t.Edge.b == hi, t.Edge.kind == kind)
+                )
+                if exists is not None:
+                    raise Conflict(f"edge {exists} already connects rooms {lo} and {hi} ({kind})")
+                row = t.Edge(a=lo, b=hi, kind=kind, traversals=0, created_at=now, updated_at=now)
+                s.add(row)
+                s.flush()
+                return _edge_record(row)
+        except IntegrityError as exc:
+            raise Conflict(f"an edge already connects rooms {lo} and {hi} ({kind})") from exc
+
+    def delete_edge(self, edge_id: int) -> None:
+        with self.writing() as s:
+            row = s.get(t.Edge, edge_id)
+            if row is None:
+                raise NotFound(f"edge {edge_id} does not exist; GET /v1/map lists the edges")
+            s.delete(row)
+
+    def get_robot(self, robot_id: str) -> RobotRecord:
+        with self.reading() as s:
+            row = s.get(t.Robot, robot_id)
+            if row is None:
+                raise NotFound(f"robot {robot_id!r} has not sent a scan yet")
+            return RobotRecord(
+                robot_id=row.robot_id,
+                room_id=row.room_id,
+                pose=_pose(row.pose_x, row.pose_y, row.pose_theta),
+                last_scan_id=row.last_scan_id,
+                updated_at=row.updated_at,
+            )
+
+    # ---- merges, maintenance and jobs -----------------------------------------------
+
+    def merges(self) -> list[MergeRecord]:
+        with self.reading() as s:
+            rows = s.scalars(select(t.Merge).order_by(t.Merge.id)).all()
+            return [
+                MergeRecord(
+                    survivor=r.survivor_id,
+                    absorbed=r.absorbed_id,
+                    survivor_origin_scan_id=r.survivor_origin_scan_id,
+                    absorbed_origin_scan_id=r.absorbed_origin_scan_id,
+                    transform=Pose2(r.tx, r.ty, r.ttheta),
+                    at=r.at,
+                )
+                for r in rows
+            ]
+
+    def active_models(self) -> dict[int, RoomState]:
+        with self.reading() as s:
+            rows = s.scalars(
+                select(t.Room).where(t.Room.merged_into.is_(None)).order_by(t.Room.id)
+            ).all()
+            return {r.id: RoomState(_room_record(r), _room_model(r)) for r in rows}
+
+    def replace_model(self, update_: ModelUpdate) -> None:
+        """Write a maintained model (decay, pruning); ``VersionConflict`` when it changed."""
+        with self.writing() as s:
+            res = s.execute(
+                update(t.Room)
+                .where(
+                    t.Room.id == update_.room_id,
+                    t.Room.version == update_.expected_version,
+                    t.Room.merged_into.is_(None),
+                )
+                .values(
+                    version=t.Room.version + 1,
+                    updated_at=self.clock(),
+                    **_model_columns(update_.model),
+                )
+                .execution_options(synchronize_session=False)
+            )
+            if res.rowcount != 1:  # type: ignore[attr-defined]
+                raise VersionConflict(f"room {update_.room_id} changed; retry")
+
+    def apply_merge(
+        self,
+        *,
+        survivor: RoomState,
+        absorbed: RoomState,
+        survivor_from_absorbed: Pose2,
+        merged: RoomModel,
+    ) -> None:
+        """Absorb one room into another in one transaction.
+
+        The survivor gets the merged model; the absorbed room keeps its rows with
+        ``merged_into`` set; scans, robots, annotations and edges move to the survivor
+        with their coordinates brought into the survivor's frame; the merge is recorded.
+        Raises ``VersionConflict`` when either room changed since it was read.
+        """
+        sid, aid = survivor.record.id, absorbed.record.id
+        tf = survivor_from_absorbed
+        now = self.clock()
+        with self.writing() as s:
+            for state, values in (
+                (survivor, _model_columns(merged)),
+                (absorbed, {"merged_into": sid}),
+            ):
+                res = s.execute(
+                    update(t.Room)
+                    .where(
+                        t.Room.id == state.record.id,
+                        t.Room.version == state.record.version,
+                        t.Room.merged_into.is_(None),
+                    )
+                    .values(version=t.Room.version + 1, updated_at=now, **values)
+                    .execution_options(synchronize_session=False)
+                )
+                if res.rowcount != 1:  # type: ignore[attr-defined]
+                    raise VersionConflict(f"room {state.record.id} changed; retry the merge")
+            s.execute(
+                update(t.Room)
+                .where(t.Room.merged_into == aid)
+                .values(merged_into=sid)
+                .execution_options(synchronize_session=False)
+            )
+            for scan in s.scalars(select(t.Scan).where(t.Scan.room_id == aid)):
+                scan.room_id = sid
+                pose = _pose(scan.pose_x, scan.pose_y, scan.pose_theta)
+                if pose is not None:
+                    p = tf.compose(pose)
+                    scan.pose_x, scan.pose_y, scan.pose_theta = p.x, p.y, p.theta
+            for robot in s.scalars(select(t.Robot).where(t.Robot.room_id == aid)):
+                robot.room_id = sid
+                pose = _pose(robot.pose_x, robot.pose_y, robot.pose_theta)
+                if pose is not None:
+                    p = tf.compose(pose)
+                    robot.pose_x, robot.pose_y, robot.pose_theta = p.x, p.y, p.theta
+                robot.updated_at = now
+            for ann in s.scalars(select(t.Annotation).where(t.Annotation.room_id == aid)):
+                x, y = tf.apply([[ann.x, ann.y]])[0]
+                ann.room_id, ann.x, ann.y = sid, float(x), float(y)
+            for edge in list(
+                s.scalars(select(t.Edge).where(or_(t.Edge.a == aid, t.Edge.b == aid)))
+            ):
+                a = sid if edge.a == aid else edge.a
+                b = sid if edge.b == aid else edge.b
+                s.delete(edge)
+                s.flush()
+                if a != b:
+                    lo, hi = min(a, b), max(a, b)
+                    other = s.scalars(
+                        select(t.Edge).where(
+                            t.Edge.a == lo, t.Edge.b == hi, t.Edge.kind == edge.kind
+                        )
+                    ).first()
+                    if other is not None:
+                        other.traversals += edge.traversals
+                        other.updated_at = now
+                    else:
+                        s.add(
+                            t.Edge(
+                                a=lo,
+                                b=hi,
+                                kind=edge.kind,
+                                traversals=edge.traversals,
+                                created_at=edge.created_at,
+                                updated_at=now,
+                            )
+                        )
+                    s.flush()
+            s.add(
+                t.Merge(
+                    survivor_id=sid,
+                    absorbed_id=aid,
+                    survivor_origin_scan_id=survivor.record.origin_scan_id,
+                    absorbed_origin_scan_id=absorbed.record.origin_scan_id,
+                    tx=tf.x,
+                    ty=tf.y,
+                    ttheta=tf.theta,
+                    at=now,
+                )
+            )
+
+    def try_lease(self, name: str, holder: str, *, ttl_s: float) -> bool:
+        """Take job ``name``'s lease for ``ttl_s`` unless another holder has a live one."""
+        now = self.clock()
+        expires = now + timedelta(seconds=ttl_s)
+        try:
+            with self.writing() as s:
+                res = s.execute(
+                    update(t.JobLease)
+                    .where(
+                        t.JobLease.name == name,
+                        or_(t.JobLease.expires_at < now, t.JobLease.holder == holder),
+                    )
+                    .values(holder=holder, expires_at=expires)
+                    .execution_options(synchronize_session=False)
+                )
+                if res.rowcount == 1:  # type: ignore[attr-defined]
+                    return True
+                if s.get(t.JobLease, name) is not None:
+                    return False
+                s.execute(insert(t.JobLease).values(name=name, holder=holder, expires_at=expires))
+                return True
+        except IntegrityError:
+            return False
+
+    def release_lease(self, name: str, holder: str) -> None:
+        with self.writing() as s:
+            s.execute(
+                delete(t.JobLease).where(t.JobLease.name == name, t.JobLease.holder == holder)
+            )
+
+    def record_job_run(
+        self,
+        *,
+        job: str,
+        holder: str,
+        trigger: str,
+        status: str,
+        detail: dict[str, Any],
+        started_at: datetime,
+    ) -> None:
+        with self.writing() as s:
+            s.add(
+                t.JobRun(
+                    job=job,
+                    holder=holder,
+                    trigger=trigger,
+                    status=status,
+                    detail=json.dumps(detail, sort_keys=True, default=str),
+                    started_at=started_at,
+                    finished_at=self.clock(),
+                )
+            )

@@ -1,0 +1,49 @@
+"""The recognition worker pool: CPU-heavy core calls run here, never on the event loop."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from typing import Literal
+
+import numpy as np
+
+import roomrec_core
+from roomrec_core import Decision, Match, RoomModel
+from roomrec_core.stereo import Camera, StereoView
+
+
+class Workers:
+    """A thread or process pool running ``decide``, ``match`` and stereo extraction.
+
+    Parameters
+    ----------
+    count : int
+        Number of workers.
+    kind : {"thread", "process"}
+        Threads share memory (no copies); processes sidestep the GIL for Python-heavy
+        parts of the core at the cost of pickling the models.
+    """
+
+    def __init__(self, *, count: int, kind: Literal["thread", "process"] = "thread") -> None:
+        self._pool: Executor = (
+            ProcessPoolExecutor(max_workers=count)
+            if kind == "process"
+            else ThreadPoolExecutor(max_workers=count, thread_name_prefix="roomrec-recognize")
+        )
+
+    def decide(
+        self, models: Mapping[int, RoomModel], points_xy: np.ndarray, threshold: float
+    ) -> Decision:
+        return self._pool.submit(roomrec_core.decide, dict(models), points_xy, threshold).result()
+
+    def match(self, model: RoomModel, points_xy: np.ndarray) -> Match | None:
+        return self._pool.submit(roomrec_core.match, model, points_xy).result()
+
+    def extract_segments(self, views: list[StereoView], camera: Camera) -> np.ndarray:
+        from roomrec_core import stereo
+
+        return self._pool.submit(stereo.extract_segments, views, camera).result()
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
