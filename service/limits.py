@@ -8,10 +8,6 @@ import json
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 
-class BodyTooLarge(Exception):
-    pass
-
-
 class BodySizeLimit:
     """Pure ASGI middleware answering 413 with a JSON ``detail`` for bodies over ``max_bytes``."""
 
@@ -35,28 +31,33 @@ class BodySizeLimit:
                 return
 
         received = 0
+        refused = False
         started = False
 
         async def limited_receive() -> Message:
-            nonlocal received
+            nonlocal received, refused
+            if refused:
+                return {"type": "http.disconnect"}
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > self.max_bytes:
-                    raise BodyTooLarge
+                    # Answer now; the app sees a disconnect and whatever it sends is dropped.
+                    refused = True
+                    if not started:
+                        await self._refuse(send, received)
+                    return {"type": "http.disconnect"}
             return message
 
-        async def tracking_send(message: Message) -> None:
+        async def guarded_send(message: Message) -> None:
             nonlocal started
+            if refused:
+                return
             if message["type"] == "http.response.start":
                 started = True
             await send(message)
 
-        try:
-            await self.app(scope, limited_receive, tracking_send)
-        except BodyTooLarge:
-            if not started:
-                await self._refuse(send, received)
+        await self.app(scope, limited_receive, guarded_send)
 
     async def _refuse(self, send: Send, size: int) -> None:
         body = json.dumps(

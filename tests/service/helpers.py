@@ -1,0 +1,45 @@
+"""Scan bodies for the service tests (deterministic, from an explicit Generator)."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import numpy as np
+import pytest
+
+from roomrec_core import Pose2
+
+
+def room_points(rng: np.random.Generator, *, n: int = 60, width_m: float = 8.0) -> np.ndarray:
+    """Irregular groundplane features of a room, room frame."""
+    return rng.uniform([0.0, 0.0], [width_m, width_m * 0.7], size=(n, 2))
+
+
+def seen_from(points_room: np.ndarray, room_from_scan: Pose2) -> np.ndarray:
+    """The room's features as a robot at ``room_from_scan`` sees them (scan frame)."""
+    return room_from_scan.inverse().apply(points_room)
+
+
+def body(points: np.ndarray | list[list[float]], **fields: Any) -> dict[str, Any]:
+    pts = points.tolist() if isinstance(points, np.ndarray) else points
+    return {"robot_id": "r1", "points": pts, **fields}
+
+
+def requires_recognition() -> None:
+    """Skip when the core's recognizer has not landed yet."""
+    import roomrec_core
+
+    model = roomrec_core.RoomModel.from_points(np.zeros((1, 2)))
+    try:
+        roomrec_core.match(model, np.zeros((1, 2)))
+        roomrec_core.decide({1: model}, np.zeros((1, 2)))
+    except NotImplementedError:
+        pytest.skip("roomrec_core.match / decide are not implemented yet")
+
+
+def requires_module(name: str) -> Any:
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        pytest.skip(f"{name} is not available yet")
