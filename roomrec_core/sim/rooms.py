@@ -159,7 +159,8 @@ def make_room(
     n_windows: int = 2,
     n_shelves: int = 2,
     n_furniture: int = 2,
-    wall_clutter_per_m: float = 2.5,
+    wall_clusters_per_m: float = 0.3,
+    wall_edges_per_m: float = 0.3,
     n_chairs: int = 4,
     name: str = "",
 ) -> SimRoom:
@@ -182,9 +183,14 @@ def make_room(
     n_furniture : int
         Free-standing cabinets, desks and tables: a box whose four corners are
         vertical edges (0.7 to 1.9 m tall); each is a movable group and an obstacle.
-    wall_clutter_per_m : float
-        Mean number of other vertical wall edges (posters, pipes, panel seams,
-        radiators) per metre of wall; their heights vary, some shorter than 0.61 m.
+    wall_clusters_per_m : float
+        Mean number, per metre of wall, of clusters of wall edges: filing cabinets,
+        boards, radiators (0.6 to 2 m wide, an edge every 0.3 to 0.5 m); the wall
+        between clusters is bare, as in real offices, which is what tells two rooms of
+        the same size apart.
+    wall_edges_per_m : float
+        Mean number of lone wall edges (pipes, panel seams, posters) per metre of wall;
+        posters are often shorter than 0.61 m.
     n_chairs : int
         Chairs: four legs 0.45 m tall each, dropped by the memo's filter.
     name : str
@@ -243,26 +249,36 @@ def make_room(
             sections = max(1, round(width / 0.45))
             for s in np.linspace(slot[1], slot[1] + width, sections + 1):
                 wall_edge(slot[0], float(s), 0.0, top, "shelf", inward=depth)
-    # Other wall edges: posters, pipes, panel seams, radiators.
+    # Other wall edges, in clusters (cabinets, boards, radiators) with bare wall
+    # between them, and a few lone ones (pipes, panel seams, posters).
     perimeter = float(slots.length.sum())
-    for _ in range(int(rng.poisson(wall_clutter_per_m * perimeter))):
+    for _ in range(int(rng.poisson(wall_clusters_per_m * perimeter))):
+        width = float(rng.uniform(0.6, 2.0))
+        slot = slots.place(rng, width)
+        if slot is None:
+            continue
+        kind = str(rng.choice(["cabinet", "board", "radiator"], p=[0.5, 0.3, 0.2]))
+        if kind == "cabinet":
+            z0, z1 = 0.0, float(rng.uniform(0.9, 2.0))
+        elif kind == "board":
+            z0 = float(rng.uniform(0.7, 1.0))
+            z1 = z0 + float(rng.uniform(0.7, 1.2))
+        else:
+            z0, z1 = 0.1, float(rng.uniform(0.8, 1.0))
+        n_edges = max(2, round(width / float(rng.uniform(0.3, 0.5))) + 1)
+        for s_m in np.linspace(slot[1], slot[1] + width, n_edges):
+            s_m = float(s_m + rng.normal(0.0, 0.03))
+            wall_edge(slot[0], s_m, z0, min(z1, height_m), kind)
+    for _ in range(int(rng.poisson(wall_edges_per_m * perimeter))):
         slot = slots.place(rng, 0.05, gap_m=0.05)
         if slot is None:
             continue
-        kind = str(
-            rng.choice(
-                ["poster", "pipe", "seam", "radiator", "cabinet"], p=[0.3, 0.15, 0.25, 0.1, 0.2]
-            )
-        )
-        if kind in ("pipe", "seam"):
-            z0, z1 = 0.0, height_m
-        elif kind == "cabinet":
-            z0, z1 = 0.0, float(rng.uniform(0.8, 2.0))
-        elif kind == "radiator":
-            z0, z1 = 0.1, float(rng.uniform(0.5, 0.9))
-        else:
+        kind = str(rng.choice(["pipe", "seam", "poster"]))
+        if kind == "poster":
             z0 = float(rng.uniform(0.8, 1.4))
             z1 = z0 + float(rng.uniform(0.4, 1.0))
+        else:
+            z0, z1 = 0.0, height_m
         wall_edge(slot[0], slot[1], z0, min(z1, height_m), kind)
     # Free-standing furniture: boxes with four vertical corner edges.
     group = 0
