@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -27,7 +28,7 @@ from roomrec_core.sim.rooms import contains, feature_array
 from roomrec_core.sim.scan import visible_spans
 
 SQUARE = np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 6.0], [0.0, 6.0]])
-NOISELESS = {
+NOISELESS: dict[str, Any] = {
     "range_noise_m": 0.0,
     "bearing_noise_rad": 0.0,
     "blind_spot_prob": 0.0,
@@ -98,7 +99,7 @@ def test_far_features_are_out_of_range() -> None:
 
 def test_range_noise_grows_with_the_square_of_range() -> None:
     pose = Pose2(1.0, 1.0, 0.0)
-    opts = {
+    opts: dict[str, Any] = {
         "blind_spot_prob": 0.0,
         "hallucinations": 0.0,
         "range_noise_m": 0.004,
