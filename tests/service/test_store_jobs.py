@@ -1,0 +1,239 @@
+"""The store and the jobs, on SQLite and (when ROOMREC_TEST_PG_URL is set) PostgreSQL."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from datetime import timedelta
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from roomrec_core import Pose2, RoomModel
+from roomrec_core.model import merge_scan
+from service import db
+from service.jobs import Jobs
+from service.metrics import Metrics
+from service.settings import Settings
+from service.store import Invalid, ModelUpdate, Store, VersionConflict
+from tests.service.conftest import FakeClock
+from tests.service.helpers import room_points
+
+pytestmark = pytest.mark.postgres
+
+
+@pytest.fixture
+def clock() -> FakeClock:
+    return FakeClock()
+
+
+@pytest.fixture
+def store(db_url: str, clock: FakeClock) -> Iterator[Store]:
+    engine = db.make_engine(db_url)
+    db.upgrade(engine)
+    yield Store(engine, clock=clock)
+    engine.dispose()
+
+
+def _jobs(store: Store, **settings: object) -> Jobs:
+    s = Settings(db_url="sqlite://", **settings)  # type: ignore[arg-type]
+    return Jobs(store=store, settings=s, metrics=Metrics(count_rooms=lambda: 0), holder="me")
+
+
+def _found_room(store: Store, points: np.ndarray, *, robot: str = "r1", seen_s: float = 0.0) -> int:
+    scan_id = store.add_scan(
+        robot_id=robot,
+        taken_at=store.clock(),
+        mode="new_room",
+        hint="absent",
+        feature_kind="points",
+        features=points,
+    )
+    room_id = store.record_outcome(
+        scan_id=scan_id,
+        robot_id=robot,
+        outcome="new_room",
+        searched=None,
+        room_id=None,
+        pose=Pose2(),
+        match=None,
+        new_room=RoomModel.from_points(points, seen_at_s=seen_s),
+        move_robot=True,
+    )
+    assert room_id is not None
+    return room_id
+
+
+def test_migrations_run_from_empty(db_url: str) -> None:
+    engine = db.make_engine(db_url)
+    db.upgrade(engine)
+    assert {
+        "rooms",
+        "scans",
+        "robots",
+        "edges",
+        "annotations",
+        "merges",
+        "job_runs",
+        "job_leases",
+        "alembic_version",
+    } <= set(db.table_names(engine))
+    engine.dispose()
+
+
+def test_model_round_trips_bit_exact(store: Store) -> None:
+    pts = room_points(np.random.default_rng(3))
+    room_id = _found_room(store, pts, seen_s=1234.5)
+    state = store.get_room(room_id)
+    expected = RoomModel.from_points(pts, seen_at_s=1234.5)
+    assert_allclose(state.model.points_xy, expected.points_xy, rtol=0, atol=0)
+    assert_allclose(state.model.last_seen_s, 1234.5)
+    assert state.record.origin_scan_id is not None and state.record.version == 1
+
+
+def test_stale_model_update_is_refused(store: Store) -> None:
+    pts = room_points(np.random.default_rng(3))
+    room_id = _found_room(store, pts)
+    state = store.get_room(room_id)
+    merged = merge_scan(state.model, pts, Pose2(), now_s=1.0)
+    store.replace_model(ModelUpdate(room_id, state.record.version, merged))
+    with pytest.raises(VersionConflict):
+        store.replace_model(ModelUpdate(room_id, state.record.version, merged))
+    assert store.get_room(room_id).record.version == 2
+
+
+def test_lease_is_exclusive_until_it_expires(store: Store, clock: FakeClock) -> None:
+    assert store.try_lease("decay", "daemon-a", ttl_s=60)
+    assert not store.try_lease("decay", "daemon-b", ttl_s=60)
+    assert store.try_lease("decay", "daemon-a", ttl_s=60)  # renewal by the holder
+    assert store.try_lease("merge-duplicates", "daemon-b", ttl_s=60)  # another job
+    clock.advance(61)
+    assert store.try_lease("decay", "daemon-b", ttl_s=60)  # expired: taken over
+    store.release_lease("decay", "daemon-b")
+    assert store.try_lease("decay", "daemon-a", ttl_s=60)
+
+
+def test_job_skips_while_another_daemon_holds_its_lease(store: Store) -> None:
+    assert store.try_lease("decay", "other-daemon", ttl_s=600)
+    out = _jobs(store).decay()
+    assert out == {"ran": False, "rooms": 0, "pruned_points": 0}
+
+
+def test_failing_job_is_recorded_and_runs_again_next_time(
+    store: Store, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    jobs = _jobs(store)
+    calls = {"n": 0}
+
+    def flaky() -> dict[str, int]:
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise RuntimeError("database hiccup")
+        return {"rooms": 0, "pruned_points": 0}
+
+    monkeypatch.setattr(jobs, "_decay", flaky)
+    with pytest.raises(Exception, match="hiccup"):
+        jobs.decay(trigger="schedule")
+    assert jobs.decay(trigger="schedule")["ran"] is True  # the lease was released
+    runs = store.stats()["last_job_runs"]["decay"]
+    assert runs["status"] == "ok"
+
+
+def test_decay_prunes_points_not_seen_for_many_half_lives(store: Store, clock: FakeClock) -> None:
+    pts = room_points(np.random.default_rng(5))
+    now_s = clock().timestamp()
+    room_id = _found_room(store, pts, seen_s=now_s)
+    state = store.get_room(room_id)
+    # Seen again an hour (one half-life) later, except the first point: an object that
+    # vanished. Its weight is then 0.5, above the 0.3 threshold, so the merge keeps it.
+    clock.advance(3600)
+    model = state.model
+    kept = model.points_xy[1:]
+    merged = merge_scan(
+        model,
+        kept,
+        Pose2(),
+        now_s=clock().timestamp(),
+        config=Settings(weighting_scheme="time_decay", half_life_s=3600).maintenance_config(),
+    )
+    store.replace_model(ModelUpdate(room_id, state.record.version, merged))
+    assert len(store.get_room(room_id).model) == len(model)
+    clock.advance(3600)  # vanished point: 1/4 < 0.3; the others, seen twice: 2/2 = 1
+    out = _jobs(store, weighting_scheme="time_decay", half_life_s=3600).decay()
+    assert out == {"ran": True, "rooms": 1, "pruned_points": 1}
+    after = store.get_room(room_id).model
+    assert len(after) == len(model) - 1
+    d = np.linalg.norm(after.points_xy - model.points_xy[0], axis=1)
+    assert d.min() > 0.1  # the vanished point is gone
+
+
+def test_merge_moves_everything_into_the_survivor_frame(store: Store) -> None:
+    """apply_merge with a known transform: scans, robots, annotations, edges follow it."""
+    rng = np.random.default_rng(11)
+    pts = room_points(rng)
+    tf = Pose2(2.0, -1.0, math.pi / 2)  # survivor_from_absorbed
+    survivor_id = _found_room(store, pts, robot="r1")
+    absorbed_id = _found_room(store, tf.inverse().apply(pts), robot="r2")
+    third = _found_room(store, room_points(rng) + 50.0, robot="r2")  # r2: absorbed -> third
+    ann = store.add_annotation(absorbed_id, kind="door", label="d", x=1.0, y=0.0)
+    store.add_edge(survivor_id, absorbed_id, "door")
+    survivor, absorbed = store.get_room(survivor_id), store.get_room(absorbed_id)
+    from roomrec_core.model import merge_models
+
+    merged = merge_models(survivor.model, absorbed.model, tf)
+    store.apply_merge(
+        survivor=survivor, absorbed=absorbed, survivor_from_absorbed=tf, merged=merged
+    )
+
+    gone = store.get_room(absorbed_id).record
+    assert gone.merged_into == survivor_id
+    assert store.resolve_room_id(absorbed_id) == survivor_id
+    assert [r.id for r in store.list_rooms()] == [survivor_id, third]
+    moved = store.annotations(survivor_id)
+    assert [a.id for a in moved] == [ann.id]
+    assert_allclose([moved[0].x, moved[0].y], tf.apply([[1.0, 0.0]])[0], atol=1e-9)
+    absorbed_scan = store.get_scan(absorbed.record.origin_scan_id or 0)
+    assert absorbed_scan.room_id == survivor_id and absorbed_scan.pose is not None
+    assert_allclose(
+        [absorbed_scan.pose.x, absorbed_scan.pose.y, absorbed_scan.pose.theta],
+        [tf.x, tf.y, tf.theta],
+        atol=1e-9,
+    )
+    _, edges = store.world_map()
+    # r2's transition absorbed -> third now starts at the survivor; the door edge between
+    # the two became a self-loop and went away.
+    assert sorted((e.a, e.b, e.kind) for e in edges) == [(survivor_id, third, "transition")]
+    m = store.merges()[0]
+    assert (m.survivor, m.absorbed) == (survivor_id, absorbed_id)
+    assert m.absorbed_origin_scan_id == absorbed.record.origin_scan_id
+    with pytest.raises(VersionConflict):  # a stale merge is refused
+        store.apply_merge(
+            survivor=survivor, absorbed=absorbed, survivor_from_absorbed=tf, merged=merged
+        )
+
+
+def test_unknown_hint_room_is_invalid(store: Store) -> None:
+    with pytest.raises(Invalid, match="room 5"):
+        store.resolve_room_id(5)
+
+
+def test_merge_job_merges_a_duplicate_room(store: Store, clock: FakeClock) -> None:
+    duplicates = pytest.importorskip("roomrec_core.duplicates")
+    del duplicates
+    rng = np.random.default_rng(21)
+    pts = room_points(rng, n=70)
+    tf = Pose2(1.0, 0.5, 0.7)
+    a = _found_room(store, pts)
+    b = _found_room(store, tf.inverse().apply(pts[5:]), robot="r2")
+    clock.advance(10)
+    out = _jobs(store).merge_duplicates()
+    assert out == {"ran": True, "merged": 1, "compared": 1}
+    m = store.merges()[0]
+    assert {m.survivor, m.absorbed} == {a, b}
+    expected = tf if m.survivor == a else tf.inverse()
+    d_m, d_rad = m.transform.distance_to(expected)
+    assert d_m < 0.05 and d_rad < math.radians(1)
+    assert store.get_robot("r2").room_id == m.survivor
+    assert len(store.list_rooms()) == 1
+    assert clock() - store.merges()[0].at < timedelta(seconds=1)
