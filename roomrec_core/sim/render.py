@@ -75,26 +75,29 @@ class _Scene:
     wall_start: FloatArray  # (K, 2)
     wall_vec: FloatArray  # (K, 2)
     wall_s0: FloatArray  # (K,) perimeter coordinate of each wall's start
-    perimeter_m: float
     panel_s: FloatArray  # (P,) sorted perimeter coordinate of the wall features
     panel_level: FloatArray  # (P,) grey level of the panel starting there
     panel_z: FloatArray  # (P, 2) height band of that panel's paint
-    post_xy: FloatArray  # (Q, 2)
+    post_xy: FloatArray  # (Q, 2) free-standing features that are no obstacle's corner
     post_level: FloatArray  # (Q,)
     post_z: FloatArray  # (Q, 2)
+    face_start: FloatArray  # (F, 2) obstacle faces (vertex k to k + 1 of a footprint)
+    face_vec: FloatArray  # (F, 2)
+    face_level: FloatArray  # (F,)
+    face_z: FloatArray  # (F, 2) 0 to the obstacle's height
+    face_owner: NDArray[np.int64]  # (F,) index of the obstacle
     height_m: float
     phases: FloatArray  # (4,) texture phases
 
 
-def _wall_coordinates(room: SimRoom) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+def _wall_coordinates(room: SimRoom) -> tuple[FloatArray, FloatArray, FloatArray]:
     walls = np.asarray(room.walls_xy, dtype=np.float64)
     if walls.ndim != 2 or walls.shape[1] != 2 or len(walls) < 3:
         raise ValueError(f"room.walls_xy must be a (K>=3, 2) polygon, got {walls.shape}")
-    start = walls
     vec = np.roll(walls, -1, axis=0) - walls
     length = np.linalg.norm(vec, axis=1)
     s0 = np.concatenate([[0.0], np.cumsum(length)[:-1]])
-    return start, vec, s0, float(length.sum())
+    return walls, vec, s0
 
 
 def _project_to_walls(
@@ -113,42 +116,71 @@ def _project_to_walls(
     return s0[k] + lam[rows, k] * length[k], dist[rows, k]
 
 
+def _classify(room: SimRoom, settings: RenderSettings) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Perimeter coordinate (N,) of each feature and its kind: 0 wall, 1 post, 2 obstacle corner."""
+    start, vec, s0 = _wall_coordinates(room)
+    xy = np.array([[f.x_m, f.y_m] for f in room.features], dtype=np.float64).reshape(-1, 2)
+    s, dist = _project_to_walls(xy, start, vec, s0)
+    kind = np.where(dist <= settings.wall_snap_m, 0, 1).astype(np.int64)
+    for i, f in enumerate(room.features):
+        for ob in room.obstacles:
+            fp = np.asarray(ob.footprint_xy, dtype=np.float64)
+            if f.group == ob.group and np.min(np.linalg.norm(fp - xy[i], axis=1)) <= 0.02:
+                kind[i] = 2
+    return s, kind
+
+
 def _prepare(room: SimRoom, settings: RenderSettings, rng: np.random.Generator) -> _Scene:
-    start, vec, s0, perimeter = _wall_coordinates(room)
+    start, vec, s0 = _wall_coordinates(room)
     feats = room.features
     xy = np.array([[f.x_m, f.y_m] for f in feats], dtype=np.float64).reshape(-1, 2)
     level = np.array([f.intensity for f in feats], dtype=np.float64)
     z = np.array([[f.z_bottom_m, f.z_top_m] for f in feats], dtype=np.float64).reshape(-1, 2)
-    s, dist = _project_to_walls(xy, start, vec, s0)
-    on_wall = dist <= settings.wall_snap_m
+    s, kind = _classify(room, settings)
+    on_wall, post = kind == 0, kind == 1
     order = np.argsort(s[on_wall], kind="stable")
+    # Obstacle faces take the grey level of the feature at their first corner.
+    f_start, f_vec, f_level, f_z, f_owner = [], [], [], [], []
+    for n, ob in enumerate(room.obstacles):
+        fp = np.asarray(ob.footprint_xy, dtype=np.float64)
+        for k in range(len(fp)):
+            near = [
+                i
+                for i, f in enumerate(feats)
+                if kind[i] == 2 and f.group == ob.group and np.hypot(*(xy[i] - fp[k])) <= 0.02
+            ]
+            f_start.append(fp[k])
+            f_vec.append(fp[(k + 1) % len(fp)] - fp[k])
+            f_level.append(level[near[0]] if near else settings.wall_intensity)
+            f_z.append((0.0, float(ob.height_m)))
+            f_owner.append(n)
     return _Scene(
         wall_start=start,
         wall_vec=vec,
         wall_s0=s0,
-        perimeter_m=perimeter,
         panel_s=s[on_wall][order],
         panel_level=level[on_wall][order],
         panel_z=z[on_wall][order],
-        post_xy=xy[~on_wall],
-        post_level=level[~on_wall],
-        post_z=z[~on_wall],
+        post_xy=xy[post],
+        post_level=level[post],
+        post_z=z[post],
+        face_start=np.array(f_start, dtype=np.float64).reshape(-1, 2),
+        face_vec=np.array(f_vec, dtype=np.float64).reshape(-1, 2),
+        face_level=np.array(f_level, dtype=np.float64),
+        face_z=np.array(f_z, dtype=np.float64).reshape(-1, 2),
+        face_owner=np.array(f_owner, dtype=np.int64),
         height_m=float(room.height_m),
         phases=rng.uniform(0.0, 2.0 * math.pi, size=4),
     )
 
 
-def _cast(
-    scene: _Scene, origin_xy: FloatArray, dirs_xy: FloatArray, post_radius_m: float
+def _hit_segments(
+    origin_xy: FloatArray, dirs_xy: FloatArray, start: FloatArray, vec: FloatArray
 ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
-    """Cast horizontal rays; returns depth (R,), hit code (R,) and perimeter coordinate (R,).
-
-    ``dirs_xy`` have unit forward component, so the ray parameter is the camera depth.
-    Hit code ``-1`` is a wall, ``q >= 0`` is post ``q``, ``-2`` is nothing.
-    """
-    a = scene.wall_start - origin_xy  # (K, 2)
-    b = scene.wall_vec
-    # Solve origin + t d = start + lam b for each ray and wall (2-D cross products).
+    """Nearest hit of each ray with segments: depth (R,) (inf if none), segment, position."""
+    a = start - origin_xy
+    b = vec
+    # Solve origin + t d = start + lam b for each ray and segment (2-D cross products).
     den = dirs_xy[:, 0:1] * b[None, :, 1] - dirs_xy[:, 1:2] * b[None, :, 0]  # (R, K)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (a[None, :, 0] * b[None, :, 1] - a[None, :, 1] * b[None, :, 0]) / den
@@ -157,9 +189,57 @@ def _cast(
     t = np.where(ok, t, np.inf)
     k = np.argmin(t, axis=1)
     rows = np.arange(len(dirs_xy))
-    depth = t[rows, k]
-    s = scene.wall_s0[k] + lam[rows, k] * np.linalg.norm(b[k], axis=1)
-    code = np.where(np.isfinite(depth), -1, -2).astype(np.int64)
+    return t[rows, k], k.astype(np.int64), lam[rows, k] * np.linalg.norm(b[k], axis=1)
+
+
+@dataclass(frozen=True)
+class _Hits:
+    """What each ray sees: the wall behind, and the posts and obstacle faces before it.
+
+    Foreground arrays have shape (L, R): layer ``l`` is the ``l``-th nearest hit of each
+    ray (``inf`` depth where there is none).
+    """
+
+    wall_depth: FloatArray
+    wall_s: FloatArray
+    fore_depth: FloatArray
+    fore_level: FloatArray
+    fore_z: FloatArray  # (L, R, 2) height band where the foreground is solid
+    fore_along: FloatArray
+    fore_owner: NDArray[np.int64]  # obstacle index, -1 for posts and nothing
+
+
+def _cast(
+    scene: _Scene,
+    origin_xy: FloatArray,
+    dirs_xy: FloatArray,
+    post_radius_m: float,
+    *,
+    max_layers: int = 4,
+) -> _Hits:
+    """Cast horizontal rays; ``dirs_xy`` have unit forward component (depth = ray parameter)."""
+    n = len(dirs_xy)
+    depth, k, along = _hit_segments(origin_xy, dirs_xy, scene.wall_start, scene.wall_vec)
+    wall_s = scene.wall_s0[k] + along
+    # Every post and obstacle face each ray meets: depth, grey level, band, texture coordinate.
+    t_parts = [np.full((n, 1), np.inf)]
+    lvl_parts = [np.zeros((n, 1))]
+    z_parts = [np.zeros((n, 1, 2))]
+    al_parts = [np.zeros((n, 1))]
+    own_parts = [np.full((n, 1), -1, dtype=np.int64)]
+    if len(scene.face_start):
+        a = scene.face_start - origin_xy
+        b = scene.face_vec
+        den = dirs_xy[:, 0:1] * b[None, :, 1] - dirs_xy[:, 1:2] * b[None, :, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tf = (a[None, :, 0] * b[None, :, 1] - a[None, :, 1] * b[None, :, 0]) / den
+            lam = (a[None, :, 0] * dirs_xy[:, 1:2] - a[None, :, 1] * dirs_xy[:, 0:1]) / den
+        ok = (np.abs(den) > 1e-12) & (tf > 1e-6) & (lam >= 0.0) & (lam < 1.0)
+        t_parts.append(np.where(ok, tf, np.inf))
+        lvl_parts.append(np.broadcast_to(scene.face_level, tf.shape))
+        z_parts.append(np.broadcast_to(scene.face_z, (*tf.shape, 2)))
+        al_parts.append(lam * np.linalg.norm(b, axis=1)[None, :])
+        own_parts.append(np.broadcast_to(scene.face_owner, tf.shape))
     if len(scene.post_xy):
         # Ray-circle intersection with each post (nearest root).
         rel = scene.post_xy - origin_xy  # (Q, 2)
@@ -169,12 +249,30 @@ def _cast(
         with np.errstate(invalid="ignore"):
             tq = (proj - np.sqrt(disc)) / dd
         tq = np.where((disc >= 0) & (tq > 1e-6), tq, np.inf)
-        q = np.argmin(tq, axis=1)
-        tbest = tq[rows, q]
-        closer = tbest < depth
-        depth = np.where(closer, tbest, depth)
-        code = np.where(closer, q, code)
-    return depth, code, s
+        t_parts.append(tq)
+        lvl_parts.append(np.broadcast_to(scene.post_level, tq.shape))
+        z_parts.append(np.broadcast_to(scene.post_z, (*tq.shape, 2)))
+        al_parts.append(tq)
+        own_parts.append(np.full(tq.shape, -1, dtype=np.int64))
+    t_all = np.concatenate(t_parts, axis=1)
+    t_all = np.where(t_all < depth[:, None], t_all, np.inf)  # hidden behind the wall
+    n_layers = min(max_layers, t_all.shape[1])
+    idx = np.argsort(t_all, axis=1)[:, :n_layers]  # (R, L) nearest first
+
+    def pick(parts: list[np.ndarray]) -> np.ndarray:
+        full = np.concatenate(parts, axis=1)
+        sel = np.take_along_axis(full, idx.reshape(*idx.shape, *([1] * (full.ndim - 2))), axis=1)
+        return np.moveaxis(sel, 1, 0)
+
+    return _Hits(
+        wall_depth=depth,
+        wall_s=wall_s,
+        fore_depth=pick([t_all]),
+        fore_level=pick(lvl_parts),
+        fore_z=pick(z_parts),
+        fore_along=pick(al_parts),
+        fore_owner=pick(own_parts),
+    )
 
 
 def _render_image(
@@ -192,53 +290,60 @@ def _render_image(
     lateral = -(u - camera.cx) / camera.fx  # robot-left per unit forward
     c, s_ = math.cos(yaw_rad), math.sin(yaw_rad)
     dirs = np.stack([c - s_ * lateral, s_ + c * lateral], axis=1)
-    depth, code, s = _cast(scene, origin_xy, dirs, settings.post_radius_m)
+    hits = _cast(scene, origin_xy, dirs, settings.post_radius_m)
+    tan_down = ((np.arange(height) - camera.cy) / camera.fy).astype(np.float32)[:, None]  # (H, 1)
+    cam_h = np.float32(camera.height_m)
 
-    # Colour of each sub-column as a function of height: a panel or a post.
-    level = np.full(len(u), settings.wall_intensity)
-    z_band = np.zeros((len(u), 2))
+    # Grey levels per sub-column (H, W*ss) and the depth of the visible surface.
+    # Walls: the panel of each sub-column, painted over its height band.
+    depth = np.where(np.isfinite(hits.wall_depth), hits.wall_depth, 1e3).astype(np.float32)
+    z = cam_h - depth[None, :] * tan_down
+    level = np.full(len(u), settings.wall_intensity, dtype=np.float32)
+    z_band: FloatArray = np.zeros((len(u), 2))
     if len(scene.panel_s):
-        j = np.searchsorted(scene.panel_s, s, side="right") - 1  # -1 wraps to the last panel
-        level = scene.panel_level[j]
-        z_band = scene.panel_z[j]
-    is_post = code >= 0
-    if np.any(is_post):
-        level = np.where(is_post, scene.post_level[np.maximum(code, 0)], level)
-        z_band = np.where(is_post[:, None], scene.post_z[np.maximum(code, 0)], z_band)
-    depth = np.where(np.isfinite(depth), depth, 1e3)
-
-    v = np.arange(height, dtype=np.float64)[:, None]  # rows
-    tan_down = (v - camera.cy) / camera.fy  # (H, 1)
-    z = camera.height_m - depth[None, :] * tan_down  # (H, W*ss) height of the wall hit
-    # Horizontal texture coordinate along the surface (perimeter or post angle).
-    along = np.where(is_post, depth, s)[None, :]
-    amp = settings.texture_amplitude
-    ph = scene.phases
+        j = np.searchsorted(scene.panel_s, hits.wall_s, side="right") - 1  # -1: last panel
+        level, z_band = scene.panel_level[j].astype(np.float32), scene.panel_z[j]
     inside = (z >= z_band[None, :, 0]) & (z <= z_band[None, :, 1])
-    wall = np.where(inside, level[None, :], settings.wall_intensity)
-    wall = wall + amp * np.sin(2 * math.pi * along / 0.11 + ph[0]) * np.sin(
-        2 * math.pi * z / 0.13 + ph[1]
-    )
+    img = np.where(inside, level[None, :], np.float32(settings.wall_intensity))
+    seen_depth = np.broadcast_to(depth[None, :], img.shape).copy()
     # Floor and ceiling: where the ray leaves the room vertically before the wall.
     with np.errstate(divide="ignore"):
         t_plane = np.where(
-            tan_down > 0, camera.height_m / tan_down, (camera.height_m - scene.height_m) / tan_down
-        )  # (H, 1) depth of the floor/ceiling hit
-    px = origin_xy[0] + t_plane * dirs[None, :, 0]
-    py = origin_xy[1] + t_plane * dirs[None, :, 1]
-    plane_tex = (
-        amp * np.sin(2 * math.pi * px / 0.17 + ph[2]) * np.sin(2 * math.pi * py / 0.19 + ph[3])
-    )
-    img = np.where(
-        z < 0.0,
-        settings.floor_intensity + plane_tex,
-        np.where(z > scene.height_m, settings.ceiling_intensity + plane_tex, wall),
-    )
-    img = img.reshape(height, width, ss).mean(axis=2) * 255.0
+            tan_down > 0, cam_h / tan_down, (cam_h - np.float32(scene.height_m)) / tan_down
+        )  # (H, 1) depth of the floor or ceiling hit
+    floor, ceiling = z < 0.0, z > scene.height_m
+    img[floor] = settings.floor_intensity
+    img[ceiling] = settings.ceiling_intensity
+    plane = floor | ceiling
+    seen_depth = np.where(plane, t_plane, seen_depth)
+    # Posts and obstacle faces in front, over their own height band, far to near.
+    for layer in range(len(hits.fore_depth) - 1, -1, -1):
+        cols = np.nonzero(np.isfinite(hits.fore_depth[layer]))[0]
+        if len(cols) == 0:
+            continue
+        d_f = hits.fore_depth[layer, cols].astype(np.float32)
+        zf = cam_h - d_f[None, :] * tan_down
+        band = hits.fore_z[layer, cols]
+        solid = (zf >= band[None, :, 0]) & (zf <= band[None, :, 1])
+        img[:, cols] = np.where(solid, hits.fore_level[layer, cols][None, :], img[:, cols])
+        seen_depth[:, cols] = np.where(solid, d_f[None, :], seen_depth[:, cols])
+    img = img.reshape(height, width, ss).mean(axis=2)
+    # A smooth solid texture on whatever surface each pixel centre sees.
+    centre = seen_depth.reshape(height, width, ss)[:, :, ss // 2]
+    dirs_c = dirs.reshape(width, ss, 2)[:, ss // 2].astype(np.float32)
+    hx = np.float32(origin_xy[0]) + centre * dirs_c[None, :, 0]
+    hy = np.float32(origin_xy[1]) + centre * dirs_c[None, :, 1]
+    hz = np.clip(cam_h - centre * tan_down, 0.0, scene.height_m)
+    ph = scene.phases.astype(np.float32)
+    tex = (
+        np.sin(hx * np.float32(2 * math.pi / 0.13) + ph[0])
+        + np.sin(hy * np.float32(2 * math.pi / 0.11) + ph[1])
+    ) * np.sin(hz * np.float32(2 * math.pi / 0.17) + ph[2])
+    img = (img + np.float32(0.5 * settings.texture_amplitude) * tex) * np.float32(255.0)
     if settings.blur_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), settings.blur_sigma_px)
     if settings.noise_sigma > 0:
-        img = img + rng.normal(0.0, settings.noise_sigma, size=img.shape)
+        img = img + rng.normal(0.0, settings.noise_sigma, size=img.shape).astype(np.float32)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
@@ -389,20 +494,34 @@ def visible_features(
     if not feats:
         return np.empty(0, dtype=np.int64)
     xy = np.array([[f.x_m, f.y_m] for f in feats], dtype=np.float64)
-    s, dist = _project_to_walls(xy, scene.wall_start, scene.wall_vec, scene.wall_s0)
-    on_wall = dist <= settings.wall_snap_m
+    s, kind = _classify(room, settings)
     origin = np.array([room_from_scan.x, room_from_scan.y])
     rel = xy - origin
-    # Occlusion: cast the ray towards each feature; it must reach the feature.
-    rng_m = np.linalg.norm(rel, axis=1)
-    depth_any, _, _ = _cast(
-        scene, origin, rel / np.maximum(rng_m, 1e-9)[:, None], settings.post_radius_m
-    )
-    clearance = np.where(on_wall, 0.03, settings.post_radius_m + 0.03)
-    unoccluded = depth_any >= rng_m - clearance
-    edge_bands = [
-        _edge_band(scene, i, feats, s, on_wall, settings, min_contrast) for i in range(len(feats))
-    ]
+    range_m = np.linalg.norm(rel, axis=1)
+    # Occlusion: cast the ray towards each feature (seen from the left camera).
+    hits = _cast(scene, origin, rel / np.maximum(range_m, 1e-9)[:, None], settings.post_radius_m)
+    clearance = np.where(kind == 1, settings.post_radius_m, 0.0) + 0.03
+    behind_wall = hits.wall_depth < range_m - clearance
+    bands = []
+    for i, f in enumerate(feats):
+        if kind[i] == 0:
+            spans = _edge_band(scene, f, float(s[i]), settings, min_contrast)
+        else:
+            spans = [(max(f.z_bottom_m, 0.0), min(f.z_top_m, scene.height_m))]
+        for layer in range(len(hits.fore_depth)):
+            depth = hits.fore_depth[layer, i]
+            if not depth < range_m[i] - clearance[i]:
+                continue
+            owner = hits.fore_owner[layer, i]
+            if kind[i] == 2 and owner >= 0 and room.obstacles[owner].group == f.group:
+                spans = []  # a back corner, behind its own object
+                break
+            # What stands in front hides its height band, seen in perspective.
+            lo, hi = camera.height_m + (hits.fore_z[layer, i] - camera.height_m) * (
+                range_m[i] / depth
+            )
+            spans = _subtract(spans, float(lo), float(hi))
+        bands.append([] if behind_wall[i] else spans)
     seen = np.zeros(len(feats), dtype=bool)
     for k in range(n_views):
         yaw = room_from_scan.theta + 2.0 * math.pi * k / n_views
@@ -414,29 +533,33 @@ def visible_features(
         in_image = (fwd > 0.1) & (u >= 2) & (u <= width - 3)
         z_lo = camera.height_m - (height - 1 - camera.cy) / camera.fy * fwd
         z_hi = camera.height_m + camera.cy / camera.fy * fwd
-        for i in np.nonzero(in_image & unoccluded & ~seen)[0]:
-            for lo, hi in edge_bands[i]:
-                if min(hi, z_hi[i]) - max(lo, z_lo[i]) >= min_length_m:
-                    seen[i] = True
-                    break
+        for n in np.nonzero(in_image & ~seen)[0]:
+            if any(min(hi, z_hi[n]) - max(lo, z_lo[n]) >= min_length_m for lo, hi in bands[n]):
+                seen[n] = True
     return np.nonzero(seen)[0].astype(np.int64)
+
+
+def _subtract(spans: list[tuple[float, float]], lo: float, hi: float) -> list[tuple[float, float]]:
+    """Height intervals ``spans`` minus the interval ``[lo, hi]``."""
+    out = []
+    for a, b in spans:
+        if a < lo:
+            out.append((a, min(b, lo)))
+        if b > hi:
+            out.append((max(a, hi), b))
+    return [(a, b) for a, b in out if b > a]
 
 
 def _edge_band(
     scene: _Scene,
-    i: int,
-    feats: tuple[VerticalFeature, ...],
-    s: FloatArray,
-    on_wall: NDArray[np.bool_],
+    f: VerticalFeature,
+    s: float,
     settings: RenderSettings,
     min_contrast: float,
 ) -> list[tuple[float, float]]:
-    """Height intervals where feature ``i`` shows an intensity edge (room frame, metres)."""
-    f = feats[i]
-    if not on_wall[i]:
-        return [(max(f.z_bottom_m, 0.0), min(f.z_top_m, scene.height_m))]
+    """Height intervals where wall feature ``f`` shows an intensity edge (metres)."""
     # The panel clockwise of feature i: the previous wall feature along the perimeter.
-    j = int(np.searchsorted(scene.panel_s, s[i], side="left")) - 1
+    j = int(np.searchsorted(scene.panel_s, s, side="left")) - 1
     prev_level, prev_z = scene.panel_level[j], scene.panel_z[j]
     cuts = sorted(
         {0.0, scene.height_m, *np.clip([*prev_z, f.z_bottom_m, f.z_top_m], 0.0, scene.height_m)}

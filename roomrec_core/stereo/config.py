@@ -48,6 +48,8 @@ class StereoConfig:
         Shortest chain (rows) a segment is fitted to.
     max_line_residual_px : float
         Split a chain where its column or disparity leaves the fitted line by more.
+    max_merge_gap_rows : int
+        Pieces of one straight edge with at most this many rows between them are joined.
     limits : SegmentFilter or None
         The memo's filter applied to the output; ``None`` returns every fitted segment.
     """
@@ -70,6 +72,7 @@ class StereoConfig:
     max_link_gap_rows: int = 3
     min_chain_px: int = 12
     max_line_residual_px: float = 1.0
+    max_merge_gap_rows: int = 12
     limits: SegmentFilter | None = field(default_factory=SegmentFilter)
 
     def __post_init__(self) -> None:

@@ -110,6 +110,59 @@ def _split_fit(
     return merged
 
 
+def _merge_collinear(
+    vv: FloatArray, coef: FloatArray, config: StereoConfig
+) -> tuple[FloatArray, FloatArray]:
+    """Join pieces of one edge broken where its contrast changed (e.g. the background did).
+
+    Pieces ``(S, 2)`` row ranges with line coefficients ``(S, 2, 2)`` are joined when
+    one ends at most ``max_merge_gap_rows`` above where the other starts and each line,
+    extended across the gap, meets the other within ``max_line_residual_px`` in column
+    and disparity.
+    """
+    n = len(vv)
+    if n < 2:
+        return vv, coef
+
+    def at(c: FloatArray, v: FloatArray) -> FloatArray:  # (..., 2) column, disparity
+        return c[..., 0, :] + c[..., 1, :] * v[..., None]
+
+    top, bottom = vv[:, 0], vv[:, 1]
+    gap = top[None, :] - bottom[:, None]  # i above j
+    tol = config.max_line_residual_px
+    a_at_b = at(coef[:, None], np.broadcast_to(top[None, :], (n, n)))
+    b_at_b = at(coef[None, :], np.broadcast_to(top[None, :], (n, n)))
+    a_at_a = at(coef[:, None], np.broadcast_to(bottom[:, None], (n, n)))
+    b_at_a = at(coef[None, :], np.broadcast_to(bottom[:, None], (n, n)))
+    join = (
+        (gap > 0)
+        & (gap <= config.max_merge_gap_rows)
+        & np.all(np.abs(a_at_b - b_at_b) <= tol, axis=2)
+        & np.all(np.abs(a_at_a - b_at_a) <= tol, axis=2)
+    )
+    if not join.any():
+        return vv, coef
+    _, labels = connected_components(coo_matrix(join.astype(np.float64)), directed=False)
+    out_v, out_c = [], []
+    for lab in np.unique(labels):
+        idx = np.flatnonzero(labels == lab)
+        if len(idx) == 1:
+            out_v.append(vv[idx[0]])
+            out_c.append(coef[idx[0]])
+            continue
+        # Refit through points sampled along each piece, weighted by its length.
+        v = np.concatenate([np.linspace(vv[i, 0], vv[i, 1], 5) for i in idx])
+        y = np.concatenate([at(coef[i], np.linspace(vv[i, 0], vv[i, 1], 5)) for i in idx])
+        c, res = _fit(v, y)
+        if np.abs(res).max() <= tol:
+            out_v.append(np.array([vv[idx, 0].min(), vv[idx, 1].max()]))
+            out_c.append(c)
+        else:
+            out_v += [vv[i] for i in idx]
+            out_c += [coef[i] for i in idx]
+    return np.array(out_v), np.stack(out_c)
+
+
 def triangulate(
     u: FloatArray, v: FloatArray, disparity_px: FloatArray, camera: Camera
 ) -> FloatArray:
@@ -165,8 +218,7 @@ def fit_segments(
             seg_coef.append(coef)
     if not seg_v:
         return np.empty((0, 6))
-    vv = np.array(seg_v)  # (S, 2)
-    coef = np.stack(seg_coef)  # (S, 2, 2): [intercept, slope] x [column, disparity]
+    vv, coef = _merge_collinear(np.array(seg_v), np.stack(seg_coef), config)
     u = coef[:, 0, None, 0] + coef[:, 1, None, 0] * vv
     d = coef[:, 0, None, 1] + coef[:, 1, None, 1] * vv
     fb = camera.fx * camera.baseline_m
