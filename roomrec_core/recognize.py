@@ -1,7 +1,18 @@
-"""Recognition: ``match`` one model against data, ``decide`` among candidate rooms."""
+"""Recognition: ``match`` one model against data, ``decide`` among candidate rooms.
+
+``match`` is the memo's section 4: initial alignments from Hough line pairs (and a coarse
+rotation search where a room has too few lines), each refined by correspondences + weighted
+least squares, the best fit being the one that matches the most model points (ties: the
+lowest transform variance).
+
+``decide`` applies the memo's rule (the room whose fit matches the largest share of the data,
+above a threshold) and then refuses to answer when the answer is not pinned down; see its
+docstring.
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
@@ -9,7 +20,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core import align, fit
+from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
+from roomrec_core.grid import occupied_cells
+from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
 
 Outcome = Literal["recognized", "ambiguous", "unrecognized"]
@@ -73,13 +87,334 @@ class Decision:
     discriminating: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
 
 
-def match(model: RoomModel, data_points_xy: ArrayLike) -> Match | None:
-    """Fit ``model`` to the data; ``None`` when no alignment could be formed."""
-    raise NotImplementedError
+def _as_cells(model: RoomModel, data_points_xy: ArrayLike) -> FloatArray:
+    return occupied_cells(
+        as_points(data_points_xy, name="data_points_xy"), cell_size_m=model.cell_size_m
+    )
+
+
+def _to_match(q: fit.FitQuality, pose: Pose2) -> Match:
+    return Match(
+        pose=pose,
+        matched_fraction=q.matched_fraction,
+        matched_points=q.matched_model_points,
+        data_points=q.data_points,
+        variance=q.variance_m2,
+    )
+
+
+def _memo_order(m: Match) -> tuple[float, float]:
+    return (-m.matched_points, m.variance)
+
+
+def match_hypotheses(
+    model: RoomModel,
+    data_points_xy: ArrayLike,
+    *,
+    radius_m: float = 0.3,
+    n_guesses: int = 10,
+    min_line_guesses: int = 8,
+    n_vote_rotations: int = 3,
+    prescore_points: int = 48,
+    distinct_m: float = 0.3,
+    distinct_rad: float = math.radians(3.0),
+    min_fraction: float = 0.0,
+) -> tuple[Match, ...]:
+    """Every distinct local optimum of the fit of ``model`` to the data, best first.
+
+    Parameters
+    ----------
+    model : RoomModel
+        The room model (room frame).
+    data_points_xy : array_like, shape (N, 2)
+        Groundplane data points in the scan frame, metres; reduced to occupied cells.
+    radius_m : float
+        Match radius of a model-data point pair in the final fit (one cell).
+    n_guesses : int
+        Initial guesses refined by least squares (the memo's ten).
+    min_line_guesses : int
+        Fewer line-pair alignments than this adds the coarse rotation search.
+    prescore_points : int
+        Data points used to rank the alignments before refinement (early rejection).
+    distinct_m, distinct_rad : float
+        Refined poses closer than this are one optimum.
+    min_fraction : float
+        Give up early (return nothing) when no guess brings even half this share of the data
+        within twice the radius of the model: the fit cannot reach it.
+
+    Returns
+    -------
+    tuple of Match
+        Distinct fits ordered by the memo's rule: most matched model points, then lowest
+        variance. Empty when no alignment could be formed.
+    """
+    data = _as_cells(model, data_points_xy)
+    if len(data) < 3 or len(model) < 3:
+        return ()
+    lookup = fit.model_lookup(model)
+
+    # 1. initial alignments: line pairs (memo), else/also the coarse rotation search
+    m_lines, d_lines = align.model_lines(model), align.hough_lines(data)
+    guesses, right_angle_err = align.line_pair_guesses(m_lines, d_lines)
+    rot = align.rotation_candidates(m_lines, d_lines, n_rotations=n_vote_rotations)
+    rot = np.concatenate((rot, rot + math.pi))
+    sub = data[:: max(1, len(data) // prescore_points)]
+    voted = align.translation_vote_guesses(lookup.points_xy, sub, rot)
+    guesses = np.concatenate((guesses, voted))
+    right_angle_err = np.concatenate((right_angle_err, np.zeros(len(voted))))
+    if len(guesses) < min_line_guesses:
+        extra, _ = align.rotation_search_guesses(lookup, data, radius_m=radius_m)
+        guesses = np.concatenate((guesses, extra))
+        right_angle_err = np.concatenate((right_angle_err, np.full(len(extra), math.pi)))
+    if len(guesses) == 0:
+        return ()
+
+    # 2. early rejection: rank guesses by inliers of a data subsample, memo's angle rank on ties
+    step = max(1, len(data) // prescore_points)
+    score = fit.count_inliers(lookup, data[::step], guesses, radius_m=2 * radius_m)
+    if score.max() < 0.5 * min_fraction * len(data[::step]):
+        return ()
+    order = np.lexsort((right_angle_err, -score))[:n_guesses]
+
+    # 3. correspondences + weighted least squares from each kept guess
+    refined = fit.refine_poses(lookup, data, guesses[order], final_radius_m=radius_m)
+
+    # 4. distinct optima, exact quality
+    counts = fit.count_inliers(lookup, data, refined, radius_m=radius_m)
+    kept: list[FloatArray] = []
+    for k in np.argsort(-counts, kind="stable"):
+        p = refined[k]
+        if counts[k] < 3:
+            continue
+        if any(
+            math.hypot(p[0] - q[0], p[1] - q[1]) < distinct_m
+            and abs(wrap_angle(p[2] - q[2])) < distinct_rad
+            for q in kept
+        ):
+            continue
+        kept.append(p)
+    out = []
+    for p in kept:
+        pose = fit.polish_pose(lookup, data, Pose2(*map(float, p)), radius_m=radius_m)
+        out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=radius_m), pose))
+    return tuple(sorted(out, key=_memo_order))
+
+
+def match(model: RoomModel, data_points_xy: ArrayLike, *, radius_m: float = 0.3) -> Match | None:
+    """Fit ``model`` to the data; ``None`` when no alignment could be formed.
+
+    Parameters
+    ----------
+    model : RoomModel
+        The room model, in the room frame.
+    data_points_xy : array_like, shape (N, 2)
+        Data points in the scan frame, metres (reduced to one point per occupied cell).
+    radius_m : float
+        Match radius of a model-data pair.
+
+    Returns
+    -------
+    Match or None
+        The best fit by the memo's rule; ``Match.pose`` maps data into the model frame.
+    """
+    found = match_hypotheses(model, data_points_xy, radius_m=radius_m)
+    return found[0] if found else None
+
+
+@dataclass(frozen=True)
+class _Hypothesis:
+    room_id: int
+    match: Match
+    view_xy: FloatArray  # the model's points within reach of the data, in the data frame
+
+
+def _predicted_view(model: RoomModel, pose: Pose2, data: FloatArray, reach_m: float) -> FloatArray:
+    """Model points mapped into the data frame, kept within ``reach_m`` of a data point's range
+    disc (the part of the model the data could have seen)."""
+    pts = pose.inverse().apply(model.points_xy)
+    rng = float(np.max(np.hypot(data[:, 0], data[:, 1])))
+    return pts[np.hypot(pts[:, 0], pts[:, 1]) <= rng + reach_m]
+
+
+def _agreement(a_xy: FloatArray, b_xy: FloatArray, radius_m: float) -> float:
+    """Smallest share of either point set with a point of the other within ``radius_m``."""
+    if len(a_xy) == 0 or len(b_xy) == 0:
+        return 0.0
+    from scipy.spatial import cKDTree
+
+    da, _ = cKDTree(b_xy).query(a_xy, distance_upper_bound=radius_m)
+    db, _ = cKDTree(a_xy).query(b_xy, distance_upper_bound=radius_m)
+    return min(float(np.mean(np.isfinite(da))), float(np.mean(np.isfinite(db))))
+
+
+def _differences(a_xy: FloatArray, b_xy: FloatArray, radius_m: float) -> FloatArray:
+    """Points of either set with no point of the other within ``radius_m``."""
+    from scipy.spatial import cKDTree
+
+    out = []
+    for p, q in ((a_xy, b_xy), (b_xy, a_xy)):
+        if len(p) == 0:
+            continue
+        if len(q) == 0:
+            out.append(p)
+            continue
+        d, _ = cKDTree(q).query(p, distance_upper_bound=radius_m)
+        out.append(p[~np.isfinite(d)])
+    return np.concatenate(out) if out else np.empty((0, 2))
 
 
 def decide(
-    candidates: Mapping[int, RoomModel], data_points_xy: ArrayLike, threshold: float = 0.7
+    candidates: Mapping[int, RoomModel],
+    data_points_xy: ArrayLike,
+    threshold: float = 0.7,
+    *,
+    radius_m: float = 0.3,
+    prerank_keep: int = 16,
+    rival_ratio: float = 0.9,
+    same_place_agreement: float = 0.6,
+    same_pose_m: float = 0.5,
+    same_pose_rad: float = math.radians(5.0),
 ) -> Decision:
-    """Recognize the data among ``candidates`` (room id -> model)."""
-    raise NotImplementedError
+    """Recognize the data among ``candidates`` (room id -> model).
+
+    Steps: (1) in lost mode (more than ``prerank_keep`` candidates) the cheap index keeps
+    the ``prerank_keep`` most promising rooms; (2) every kept room is matched and all its
+    distinct fits are kept; (3) the memo's rule: the fit matching the largest share of the
+    data wins, if that share reaches ``threshold``; (4) the answer must be pinned down: any
+    other fit scoring at least ``rival_ratio`` of the winner's share that is not the same
+    place makes the outcome ``ambiguous``, and so does the winner's fit when the data slid
+    by more than ``same_pose_m`` at the same rotation still scores ``rival_ratio`` of it (a
+    corridor). Two fits are the same place when they are the same
+    room at nearly the same pose (``same_pose_m``, ``same_pose_rad``), or two rooms whose
+    points, mapped into the data frame, agree (each has at least ``same_place_agreement`` of
+    its points within ``radius_m`` of the other's). Another pose of the same room is never
+    the same place (a corridor that slides, a symmetric room that turns).
+
+    Parameters
+    ----------
+    candidates : mapping of int to RoomModel
+        The rooms to consider.
+    data_points_xy : array_like, shape (N, 2)
+        Data points in the scan frame, metres.
+    threshold : float
+        Least share of data points matched for a recognition (the memo's 0.70).
+
+    Returns
+    -------
+    Decision
+        ``discriminating`` holds, when ambiguous, the data-frame places where the winner and
+        its rivals predict different features (where the robot should look).
+    """
+    if not 0.0 < threshold <= 1.0:
+        raise ValueError(f"threshold must be in (0, 1], got {threshold}")
+    if not candidates:
+        return Decision("unrecognized", None, None)
+    cell = next(iter(candidates.values())).cell_size_m
+    data = occupied_cells(as_points(data_points_xy, name="data_points_xy"), cell_size_m=cell)
+    if len(data) < 3:
+        return Decision("unrecognized", None, None)
+
+    # 1. lost mode: pre-rank with the cheap index, fit only the most promising rooms
+    ids = list(candidates)
+    if len(ids) > prerank_keep:
+        ids = prerank(candidates, data, keep=prerank_keep)
+
+    # 2. all distinct fits of every kept room
+    hyps: list[_Hypothesis] = []
+    for rid in ids:
+        model = candidates[rid]
+        found = match_hypotheses(
+            model, data, radius_m=radius_m, min_fraction=rival_ratio * threshold
+        )
+        for m in found:
+            hyps.append(_Hypothesis(rid, m, _predicted_view(model, m.pose, data, 2 * cell)))
+    return _judge(
+        hyps,
+        threshold,
+        models=candidates,
+        data=data,
+        radius_m=radius_m,
+        rival_ratio=rival_ratio,
+        same_place_agreement=same_place_agreement,
+        same_pose_m=same_pose_m,
+        same_pose_rad=same_pose_rad,
+    )
+
+
+def _slide_rival(
+    model: RoomModel,
+    data: FloatArray,
+    pose: Pose2,
+    *,
+    radius_m: float,
+    exclude_m: float,
+    reach_m: float = 3.0,
+    step_m: float = 0.15,
+) -> tuple[Pose2, float]:
+    """The best score of the data slid away from ``pose`` by more than ``exclude_m``.
+
+    Scores (grid-approximate inlier counts) every translation of the data up to ``reach_m``
+    on a ``step_m`` grid at the fit's rotation, and returns the best slid pose and the ratio
+    of its score to the score at ``pose``. A corridor slides: the ratio stays near 1.
+    """
+    lookup = fit.model_lookup(model)
+    g = np.arange(-reach_m, reach_m + 1e-9, step_m)
+    gx, gy = np.meshgrid(g, g)
+    sx, sy = gx.ravel(), gy.ravel()
+    poses = np.column_stack((pose.x + sx, pose.y + sy, np.full(len(sx), pose.theta)))
+    counts = fit.count_inliers(lookup, data, poses, radius_m=radius_m)
+    dist = np.hypot(sx, sy)
+    base = int(counts[np.argmin(dist)])
+    far = np.flatnonzero(dist > exclude_m)
+    k = far[np.argmax(counts[far])]
+    return Pose2(float(poses[k, 0]), float(poses[k, 1]), pose.theta), counts[k] / max(base, 1)
+
+
+def _judge(
+    hyps: list[_Hypothesis],
+    threshold: float,
+    *,
+    models: Mapping[int, RoomModel],
+    data: FloatArray,
+    radius_m: float,
+    rival_ratio: float,
+    same_place_agreement: float,
+    same_pose_m: float,
+    same_pose_rad: float,
+) -> Decision:
+    """Steps 3 and 4 of :func:`decide` on the collected fits."""
+    if not hyps:
+        return Decision("unrecognized", None, None)
+    hyps.sort(key=lambda h: (-h.match.matched_fraction, -h.match.matched_points, h.match.variance))
+    best_per_room: dict[int, Match] = {}
+    for h in hyps:
+        best_per_room.setdefault(h.room_id, h.match)
+    ranked = tuple(Candidate(rid, m) for rid, m in best_per_room.items())
+
+    # 3. the memo's rule
+    best = hyps[0]
+    if best.match.matched_fraction < threshold:
+        return Decision("unrecognized", None, None, ranked)
+
+    # 4. is it pinned down?
+    rivals = []
+    for h in hyps[1:]:
+        if h.match.matched_fraction < rival_ratio * best.match.matched_fraction:
+            break
+        if h.room_id == best.room_id:
+            dt, dr = h.match.pose.distance_to(best.match.pose)
+            if dt <= same_pose_m and dr <= same_pose_rad:
+                continue
+        elif _agreement(h.view_xy, best.view_xy, radius_m) >= same_place_agreement:
+            continue
+        rivals.append(h)
+    slid, ratio = _slide_rival(
+        models[best.room_id], data, best.match.pose, radius_m=radius_m, exclude_m=same_pose_m
+    )
+    if ratio >= rival_ratio:
+        view = _predicted_view(models[best.room_id], slid, data, 2 * radius_m)
+        rivals.append(_Hypothesis(best.room_id, best.match, view))
+    if rivals:
+        places = np.concatenate([_differences(best.view_xy, r.view_xy, radius_m) for r in rivals])
+        return Decision("ambiguous", best.room_id, best.match, ranked, places)
+    return Decision("recognized", best.room_id, best.match, ranked)

@@ -1,16 +1,240 @@
-"""``roomrec eval carmen LOG``: recognition quality on a real Carmen log."""
+"""``roomrec eval carmen LOG``: recognition quality on a real Carmen log.
+
+The log is cut into station views every ``spacing_m`` of travel; the first half become room
+models (one per view, each in its own station frame), the second half are lost-mode queries
+decided against all of them. The corrected poses give the truth: the true pose of a query in
+a model's frame is ``world_from_model^-1 @ world_from_query``.
+
+A query *has a true match* when some model covers at least 70% of its cells under the true
+poses. A recognition is *true* when the recognized model covers the query's place (at least
+half of its cells under the truth) and the pose is within 0.5 m / 5 degrees of the truth;
+any other recognition is *false*. A different station that covers the same place is a true
+recognition when its pose is right.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from roomrec_core import RoomModel, decide
+from roomrec_core.datasets.carmen import StationView, load_station_views
+from roomrec_core.geometry import Pose2
+
+TRUE_MATCH_COVERAGE = 0.7
+COVERS_PLACE = 0.5
+MAX_ERROR_M = 0.5
+MAX_ERROR_RAD = math.radians(5.0)
+
+
+@dataclass(frozen=True)
+class QueryResult:
+    """One query's decision against the truth."""
+
+    index: int
+    outcome: str
+    room_id: int | None
+    has_true_match: bool
+    correct: bool | None
+    error_m: float
+    error_rad: float
+
+
+@dataclass(frozen=True)
+class CarmenReport:
+    """The evaluation of one log.
+
+    Attributes
+    ----------
+    log : str
+    models, queries, with_true_match : int
+        Model views, query views, queries some model covers to 70% under the truth.
+    recognized, false_recognitions, ambiguous, unrecognized : int
+        Outcomes over all queries (``recognized`` counts the true recognitions only).
+    recognized_with_true_match, missed : int
+        True recognitions and non-recognitions among the queries with a true match.
+    pose_error_median_m, pose_error_max_m, pose_error_median_rad, pose_error_max_rad : float
+        Pose errors of the true recognitions (nan when there are none).
+    results : tuple of QueryResult
+    seconds : float
+        Wall time of the decisions.
+    """
+
+    log: str
+    models: int
+    queries: int
+    with_true_match: int
+    recognized: int
+    false_recognitions: int
+    ambiguous: int
+    unrecognized: int
+    recognized_with_true_match: int
+    missed: int
+    pose_error_median_m: float
+    pose_error_max_m: float
+    pose_error_median_rad: float
+    pose_error_max_rad: float
+    results: tuple[QueryResult, ...]
+    seconds: float
+
+    @property
+    def recall(self) -> float:
+        """Share of the queries with a true match that were truly recognized."""
+        if not self.with_true_match:
+            return 0.0
+        return self.recognized_with_true_match / self.with_true_match
+
+
+def coverage(model: StationView, query: StationView, *, radius_m: float = 0.3) -> float:
+    """Share of the query's cells within ``radius_m`` of a model cell under the true poses."""
+    if len(model.points_xy) == 0 or len(query.points_xy) == 0:
+        return 0.0
+    model_from_query = model.world_from_scan.inverse() @ query.world_from_scan
+    d, _ = cKDTree(model.points_xy).query(
+        model_from_query.apply(query.points_xy), distance_upper_bound=radius_m
+    )
+    return float(np.mean(np.isfinite(d)))
+
+
+def evaluate(
+    log: str | Path,
+    *,
+    spacing_m: float = 2.0,
+    threshold: float = 0.7,
+    prerank_keep: int | None = None,
+    max_queries: int | None = None,
+    progress: Callable[[str], None] | None = None,
+    decide_options: dict[str, Any] | None = None,
+) -> CarmenReport:
+    """Run the lost-mode evaluation on one log (see the module docstring).
+
+    Parameters
+    ----------
+    log : path
+        A ``*-corrected.log(.gz)``.
+    spacing_m : float
+        Station spacing along the trajectory.
+    threshold : float
+        Recognition threshold passed to ``decide``.
+    prerank_keep : int, optional
+        Rooms kept by the pre-ranking index; ``None`` fits every model (the full loop).
+    max_queries : int, optional
+        Evaluate only this many queries, evenly spread over the second half.
+    progress : callable, optional
+        Receives a progress line now and then.
+    """
+    views = load_station_views(log, spacing_m=spacing_m)
+    half = len(views) // 2
+    model_views, query_views = views[:half], views[half:]
+    if max_queries is not None and max_queries < len(query_views):
+        pick = np.linspace(0, len(query_views) - 1, max_queries).round().astype(int)
+        query_views = [query_views[i] for i in np.unique(pick)]
+    models = {v.index: RoomModel.from_points(v.points_xy) for v in model_views}
+    by_id = {v.index: v for v in model_views}
+    keep = len(models) if prerank_keep is None else prerank_keep
+    options = dict(decide_options or {})
+
+    results = []
+    t0 = time.perf_counter()
+    for n, q in enumerate(query_views):
+        cov = {i: coverage(mv, q) for i, mv in by_id.items()}
+        has_true = max(cov.values(), default=0.0) >= TRUE_MATCH_COVERAGE
+        d = decide(models, q.points_xy, threshold, prerank_keep=keep, **options)
+        correct: bool | None = None
+        err_m = err_rad = math.nan
+        if d.outcome == "recognized" and d.room_id is not None and d.match is not None:
+            truth: Pose2 = by_id[d.room_id].world_from_scan.inverse() @ q.world_from_scan
+            err_m, err_rad = d.match.pose.distance_to(truth)
+            correct = (
+                cov[d.room_id] >= COVERS_PLACE and err_m <= MAX_ERROR_M and err_rad <= MAX_ERROR_RAD
+            )
+        results.append(
+            QueryResult(q.index, d.outcome, d.room_id, has_true, correct, err_m, err_rad)
+        )
+        if progress is not None and (n + 1) % 10 == 0:
+            progress(f"{Path(log).name}: {n + 1}/{len(query_views)} queries")
+    seconds = time.perf_counter() - t0
+
+    true_rec = [r for r in results if r.correct is True]
+    errs_m = np.array([r.error_m for r in true_rec])
+    errs_rad = np.array([r.error_rad for r in true_rec])
+    nan = math.nan
+    return CarmenReport(
+        log=Path(log).name,
+        models=len(models),
+        queries=len(results),
+        with_true_match=sum(r.has_true_match for r in results),
+        recognized=len(true_rec),
+        false_recognitions=sum(r.correct is False for r in results),
+        ambiguous=sum(r.outcome == "ambiguous" for r in results),
+        unrecognized=sum(r.outcome == "unrecognized" for r in results),
+        recognized_with_true_match=sum(r.correct is True and r.has_true_match for r in results),
+        missed=sum(r.has_true_match and r.correct is None for r in results),
+        pose_error_median_m=float(np.median(errs_m)) if len(errs_m) else nan,
+        pose_error_max_m=float(errs_m.max()) if len(errs_m) else nan,
+        pose_error_median_rad=float(np.median(errs_rad)) if len(errs_rad) else nan,
+        pose_error_max_rad=float(errs_rad.max()) if len(errs_rad) else nan,
+        results=tuple(results),
+        seconds=seconds,
+    )
+
+
+def format_report(r: CarmenReport) -> str:
+    """The report as a few aligned lines."""
+    return "\n".join(
+        [
+            f"log                          {r.log}",
+            f"models                       {r.models}",
+            f"queries                      {r.queries}",
+            f"queries with a true match    {r.with_true_match}",
+            f"true recognitions            {r.recognized} "
+            f"({r.recognized_with_true_match} of the true-match queries, recall {r.recall:.2f})",
+            f"false recognitions           {r.false_recognitions}",
+            f"ambiguous                    {r.ambiguous}",
+            f"unrecognized                 {r.unrecognized}",
+            f"missed (true match, not rec) {r.missed}",
+            f"pose error median / max      {r.pose_error_median_m:.3f} / "
+            f"{r.pose_error_max_m:.3f} m, "
+            f"{math.degrees(r.pose_error_median_rad):.2f} / "
+            f"{math.degrees(r.pose_error_max_rad):.2f} deg",
+            f"time                         {r.seconds:.1f} s "
+            f"({1000 * r.seconds / max(r.queries, 1):.0f} ms a query)",
+        ]
+    )
 
 
 def add_parser(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser("carmen", help="evaluate on a Carmen log")
     p.add_argument("log", help="path to a *-corrected.log(.gz)")
+    p.add_argument("--spacing-m", type=float, default=2.0, help="station spacing (m)")
+    p.add_argument("--threshold", type=float, default=0.7, help="recognition threshold")
+    p.add_argument(
+        "--prerank-keep",
+        type=int,
+        default=None,
+        help="rooms the lost-mode index keeps (default: fit every model)",
+    )
+    p.add_argument("--max-queries", type=int, default=None, help="evaluate fewer queries")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise SystemExit("not implemented yet")
+    report = evaluate(
+        args.log,
+        spacing_m=args.spacing_m,
+        threshold=args.threshold,
+        prerank_keep=args.prerank_keep,
+        max_queries=args.max_queries,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(format_report(report))
+    return 0

@@ -1,0 +1,306 @@
+"""Correspondences, weighted least squares over (x, y, theta), and the memo's fit quality.
+
+Poses are handled in batches as arrays of shape (H, 3) holding ``(x, y, theta)`` of the data
+(scan) frame in the model (room) frame, so that many initial guesses are scored and refined
+with a few numpy operations instead of a Python loop per guess.
+
+Nearest-model-point queries during the iterations go through a :class:`ModelLookup`: a fine
+grid over the model whose cells hold the index of the model point nearest to the cell centre
+(one array lookup per data point). The final quality uses the exact ``cKDTree``. A lookup is
+built once per model object and kept in a ``WeakKeyDictionary``, so it lives exactly as long as
+the model does.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core.model import RoomModel
+
+IntArray = np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class ModelLookup:
+    """Nearest-neighbour structures of one model, in the model frame.
+
+    Attributes
+    ----------
+    points_xy : ndarray, shape (M, 2)
+        Model points, metres.
+    weights : ndarray, shape (M,)
+        Model point weights (the weighted least squares uses them).
+    tree : cKDTree
+        Exact nearest-neighbour tree over ``points_xy``.
+    origin_xy : ndarray, shape (2,)
+        Model-frame position of the lower-left corner of grid cell (0, 0).
+    cell_m : float
+        Grid spacing of the lookup, metres.
+    nearest : ndarray of int32, shape (H, W)
+        Index of the model point nearest to each cell centre, -1 when none is within
+        ``reach_m``; indexed ``[row = y, col = x]``; the border cells are all -1.
+    cell_dist_m : ndarray of float32, shape (H, W)
+        Distance from each cell centre to its nearest model point (``inf`` for none).
+    reach_m : float
+        Largest correspondence distance the lookup answers.
+    """
+
+    points_xy: FloatArray
+    weights: FloatArray
+    tree: cKDTree
+    origin_xy: FloatArray
+    cell_m: float
+    nearest: IntArray
+    cell_dist_m: np.ndarray
+    reach_m: float
+
+
+_LOOKUPS: weakref.WeakKeyDictionary[RoomModel, ModelLookup] = weakref.WeakKeyDictionary()
+LOOKUP_CELL_M = 0.1
+LOOKUP_REACH_M = 1.0
+
+
+def model_lookup(model: RoomModel) -> ModelLookup:
+    """The (cached) lookup of ``model``: built on first use, dropped with the model."""
+    found = _LOOKUPS.get(model)
+    if found is None:
+        found = build_lookup(model.points_xy, model.weights)
+        _LOOKUPS[model] = found
+    return found
+
+
+def build_lookup(
+    points_xy: FloatArray,
+    weights: FloatArray,
+    *,
+    cell_m: float = LOOKUP_CELL_M,
+    reach_m: float = LOOKUP_REACH_M,
+) -> ModelLookup:
+    """Build the nearest-point grid of a point set (see :class:`ModelLookup`)."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        raise ValueError("cannot build a lookup of an empty model; add points first")
+    tree = cKDTree(pts)
+    # one extra cell all around answers "none": clipped indices of far points land there
+    lo = pts.min(axis=0) - reach_m - cell_m
+    hi = pts.max(axis=0) + reach_m + cell_m
+    shape = np.ceil((hi - lo) / cell_m).astype(int) + 1
+    xs = lo[0] + (np.arange(shape[0]) + 0.5) * cell_m
+    ys = lo[1] + (np.arange(shape[1]) + 0.5) * cell_m
+    gx, gy = np.meshgrid(xs, ys)
+    dist, idx = tree.query(
+        np.column_stack((gx.ravel(), gy.ravel())), distance_upper_bound=reach_m + cell_m
+    )
+    nearest = np.where(np.isfinite(dist), idx, -1).astype(np.int32).reshape(shape[1], shape[0])
+    nearest[0, :] = nearest[-1, :] = nearest[:, 0] = nearest[:, -1] = -1
+    cell_dist = np.where(nearest >= 0, dist.reshape(nearest.shape), np.inf).astype(np.float32)
+    return ModelLookup(
+        points_xy=pts,
+        weights=np.asarray(weights, dtype=np.float64).reshape(-1),
+        tree=tree,
+        origin_xy=lo,
+        cell_m=cell_m,
+        nearest=nearest,
+        cell_dist_m=cell_dist,
+        reach_m=reach_m,
+    )
+
+
+def transform_batch(poses: FloatArray, points_xy: FloatArray) -> FloatArray:
+    """Apply poses (H, 3) to points (N, 2): returns (H, N, 2)."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    x, y = points_xy[:, 0], points_xy[:, 1]
+    out = np.empty((len(poses), len(points_xy), 2))
+    out[..., 0] = c[:, None] * x - s[:, None] * y + poses[:, 0:1]
+    out[..., 1] = s[:, None] * x + c[:, None] * y + poses[:, 1:2]
+    return out
+
+
+def _flat_cells(lookup: ModelLookup, pts: FloatArray) -> IntArray:
+    h, w = lookup.nearest.shape
+    col = ((pts[..., 0] - lookup.origin_xy[0]) * (1.0 / lookup.cell_m)).astype(np.int64)
+    row = ((pts[..., 1] - lookup.origin_xy[1]) * (1.0 / lookup.cell_m)).astype(np.int64)
+    np.clip(col, 0, w - 1, out=col)
+    np.clip(row, 0, h - 1, out=row)
+    flat: IntArray = row * w + col
+    return flat
+
+
+def nearest_batch(lookup: ModelLookup, pts: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Nearest model point of each point of ``pts`` (..., 2) through the grid.
+
+    Returns the index (-1 when none within reach) and the exact distance to that point
+    (``inf`` when none).
+    """
+    idx = lookup.nearest.ravel()[_flat_cells(lookup, pts)]
+    near = lookup.points_xy[idx]  # idx -1 picks the last point; masked below
+    dist = np.hypot(near[..., 0] - pts[..., 0], near[..., 1] - pts[..., 1])
+    dist[idx < 0] = np.inf
+    return idx, dist
+
+
+def count_inliers(
+    lookup: ModelLookup, data_xy: FloatArray, poses: FloatArray, *, radius_m: float
+) -> IntArray:
+    """Data points within about ``radius_m`` of a model point, per pose: shape (H,).
+
+    Uses the grid's cell-centre distances (accurate to half a grid cell): a fast score for
+    ranking guesses, not the final quality.
+    """
+    cells = _flat_cells(lookup, transform_batch(poses, data_xy))
+    counts: IntArray = np.count_nonzero(lookup.cell_dist_m.ravel()[cells] < radius_m, axis=1)
+    return counts
+
+
+def weighted_procrustes(src: FloatArray, dst: FloatArray, w: FloatArray) -> FloatArray:
+    """Closed-form weighted least-squares rigid fits, batched.
+
+    Parameters
+    ----------
+    src, dst : ndarray, shape (H, N, 2)
+        Corresponding points; the fit maps ``src`` onto ``dst``.
+    w : ndarray, shape (H, N)
+        Non-negative weights (0 drops a pair).
+
+    Returns
+    -------
+    ndarray, shape (H, 3)
+        ``(x, y, theta)`` minimizing ``sum w |R src + t - dst|^2``; identity where the
+        weights sum to zero.
+    """
+    wsum = w.sum(axis=1)
+    safe = np.where(wsum > 0, wsum, 1.0)
+    cs = np.einsum("hn,hnk->hk", w, src) / safe[:, None]
+    cd = np.einsum("hn,hnk->hk", w, dst) / safe[:, None]
+    a = src - cs[:, None, :]
+    b = dst - cd[:, None, :]
+    sxx = np.einsum("hn,hn,hn->h", w, a[..., 0], b[..., 0])
+    syy = np.einsum("hn,hn,hn->h", w, a[..., 1], b[..., 1])
+    sxy = np.einsum("hn,hn,hn->h", w, a[..., 0], b[..., 1])
+    syx = np.einsum("hn,hn,hn->h", w, a[..., 1], b[..., 0])
+    theta = np.arctan2(sxy - syx, sxx + syy)
+    c, s = np.cos(theta), np.sin(theta)
+    tx = cd[:, 0] - (c * cs[:, 0] - s * cs[:, 1])
+    ty = cd[:, 1] - (s * cs[:, 0] + c * cs[:, 1])
+    out = np.column_stack((tx, ty, theta))
+    out[wsum <= 0] = 0.0
+    return out
+
+
+def refine_poses(
+    lookup: ModelLookup,
+    data_xy: FloatArray,
+    poses: FloatArray,
+    *,
+    radii_m: tuple[float, ...] = (0.9, 0.6, 0.45),
+    final_radius_m: float = 0.3,
+    max_iterations: int = 10,
+    tol_m: float = 1e-4,
+) -> FloatArray:
+    """Iterate correspondences + weighted least squares from each initial pose, batched.
+
+    Each iteration first finds every data point's nearest model point within the current
+    radius (the memo: all matches first, then the least squares), then solves the weighted
+    rigid fit with the matched model points' weights. The radius shrinks through ``radii_m``
+    and then stays at ``final_radius_m`` until the poses move less than ``tol_m``.
+
+    Returns
+    -------
+    ndarray, shape (H, 3)
+        Refined poses of the data frame in the model frame.
+    """
+    poses = np.array(poses, dtype=np.float64).reshape(-1, 3)
+    schedule = list(radii_m) + [final_radius_m] * max(max_iterations - len(radii_m), 1)
+    for k, radius in enumerate(schedule):
+        moved = transform_batch(poses, data_xy)
+        idx, dist = nearest_batch(lookup, moved)
+        ok = dist < radius
+        w = np.where(ok, lookup.weights[np.maximum(idx, 0)], 0.0)
+        dst = lookup.points_xy[np.maximum(idx, 0)]
+        src = np.broadcast_to(data_xy, moved.shape)
+        new = weighted_procrustes(src, dst, w)
+        keep = w.sum(axis=1) < 3  # too few matches to fit: leave the guess as it is
+        new[keep] = poses[keep]
+        step = np.abs(new - poses).max(initial=0.0)
+        poses = new
+        if k >= len(radii_m) and step < tol_m:
+            break
+    poses[:, 2] = (poses[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    return poses
+
+
+def polish_pose(
+    lookup: ModelLookup,
+    data_xy: FloatArray,
+    pose: Pose2,
+    *,
+    radius_m: float = 0.3,
+    iterations: int = 5,
+) -> Pose2:
+    """A few exact (``cKDTree``) correspondence + weighted least-squares iterations."""
+    p = np.array([[pose.x, pose.y, pose.theta]])
+    for _ in range(iterations):
+        moved = transform_batch(p, data_xy)[0]
+        dist, idx = lookup.tree.query(moved, distance_upper_bound=radius_m)
+        ok = np.isfinite(dist)
+        if np.count_nonzero(ok) < 3:
+            break
+        w = np.where(ok, lookup.weights[np.minimum(idx, len(lookup.weights) - 1)], 0.0)
+        dst = lookup.points_xy[np.minimum(idx, len(lookup.weights) - 1)]
+        new = weighted_procrustes(data_xy[None], dst[None], w[None])
+        done = np.abs(new - p).max() < 1e-7
+        p = new
+        if done:
+            break
+    return Pose2(float(p[0, 0]), float(p[0, 1]), float(np.angle(np.exp(1j * p[0, 2]))))
+
+
+@dataclass(frozen=True)
+class FitQuality:
+    """The memo's quality of one fit.
+
+    Attributes
+    ----------
+    matched_model_points : int
+        Model points whose nearest (transformed) data point is within the radius.
+    variance_m2 : float
+        Sum of squared model-to-nearest-data distances over the matched model points,
+        divided by ``matched_model_points - 1``.
+    matched_data_points : int
+        Data points with a model point within the radius.
+    data_points : int
+        Number of data points.
+    """
+
+    matched_model_points: int
+    variance_m2: float
+    matched_data_points: int
+    data_points: int
+
+    @property
+    def matched_fraction(self) -> float:
+        return self.matched_data_points / self.data_points if self.data_points else 0.0
+
+
+def fit_quality(
+    lookup: ModelLookup, data_xy: FloatArray, pose: Pose2, *, radius_m: float = 0.3
+) -> FitQuality:
+    """Exact quality of ``pose`` (data frame in model frame) with ``cKDTree`` queries."""
+    moved = pose.apply(data_xy)
+    d_data, _ = lookup.tree.query(moved, distance_upper_bound=radius_m)
+    d_model, _ = cKDTree(moved).query(lookup.points_xy, distance_upper_bound=radius_m)
+    ok = np.isfinite(d_model)
+    n = int(np.count_nonzero(ok))
+    var = float(np.sum(d_model[ok] ** 2) / (n - 1)) if n > 1 else math.inf
+    return FitQuality(
+        matched_model_points=n,
+        variance_m2=var,
+        matched_data_points=int(np.count_nonzero(np.isfinite(d_data))),
+        data_points=len(data_xy),
+    )
