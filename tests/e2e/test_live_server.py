@@ -1,0 +1,160 @@
+"""Against real servers on loopback: concurrent robots lose no update; `roomrec serve` as a
+subprocess answers /healthz and a scan."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+import uvicorn
+
+from roomrec_core import Pose2
+from service.app import create_app
+from service.settings import Settings
+from tests.service.helpers import requires_recognition
+
+pytestmark = pytest.mark.slow
+REPO = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def separated_points(rng: np.random.Generator, n: int, *, min_gap_m: float = 1.0) -> np.ndarray:
+    """``n`` features at least ``min_gap_m`` apart (each its own grid cell in any frame)."""
+    pts: list[np.ndarray] = []
+    while len(pts) < n:
+        p = rng.uniform([0.0, 0.0], [12.0, 9.0])
+        if all(np.linalg.norm(p - q) >= min_gap_m for q in pts):
+            pts.append(p)
+    return np.array(pts)
+
+
+@pytest.fixture
+def live_url(tmp_path: Path) -> Iterator[str]:
+    """A uvicorn server with the app in this process, on a random free port."""
+    port = free_port()
+    settings = Settings(
+        db_url=f"sqlite:///{tmp_path / 'live.db'}", merge_interval_s=0, decay_interval_s=0
+    )
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert time.monotonic() < deadline, "server did not start"
+        time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}"
+    server.should_exit = True
+    thread.join(timeout=20)
+
+
+def test_two_robots_uploading_at_once_lose_no_update(live_url: str) -> None:
+    requires_recognition()
+    rng = np.random.default_rng(5)
+    room = separated_points(rng, 40)
+    per_robot = 8
+    with httpx.Client(base_url=live_url, timeout=60) as c:
+        r = c.post(
+            "/v1/scans", json={"robot_id": "r0", "mode": "new_room", "points": room.tolist()}
+        )
+        room_id = r.json()["room_id"]
+    views = {
+        robot: [
+            Pose2(*rng.uniform([2, 2], [10, 7]), float(rng.uniform(-math.pi, math.pi)))
+            for _ in range(per_robot)
+        ]
+        for robot in ("r1", "r2")
+    }
+    outcomes: dict[str, list[str]] = {"r1": [], "r2": []}
+    start = threading.Barrier(2)
+
+    def robot(name: str) -> None:
+        with httpx.Client(base_url=live_url, timeout=60) as c:
+            start.wait()
+            for pose in views[name]:
+                body = {
+                    "robot_id": name,
+                    "hint": {"room_id": room_id},
+                    "points": pose.inverse().apply(room).tolist(),
+                }
+                outcomes[name].append(c.post("/v1/scans", json=body).json()["outcome"])
+
+    threads = [threading.Thread(target=robot, args=(n,)) for n in outcomes]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert outcomes == {"r1": ["recognized"] * per_robot, "r2": ["recognized"] * per_robot}
+    with httpx.Client(base_url=live_url) as c:
+        final = c.get(f"/v1/rooms/{room_id}").json()
+    n = 2 * per_robot
+    assert final["version"] == 1 + n
+    weights = np.array(final["points"])[:, 2]
+    # Every scan saw every feature: each weight counts all merges, none was lost.
+    assert len(weights) == len(room)
+    assert (weights == 1 + n).all()
+
+
+def test_roomrec_serve_subprocess_answers_healthz_and_a_scan(tmp_path: Path) -> None:
+    port = free_port()
+    env = {**os.environ, "ROOMREC_MERGE_INTERVAL_S": "0", "ROOMREC_DECAY_INTERVAL_S": "0"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "serve",
+            "--db",
+            str(tmp_path / "sub.db"),
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+        ],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 30
+        while True:
+            assert proc.poll() is None, proc.stdout.read().decode() if proc.stdout else ""
+            try:
+                health = httpx.get(f"{url}/healthz", timeout=2)
+                break
+            except httpx.TransportError:
+                assert time.monotonic() < deadline, "roomrec serve did not come up"
+                time.sleep(0.1)
+        assert health.json() == {"status": "ok", "database": "ok"}
+        pts = separated_points(np.random.default_rng(1), 20).tolist()
+        r = httpx.post(f"{url}/v1/scans", json={"robot_id": "r1", "points": pts}, timeout=30)
+        assert r.status_code == 201
+        assert r.json()["outcome"] == "new_room"
+        assert (tmp_path / "sub.db").is_file()
+    finally:
+        proc.terminate()
+        try:
+            out, _ = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    assert b'"event": "scan"' in out  # the structured per-scan log line
