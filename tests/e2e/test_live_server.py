@@ -75,13 +75,12 @@ def test_two_robots_uploading_at_once_lose_no_update(live_url: str) -> None:
             "/v1/scans", json={"robot_id": "r0", "mode": "new_room", "points": room.tolist()}
         )
         room_id = r.json()["room_id"]
-    views = {
-        robot: [
-            Pose2(*rng.uniform([2, 2], [10, 7]), float(rng.uniform(-math.pi, math.pi)))
-            for _ in range(per_robot)
-        ]
-        for robot in ("r1", "r2")
-    }
+
+    def pose() -> Pose2:
+        x, y = rng.uniform([2.0, 2.0], [10.0, 7.0])
+        return Pose2(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
+
+    views = {robot: [pose() for _ in range(per_robot)] for robot in ("r1", "r2")}
     outcomes: dict[str, list[str]] = {"r1": [], "r2": []}
     start = threading.Barrier(2)
 

@@ -122,12 +122,15 @@ def test_decay_prunes_a_piece_of_furniture_that_went_away(tmp_path: Path) -> Non
     room = make_room(rng, width_m=6.0, depth_m=5.0, n_furniture=3)
     clock = FakeClock()
     first = Pose2(3.0, 2.5, 0.0)
-    quiet = {"hallucinations": 0.0, "blind_spot_prob": 0.0}
+
+    def quiet_scan(world: SimRoom, pose: Pose2) -> np.ndarray:
+        return scan(world, pose, rng, hallucinations=0.0, blind_spot_prob=0.0)
+
     day = 86400.0
     with make_client(
         tmp_path, clock=clock, weighting_scheme="time_decay", half_life_s=day, prune_below=0.3
     ) as c:
-        room_id = _post(c, scan(room, first, rng, **quiet), taken_at=clock().isoformat())["room_id"]
+        room_id = _post(c, quiet_scan(room, first), taken_at=clock().isoformat())["room_id"]
         model = np.array(c.get(f"/v1/rooms/{room_id}").json()["points"])[:, :2]
         # The piece of furniture that the first scan saw best goes away.
         groups = {f.group for f in room.features if f.group >= 0}
@@ -153,7 +156,7 @@ def test_decay_prunes_a_piece_of_furniture_that_went_away(tmp_path: Path) -> Non
         for _ in range(2):
             out = _post(
                 c,
-                scan(changed, _near(first, rng, step_m=0.3), rng, **quiet),
+                quiet_scan(changed, _near(first, rng, step_m=0.3)),
                 taken_at=clock().isoformat(),
             )
             assert out["outcome"] == "recognized" and out["room_id"] == room_id
