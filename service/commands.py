@@ -76,5 +76,6 @@ def add_export_openapi(sub: Any) -> None:
 
 
 def add_demo(sub: Any) -> None:
-    p: argparse.ArgumentParser = sub.add_parser("demo", help="see the system work in one command")
-    p.set_defaults(func=lambda args: 1)
+    from service import demo
+
+    demo.add_parser(sub)
