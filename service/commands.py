@@ -34,6 +34,7 @@ def _serve(args: argparse.Namespace) -> int:
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
+        log_config=None,  # keep the root logging set up above (uvicorn's would replace it)
     )
     return 0
 

@@ -21,7 +21,9 @@ MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
 WRITE_OPTION = "roomrec_write"
 
 
-def make_engine(db_url: str, *, busy_timeout_ms: int = 10000, synchronous: str = "FULL") -> Engine:
+def make_engine(
+    db_url: str, *, busy_timeout_ms: int = 10000, synchronous: str = "NORMAL"
+) -> Engine:
     """An engine for ``db_url``; SQLite connections are configured for a concurrent daemon.
 
     Parameters

@@ -8,6 +8,7 @@ recorded; the next scheduled run tries again. The daemon never dies of a job.
 from __future__ import annotations
 
 import asyncio
+import importlib
 import logging
 import os
 import socket
@@ -119,7 +120,7 @@ class Jobs:
             )
 
     def _merge_duplicates(self) -> dict[str, Any]:
-        from roomrec_core import duplicates
+        duplicates = importlib.import_module("roomrec_core.duplicates")
 
         # 1. Every active model, and the pairs the core says are one place.
         states = self.store.active_models()

@@ -35,8 +35,9 @@ class Settings(BaseSettings):
         10000, ge=0, description="How long SQLite waits for a lock before failing, ms."
     )
     sqlite_synchronous: Literal["OFF", "NORMAL", "FULL"] = Field(
-        "FULL",
-        description="SQLite `synchronous` pragma (FULL: an acknowledged scan survives power loss).",
+        "NORMAL",
+        description="SQLite `synchronous` pragma. NORMAL (with WAL): a stored scan survives "
+        "a crash of the daemon; FULL: also a power loss, at one more disk flush per commit.",
     )
 
     # Recognition.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from typing import Literal
@@ -27,7 +28,8 @@ class Workers:
 
     def __init__(self, *, count: int, kind: Literal["thread", "process"] = "thread") -> None:
         self._pool: Executor = (
-            ProcessPoolExecutor(max_workers=count)
+            # spawn, not fork: the daemon is multi-threaded when the pool starts
+            ProcessPoolExecutor(max_workers=count, mp_context=multiprocessing.get_context("spawn"))
             if kind == "process"
             else ThreadPoolExecutor(max_workers=count, thread_name_prefix="roomrec-recognize")
         )

@@ -13,7 +13,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from roomrec_core import Pose2
-from roomrec_core.sim import SimRoom, make_room, remove_objects, scan
+from roomrec_core.sim import SimRoom, make_room, random_pose_in, remove_objects, scan
 from tests.service.conftest import FakeClock, make_client
 from tests.service.helpers import requires_recognition
 
@@ -28,14 +28,13 @@ def _rooms(rng: np.random.Generator) -> list[SimRoom]:
     return [make_room(rng, width_m=w, depth_m=d, name=n) for w, d, n in sizes]
 
 
-def _near(base: Pose2, rng: np.random.Generator, *, step_m: float = 0.6) -> Pose2:
-    """A pose a short step from ``base``, facing anywhere."""
-    a = rng.uniform(-math.pi, math.pi)
-    return Pose2(
-        base.x + step_m * math.cos(a),
-        base.y + step_m * math.sin(a),
-        float(rng.uniform(-math.pi, math.pi)),
-    )
+def _near(room: SimRoom, base: Pose2, rng: np.random.Generator, *, within_m: float = 1.0) -> Pose2:
+    """A pose clear of walls and furniture within ``within_m`` of ``base``, facing anywhere."""
+    for _ in range(500):
+        pose = random_pose_in(room, rng)
+        if math.hypot(pose.x - base.x, pose.y - base.y) <= within_m:
+            return pose
+    raise AssertionError(f"no clear pose within {within_m} m of {base}")
 
 
 def _post(c: TestClient, pts: np.ndarray, **fields: Any) -> dict[str, Any]:
@@ -54,24 +53,32 @@ def test_robot_explores_three_rooms_and_is_recognized_on_revisits(tmp_path: Path
     requires_recognition()
     rng = np.random.default_rng(2026)
     rooms = _rooms(rng)
-    origin = [Pose2(r.walls_xy[:, 0].mean(), r.walls_xy[:, 1].mean(), 0.3) for r in rooms]
+    origin = [random_pose_in(r, rng) for r in rooms]
     with make_client(tmp_path) as c:
         # Exploration: each room is new, so each first scan founds a room.
         room_ids = []
         for room, pose in zip(rooms, origin, strict=True):
             out = _post(c, scan(room, pose, rng))
-            assert out["outcome"] == "new_room"
+            assert out["outcome"] == "new_room", (room.name, out["candidates"])
             room_ids.append(out["room_id"])
         assert len(set(room_ids)) == 3
-        # Two tours of revisits, from other places in each room.
+        # Two tours of revisits, from other places in each room. An ambiguous answer is
+        # allowed (the robot then looks again from another place); a wrong one is not.
+        ambiguous = 0
         for _ in range(2):
             for k, room in enumerate(rooms):
-                pose = _near(origin[k], rng)
-                out = _post(c, scan(room, pose, rng))
-                assert out["outcome"] == "recognized", out
+                for _attempt in range(3):
+                    pose = _near(room, origin[k], rng)
+                    out = _post(c, scan(room, pose, rng))
+                    assert out["outcome"] in ("recognized", "ambiguous"), out
+                    if out["outcome"] == "recognized":
+                        break
+                    ambiguous += 1
+                assert out["outcome"] == "recognized", "three ambiguous answers in a row"
                 assert out["room_id"] == room_ids[k]
                 # The room frame is the frame of the room's first scan.
                 _assert_pose(out["pose"], origin[k].inverse() @ pose)
+        assert ambiguous <= 2
         assert c.get("/v1/rooms").json()["count"] == 3
         edges = {(e["a"], e["b"]): e["traversals"] for e in c.get("/v1/map").json()["edges"]}
         a, b, h = room_ids
@@ -86,7 +93,8 @@ def test_forced_duplicate_room_is_merged_by_the_job(tmp_path: Path) -> None:
     pytest.importorskip("roomrec_core.duplicates")
     rng = np.random.default_rng(7)
     room = _rooms(rng)[0]
-    first, second = Pose2(3.5, 2.5, 0.0), Pose2(3.0, 2.2, 1.1)
+    first = random_pose_in(room, rng)
+    second = _near(room, first, rng)
     with make_client(tmp_path) as c:
         a = _post(c, scan(room, first, rng), mode="new_room")["room_id"]
         c.post(f"/v1/rooms/{a}/annotations", json={"kind": "door", "x": 1.0, "y": 0.5})
@@ -111,7 +119,7 @@ def test_forced_duplicate_room_is_merged_by_the_job(tmp_path: Path) -> None:
         for robot in ("r1", "r2"):
             assert c.get(f"/v1/robots/{robot}").json()["room_id"] == survivor
         # A hint naming the absorbed room now means the survivor.
-        again = _post(c, scan(room, _near(first, rng), rng), hint={"room_id": absorbed})
+        again = _post(c, scan(room, _near(room, first, rng), rng), hint={"room_id": absorbed})
         assert again["outcome"] == "recognized" and again["room_id"] == survivor
         assert c.post("/v1/admin/jobs/merge-duplicates").json()["merged"] == 0
 
@@ -121,7 +129,7 @@ def test_decay_prunes_a_piece_of_furniture_that_went_away(tmp_path: Path) -> Non
     rng = np.random.default_rng(11)
     room = make_room(rng, width_m=6.0, depth_m=5.0, n_furniture=3)
     clock = FakeClock()
-    first = Pose2(3.0, 2.5, 0.0)
+    first = random_pose_in(room, rng)
 
     def quiet_scan(world: SimRoom, pose: Pose2) -> np.ndarray:
         return scan(world, pose, rng, hallucinations=0.0, blind_spot_prob=0.0)
@@ -156,7 +164,7 @@ def test_decay_prunes_a_piece_of_furniture_that_went_away(tmp_path: Path) -> Non
         for _ in range(2):
             out = _post(
                 c,
-                quiet_scan(changed, _near(first, rng, step_m=0.3)),
+                quiet_scan(changed, _near(changed, first, rng, within_m=0.5)),
                 taken_at=clock().isoformat(),
             )
             assert out["outcome"] == "recognized" and out["room_id"] == room_id

@@ -237,3 +237,14 @@ def test_conflicting_update_is_retried_against_the_fresh_model(
         room = c.get(f"/v1/rooms/{room_id}").json()
         assert room["version"] == 3  # both updates are in
         assert max(w for _, _, w in room["points"]) == 3.0
+
+
+def test_recognition_runs_in_a_process_pool_when_configured(tmp_path: Path) -> None:
+    requires_recognition()
+    pts = _room()
+    pose = Pose2(0.4, -0.3, 1.0)
+    with make_client(tmp_path, worker_kind="process", workers=1) as c:
+        room_id = c.post("/v1/scans", json=body(pts, mode="new_room")).json()["room_id"]
+        out = c.post("/v1/scans", json=body(seen_from(pts, pose))).json()
+        assert out["outcome"] == "recognized" and out["room_id"] == room_id
+        assert_allclose([out["pose"]["x"], out["pose"]["y"]], [pose.x, pose.y], atol=0.05)
