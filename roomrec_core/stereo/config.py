@@ -59,8 +59,8 @@ class StereoConfig:
     disparity_sigma_px: float = 0.2
     max_depth_sigma_m: float = 0.25
     smooth_sigma_px: float = 1.0
-    canny_low: float = 20.0
-    canny_high: float = 50.0
+    canny_low: float = 15.0
+    canny_high: float = 30.0
     max_edge_tilt_deg: float = 25.0
     max_orientation_diff_deg: float = 15.0
     max_gradient_ratio: float = 2.0
