@@ -7,6 +7,7 @@ import contextlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
@@ -18,6 +19,7 @@ from service.limits import BodySizeLimit
 from service.metrics import Metrics
 from service.pipeline import Pipeline
 from service.routes import ROUTERS
+from service.schemas import StereoMeta
 from service.settings import Settings
 from service.store import Clock, Store, utc_now
 from service.workers import Workers
@@ -104,4 +106,24 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
     errors.install(app)
     for router in ROUTERS:
         app.include_router(router)
+    _document_stereo_meta(app)
     return app
+
+
+def _document_stereo_meta(app: FastAPI) -> None:
+    """Add the stereo upload's ``meta`` part (read from the form, not a body model) to the
+    OpenAPI components, so clients can validate it."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is not None:
+            return app.openapi_schema
+        doc = build()
+        schema = StereoMeta.model_json_schema(ref_template="#/components/schemas/{model}")
+        components = doc.setdefault("components", {}).setdefault("schemas", {})
+        components.update(schema.pop("$defs", {}))
+        components["StereoMeta"] = schema
+        app.openapi_schema = doc
+        return doc
+
+    app.openapi = openapi  # type: ignore[method-assign]

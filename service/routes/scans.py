@@ -34,6 +34,8 @@ STEREO_BODY: dict[str, Any] = {
                     "properties": {
                         "meta": {
                             "type": "string",
+                            "contentMediaType": "application/json",
+                            "contentSchema": {"$ref": "#/components/schemas/StereoMeta"},
                             "description": "JSON: robot_id, taken_at, mode, hint, camera, views "
                             "(schema StereoMeta)",
                         }

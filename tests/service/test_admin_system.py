@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -81,3 +83,33 @@ def test_dashboard_shows_rooms_with_their_pictures(client: TestClient) -> None:
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
     assert f"/v1/rooms/{out['room_id']}/image.svg" in page.text
     assert f"/v1/scans/{out['scan_id']}" in page.text
+
+
+def _wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def test_scheduled_jobs_run_and_a_failing_one_does_not_kill_the_daemon(tmp_path: Path) -> None:
+    with make_client(tmp_path, decay_interval_s=0.1) as c:
+        state = c.app.state.roomrec  # type: ignore[attr-defined]
+        _wait_for(lambda: "decay" in c.get("/v1/admin/stats").json()["last_job_runs"])
+        assert c.get("/v1/admin/stats").json()["last_job_runs"]["decay"]["status"] == "ok"
+
+        def broken() -> dict[str, int]:
+            raise RuntimeError("disk full")
+
+        state.jobs._decay = broken
+        _wait_for(
+            lambda: c.get("/v1/admin/stats").json()["last_job_runs"]["decay"]["status"] == "failed"
+        )
+        runs = c.get("/v1/admin/stats").json()["last_job_runs"]["decay"]
+        assert "disk full" in runs["detail"]["error"]
+        assert c.get("/healthz").status_code == 200
+        assert 'roomrec_job_runs_total{job="decay",status="failed"}' in c.get("/metrics").text
+        del state.jobs._decay  # back to the real job: the next run succeeds again
+        _wait_for(
+            lambda: c.get("/v1/admin/stats").json()["last_job_runs"]["decay"]["status"] == "ok"
+        )
