@@ -7,7 +7,14 @@ data set is its own unit-weight model); threshold 70 % of data points matched. T
 memo reports 10 % false negatives and no false positives, and no recognition error
 against data from a third room of another size. Here the rooms are simulated
 (``roomrec_core.sim``), new rooms for every trial, and the decision is
-``roomrec_core.decide``.
+``roomrec_core.decide``. Three groups of recognitions per trial:
+
+- ``similar``: the memo's experiment, the 17 data sets of 914 and 913, each against the
+  other 16;
+- ``novel``: the memo's third-room test, each data set of the third room against the 17
+  models of 914 and 913 (it must not be recognized: the robot is somewhere new);
+- ``third_own`` (beyond the memo): each data set of the third room (an L-shaped room,
+  whose views differ more) against the other data sets of all three rooms.
 
 Scoring. A recognition is correct when it names a model of the data's own room and
 its pose is within ``max_pose_error_m`` / ``max_pose_error_rad`` of the true
@@ -47,7 +54,8 @@ class Tally:
     queries : int
         Data sets tested.
     correct : int
-        Recognized as a model of the same room, with the right pose.
+        The right answer: recognized as a model of the same room with the right pose,
+        or, when no model of its room was offered, not recognized.
     false_negatives : int
         Not recognized (unrecognized or ambiguous) although the room had a model.
     wrong_room, wrong_pose : int
@@ -57,6 +65,15 @@ class Tally:
         Answered ``ambiguous`` (counted among the false negatives too).
     pose_errors_m, pose_errors_rad : tuple of float
         Pose errors of every recognition of the right room (correct or wrong pose).
+    pairs_same, pairs_same_accepted : int
+        Model-data pairs of the same room offered to the decision, and how many were
+        fitted at the right pose reaching the threshold (the memo's per-pair statistic,
+        Section 8).
+    pairs_other : int
+        Pairs of different rooms offered.
+    pairs_wrong_accepted : int
+        Pairs fitted reaching the threshold with another room's model or at a wrong
+        pose: what the memo's rule would accept were that model the only candidate.
     """
 
     queries: int = 0
@@ -67,6 +84,10 @@ class Tally:
     ambiguous: int = 0
     pose_errors_m: tuple[float, ...] = ()
     pose_errors_rad: tuple[float, ...] = ()
+    pairs_same: int = 0
+    pairs_same_accepted: int = 0
+    pairs_other: int = 0
+    pairs_wrong_accepted: int = 0
 
     @property
     def false_positives(self) -> int:
@@ -90,6 +111,10 @@ class Tally:
             self.ambiguous + other.ambiguous,
             self.pose_errors_m + other.pose_errors_m,
             self.pose_errors_rad + other.pose_errors_rad,
+            self.pairs_same + other.pairs_same,
+            self.pairs_same_accepted + other.pairs_same_accepted,
+            self.pairs_other + other.pairs_other,
+            self.pairs_wrong_accepted + other.pairs_wrong_accepted,
         )
 
 
@@ -101,10 +126,13 @@ class PaperResult:
     ----------
     similar : tuple of Tally
         Per trial: the 11 + 6 data sets of the two similar rooms, each against the
-        other 16.
-    third : tuple of Tally
+        other 16 (the memo's experiment).
+    novel : tuple of Tally
         Per trial: each data set of the third room (another size) against the 17
-        models of the similar rooms and the third room's other data sets.
+        models of the similar rooms only (the memo's third-room test).
+    third_own : tuple of Tally
+        Per trial: each data set of the third room against the 17 models and the third
+        room's other data sets.
     threshold : float
         The recognition threshold (share of data points matched).
     seed : int
@@ -112,7 +140,8 @@ class PaperResult:
     """
 
     similar: tuple[Tally, ...]
-    third: tuple[Tally, ...]
+    novel: tuple[Tally, ...]
+    third_own: tuple[Tally, ...]
     threshold: float
     seed: int
 
@@ -125,8 +154,29 @@ class PaperResult:
         return sum(self.similar, Tally())
 
     @property
-    def third_total(self) -> Tally:
-        return sum(self.third, Tally())
+    def novel_total(self) -> Tally:
+        return sum(self.novel, Tally())
+
+    @property
+    def third_own_total(self) -> Tally:
+        return sum(self.third_own, Tally())
+
+    @property
+    def total(self) -> Tally:
+        return self.similar_total + self.novel_total + self.third_own_total
+
+    @property
+    def pair_false_negative_rate(self) -> float:
+        """Per model-data pair over the memo's tests (``similar`` and ``novel``)."""
+        t = self.similar_total + self.novel_total
+        return 1.0 - t.pairs_same_accepted / t.pairs_same if t.pairs_same else 0.0
+
+    @property
+    def pair_false_positive_rate(self) -> float:
+        """Per model-data pair over the memo's tests (``similar`` and ``novel``)."""
+        t = self.similar_total + self.novel_total
+        n = t.pairs_same + t.pairs_other
+        return t.pairs_wrong_accepted / n if n else 0.0
 
 
 @dataclass(frozen=True)
@@ -168,20 +218,54 @@ def _judge(
     pose_of: Mapping[int, Pose2],
     data_pose: Pose2,
     setup: PaperSetup,
+    threshold: float,
 ) -> Tally:
-    """Score one decision (one data set against its candidates)."""
+    """Score one decision (one data set against its candidates), and its fitted pairs."""
+
+    def pose_ok(model_id: int, pose: Pose2) -> tuple[bool, float, float]:
+        # The true transform: the data's scan frame in the model's (room) frame.
+        truth = pose_of[model_id].inverse() @ data_pose
+        err_m, err_rad = pose.distance_to(truth)
+        return (
+            err_m <= setup.max_pose_error_m and err_rad <= setup.max_pose_error_rad,
+            err_m,
+            err_rad,
+        )
+
+    # Every (data, model) pair offered; a pair the decision did not fit is not accepted.
+    same = sum(1 for room in room_of.values() if room == own_room)
+    other = len(room_of) - same
+    same_ok = wrong_ok = 0
+    for cand in decision.candidates:
+        if cand.match.matched_fraction < threshold:
+            continue
+        if room_of[cand.room_id] != own_room:
+            wrong_ok += 1
+        elif pose_ok(cand.room_id, cand.match.pose)[0]:
+            same_ok += 1
+        else:
+            wrong_ok += 1  # the right room at a wrong pose
+    pairs = Tally(
+        pairs_same=same,
+        pairs_same_accepted=same_ok,
+        pairs_other=other,
+        pairs_wrong_accepted=wrong_ok,
+    )
+
     has_own_model = own_room in room_of.values()
     if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
         ambiguous = int(decision.outcome == "ambiguous")
-        return Tally(queries=1, false_negatives=int(has_own_model), ambiguous=ambiguous)
+        return pairs + Tally(
+            queries=1,
+            correct=int(not has_own_model),
+            false_negatives=int(has_own_model),
+            ambiguous=ambiguous,
+        )
     model_id = decision.room_id
     if room_of[model_id] != own_room:
-        return Tally(queries=1, wrong_room=1)
-    # The true transform: the data's scan frame in the model's (room) frame.
-    truth = pose_of[model_id].inverse() @ data_pose
-    err_m, err_rad = decision.match.pose.distance_to(truth)
-    ok = err_m <= setup.max_pose_error_m and err_rad <= setup.max_pose_error_rad
-    return Tally(
+        return pairs + Tally(queries=1, wrong_room=1)
+    ok, err_m, err_rad = pose_ok(model_id, decision.match.pose)
+    return pairs + Tally(
         queries=1,
         correct=int(ok),
         wrong_pose=int(not ok),
@@ -196,8 +280,8 @@ def run_trial(
     threshold: float = 0.7,
     setup: PaperSetup = DEFAULT_SETUP,
     decide_fn: DecideFn = decide,
-) -> tuple[Tally, Tally]:
-    """One trial: new rooms, new data sets; returns the (similar rooms, third room) tallies."""
+) -> tuple[Tally, Tally, Tally]:
+    """One trial, new rooms and data sets: the (similar, novel, third_own) tallies."""
     first, second, third = _rooms(rng, setup)
     labels: list[str] = []
     poses: list[Pose2] = []
@@ -209,23 +293,22 @@ def run_trial(
             poses.append(pose)
             scans.append(scan(room, pose, rng))
     models = {i: RoomModel.from_points(s) for i, s in enumerate(scans)}
+    pose_of = dict(enumerate(poses))
     n_similar = setup.n_first + setup.n_second
-    similar_ids = range(n_similar)
-    third_ids = range(n_similar, len(scans))
+    similar_ids = list(range(n_similar))
+    every_id = list(range(len(scans)))
 
-    similar = Tally()
-    for i in similar_ids:
-        cands = {j: models[j] for j in similar_ids if j != i}
-        decision = decide_fn(cands, scans[i], threshold)
-        room_of = {j: labels[j] for j in cands}
-        similar += _judge(decision, labels[i], room_of, dict(enumerate(poses)), poses[i], setup)
-    third_tally = Tally()
-    for i in third_ids:
-        cands = {j: models[j] for j in range(len(scans)) if j != i}
-        decision = decide_fn(cands, scans[i], threshold)
-        room_of = {j: labels[j] for j in cands}
-        third_tally += _judge(decision, labels[i], room_of, dict(enumerate(poses)), poses[i], setup)
-    return similar, third_tally
+    def run(data_ids: list[int], model_ids: list[int]) -> Tally:
+        tally = Tally()
+        for i in data_ids:
+            cands = {j: models[j] for j in model_ids if j != i}
+            decision = decide_fn(cands, scans[i], threshold)
+            room_of = {j: labels[j] for j in cands}
+            tally += _judge(decision, labels[i], room_of, pose_of, poses[i], setup, threshold)
+        return tally
+
+    third_ids = every_id[n_similar:]
+    return run(similar_ids, similar_ids), run(third_ids, similar_ids), run(third_ids, every_id)
 
 
 def run_paper_experiment(
@@ -256,14 +339,14 @@ def run_paper_experiment(
         raise ValueError(f"trials must be at least 1, got {trials}")
     if not 0.0 < threshold <= 1.0:
         raise ValueError(f"threshold is a share of data points in (0, 1], got {threshold}")
-    similar: list[Tally] = []
-    third: list[Tally] = []
-    for t in range(trials):
-        rng = np.random.default_rng([seed, t])
-        s, th = run_trial(rng, threshold=threshold, setup=setup, decide_fn=decide_fn)
-        similar.append(s)
-        third.append(th)
-    return PaperResult(tuple(similar), tuple(third), threshold, seed)
+    tallies = [
+        run_trial(
+            np.random.default_rng([seed, t]), threshold=threshold, setup=setup, decide_fn=decide_fn
+        )
+        for t in range(trials)
+    ]
+    similar, novel, third_own = (tuple(group) for group in zip(*tallies, strict=True))
+    return PaperResult(similar, novel, third_own, threshold, seed)
 
 
 def _pct(x: float) -> str:
@@ -271,13 +354,42 @@ def _pct(x: float) -> str:
 
 
 def format_table(result: PaperResult) -> str:
-    """The memo's numbers beside ours, per trial and in total."""
+    """The memo's table (false negatives, false positives at the threshold) beside ours."""
+    memo_tests = result.similar_total + result.novel_total
+    pair_fn, pair_fp = result.pair_false_negative_rate, result.pair_false_positive_rate
+    n_pairs = memo_tests.pairs_same + memo_tests.pairs_other
+
+    def summary(name: str, t: Tally, fn: bool = True) -> str:
+        fn_text = _pct(t.false_negative_rate) if fn else "-"
+        return f"{f'{name} ({t.queries})':44} {fn_text:>15} {_pct(t.false_positive_rate):>15}"
+
     lines = [
         f"Memo 1186 experiment on simulated rooms: {result.trials} trials, seed {result.seed}, "
         f"threshold {result.threshold:.2f}",
+        "rooms 914 and 913 of similar size, 11 + 6 data sets each against the other 16; "
+        "a third room of another size",
         "",
-        f"{'':28} {'data sets':>9} {'correct':>7} {'false neg.':>10} {'false pos.':>10} "
-        f"{'wrong room':>10} {'wrong pose':>10} {'ambiguous':>9}",
+        f"{'':44} {'false negatives':>15} {'false positives':>15}",
+        f"{'memo, real rooms (300+ model-data pairs)':44} "
+        f"{_pct(MEMO_FALSE_NEGATIVE_RATE):>15} {_pct(MEMO_FALSE_POSITIVE_RATE):>15}",
+        f"{f'per model-data pair, memo tests ({n_pairs})':44} {_pct(pair_fn):>15} "
+        f"{_pct(pair_fp):>15}",
+        summary("decide(): 914 + 913 data sets", result.similar_total),
+        summary("decide(): third room vs 914/913", result.novel_total, fn=False),
+        summary("decide(): third room vs all", result.third_own_total),
+        "",
+        "Per pair: a same-room pair not fitted at the true pose reaching the threshold is a false "
+        "negative; a pair",
+        "fitted reaching it with another room's model or at a wrong pose is a false positive "
+        "(as if that model",
+        "were the only candidate; rate over all pairs).",
+        "Per data set: decide() over all candidate models; false positive = wrong room or pose "
+        "off by more than",
+        "0.5 m / 5 deg; false negative = unrecognized or ambiguous while a model of the room was "
+        "a candidate.",
+        "",
+        f"{'per data set':28} {'data sets':>9} {'correct':>7} {'false neg.':>10} "
+        f"{'false pos.':>10} {'wrong room':>10} {'wrong pose':>10} {'ambiguous':>9}",
     ]
 
     def row(name: str, t: Tally) -> str:
@@ -287,22 +399,21 @@ def format_table(result: PaperResult) -> str:
             f"{t.ambiguous:9d}"
         )
 
-    for i, (s, th) in enumerate(zip(result.similar, result.third, strict=True)):
-        lines.append(row(f"trial {i}: rooms 914 + 913", s))
-        lines.append(row(f"trial {i}: third room", th))
-    lines.append(row("all: rooms 914 + 913", result.similar_total))
-    lines.append(row("all: third room", result.third_total))
-    lines.append(
-        f"{'memo (real rooms 914 + 913)':28} {17:9d} {'':>7} "
-        f"{_pct(MEMO_FALSE_NEGATIVE_RATE):>10} {_pct(MEMO_FALSE_POSITIVE_RATE):>10}"
-    )
-    total = result.similar_total + result.third_total
+    groups = (result.similar, result.novel, result.third_own)
+    for i, (s, nv, own) in enumerate(zip(*groups, strict=True)):
+        lines.append(row(f"trial {i}: 914 + 913", s))
+        lines.append(row(f"trial {i}: third vs 914/913", nv))
+        lines.append(row(f"trial {i}: third vs all", own))
+    lines.append(row("all: 914 + 913", result.similar_total))
+    lines.append(row("all: third vs 914/913", result.novel_total))
+    lines.append(row("all: third vs all", result.third_own_total))
+    total = result.total
     if total.pose_errors_m:
         err_m = np.asarray(total.pose_errors_m)
         err_deg = np.degrees(np.asarray(total.pose_errors_rad))
         lines += [
             "",
-            f"pose error of recognitions of the right room ({len(err_m)}): "
+            f"pose error of the recognitions of the right room ({len(err_m)}): "
             f"median {np.median(err_m):.3f} m / {np.median(err_deg):.2f} deg, "
             f"max {err_m.max():.3f} m / {err_deg.max():.2f} deg",
         ]
@@ -324,5 +435,4 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     result = run_paper_experiment(trials=args.trials, seed=args.seed, threshold=args.threshold)
     print(format_table(result))
-    total = result.similar_total + result.third_total
-    return 0 if total.false_positives == 0 else 1
+    return 0 if result.total.false_positives == 0 else 1

@@ -184,10 +184,10 @@ def make_room(
         Free-standing cabinets, desks and tables: a box whose four corners are
         vertical edges (0.7 to 1.9 m tall); each is a movable group and an obstacle.
     wall_clusters_per_m : float
-        Mean number, per metre of wall, of clusters of wall edges: filing cabinets,
-        boards, radiators (0.6 to 2 m wide, an edge every 0.3 to 0.5 m); the wall
-        between clusters is bare, as in real offices, which is what tells two rooms of
-        the same size apart.
+        Mean number, per metre of wall, of clusters of wall edges: rows of filing
+        cabinets (front edges 0.4 to 0.65 m from the wall), boards, radiators (0.6 to
+        2 m wide, an edge every 0.3 to 0.5 m); the wall between clusters is bare, as in
+        real offices, which is what tells two rooms of the same size apart.
     wall_edges_per_m : float
         Mean number of lone wall edges (pipes, panel seams, posters) per metre of wall;
         posters are often shorter than 0.61 m.
@@ -258,17 +258,24 @@ def make_room(
         if slot is None:
             continue
         kind = str(rng.choice(["cabinet", "board", "radiator"], p=[0.5, 0.3, 0.2]))
+        # Depth of the cluster's front from the wall: a row of filing cabinets stands
+        # out 0.4-0.65 m (its back corners meet the wall), a radiator ~0.1 m, a board is flat.
         if kind == "cabinet":
             z0, z1 = 0.0, float(rng.uniform(0.9, 2.0))
+            inward = float(rng.uniform(0.4, 0.65))
+            for s_m in (slot[1], slot[1] + width):
+                wall_edge(slot[0], s_m, z0, min(z1, height_m), kind)
         elif kind == "board":
             z0 = float(rng.uniform(0.7, 1.0))
             z1 = z0 + float(rng.uniform(0.7, 1.2))
+            inward = 0.0
         else:
             z0, z1 = 0.1, float(rng.uniform(0.8, 1.0))
+            inward = float(rng.uniform(0.08, 0.15))
         n_edges = max(2, round(width / float(rng.uniform(0.3, 0.5))) + 1)
         for s_m in np.linspace(slot[1], slot[1] + width, n_edges):
             s_m = float(s_m + rng.normal(0.0, 0.03))
-            wall_edge(slot[0], s_m, z0, min(z1, height_m), kind)
+            wall_edge(slot[0], s_m, z0, min(z1, height_m), kind, inward=inward)
     for _ in range(int(rng.poisson(wall_edges_per_m * perimeter))):
         slot = slots.place(rng, 0.05, gap_m=0.05)
         if slot is None:
