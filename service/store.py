@@ -237,6 +237,43 @@ def _edge_record(row: t.Edge) -> EdgeRecord:
     return EdgeRecord(row.id, row.a, row.b, row.kind, row.traversals)
 
 
+def _upsert(
+    s: Session,
+    table: type[t.Base],
+    values: dict[str, Any],
+    keys: list[str],
+    on_conflict: dict[str, Any],
+) -> None:
+    """INSERT ``values``, or apply ``on_conflict`` to the row with the same ``keys``."""
+    name = s.get_bind().dialect.name
+    if name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        s.execute(
+            pg_insert(table)
+            .values(**values)
+            .on_conflict_do_update(index_elements=keys, set_=on_conflict)
+        )
+    elif name == "sqlite":
+        from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+
+        s.execute(
+            sqlite_insert(table)
+            .values(**values)
+            .on_conflict_do_update(index_elements=keys, set_=on_conflict)
+        )
+    else:  # other databases: update, then insert when nothing was there
+        cols = table.__table__.c
+        res = s.execute(
+            update(table)
+            .where(*(cols[k] == values[k] for k in keys))
+            .values(**on_conflict)
+            .execution_options(synchronize_session=False)
+        )
+        if res.rowcount == 0:  # type: ignore[attr-defined]
+            s.execute(insert(table).values(**values))
+
+
 class Store:
     """Persistence of the world model over one SQLAlchemy engine.
 
@@ -485,35 +522,27 @@ class Store:
                 )
                 .execution_options(synchronize_session=False)
             )
-            robot = s.get(t.Robot, robot_id)
-            if robot is None:
-                robot = t.Robot(robot_id=robot_id, updated_at=now)
-                s.add(robot)
-            previous_room = robot.room_id
-            robot.last_scan_id = scan_id
-            robot.updated_at = now
+            # The robot and the edge it crossed: upserts, so concurrent first scans of one
+            # robot (or two robots crossing one door) cannot collide on PostgreSQL.
+            previous_room = s.scalar(select(t.Robot.room_id).where(t.Robot.robot_id == robot_id))
+            values: dict[str, Any] = {"last_scan_id": scan_id, "updated_at": now}
             if move_robot and room_id is not None and pose is not None:
-                robot.room_id = room_id
-                robot.pose_x, robot.pose_y, robot.pose_theta = pose.x, pose.y, pose.theta
+                values.update(room_id=room_id, pose_x=pose.x, pose_y=pose.y, pose_theta=pose.theta)
                 edge = world.transition_edge(previous_room, room_id)
                 if edge is not None:
                     self._strengthen_edge(s, edge[0], edge[1], edge_kind, now)
+            _upsert(s, t.Robot, {"robot_id": robot_id, **values}, ["robot_id"], values)
             return room_id
 
     @staticmethod
     def _strengthen_edge(s: Session, a: int, b: int, kind: str, now: datetime) -> None:
-        res = s.execute(
-            update(t.Edge)
-            .where(t.Edge.a == a, t.Edge.b == b, t.Edge.kind == kind)
-            .values(traversals=t.Edge.traversals + 1, updated_at=now)
-            .execution_options(synchronize_session=False)
+        _upsert(
+            s,
+            t.Edge,
+            {"a": a, "b": b, "kind": kind, "traversals": 1, "created_at": now, "updated_at": now},
+            ["a", "b", "kind"],
+            {"traversals": t.Edge.traversals + 1, "updated_at": now},
         )
-        if res.rowcount == 0:  # type: ignore[attr-defined]
-            s.execute(
-                insert(t.Edge).values(
-                    a=a, b=b, kind=kind, traversals=1, created_at=now, updated_at=now
-                )
-            )
 
     # ---- rooms ---------------------------------------------------------------------
 

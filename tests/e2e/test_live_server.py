@@ -21,6 +21,7 @@ import uvicorn
 from roomrec_core import Pose2
 from service.app import create_app
 from service.settings import Settings
+from tests.service.conftest import PG_URL_ENV, postgres_schema
 from tests.service.helpers import requires_recognition
 
 pytestmark = pytest.mark.slow
@@ -44,13 +45,23 @@ def separated_points(rng: np.random.Generator, n: int, *, min_gap_m: float = 1.0
     return np.array(pts)
 
 
+@pytest.fixture(params=["sqlite", "postgres"])
+def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'live.db'}"
+        return
+    base = os.environ.get(PG_URL_ENV)
+    if not base:
+        pytest.skip(f"PostgreSQL tests need {PG_URL_ENV}")
+    with postgres_schema(base) as url:
+        yield url
+
+
 @pytest.fixture
-def live_url(tmp_path: Path) -> Iterator[str]:
+def live_url(db_url: str) -> Iterator[str]:
     """A uvicorn server with the app in this process, on a random free port."""
     port = free_port()
-    settings = Settings(
-        db_url=f"sqlite:///{tmp_path / 'live.db'}", merge_interval_s=0, decay_interval_s=0
-    )
+    settings = Settings(db_url=db_url, merge_interval_s=0, decay_interval_s=0)
     server = uvicorn.Server(
         uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
     )
