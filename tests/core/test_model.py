@@ -21,6 +21,8 @@ from roomrec_core.model import (
     merge_scan,
     prune,
 )
+from roomrec_core.sim import VerticalFeature, make_room, random_pose_in, scan
+from roomrec_core.sim.scan import add_features
 
 DAY_S = 86400.0
 
@@ -261,3 +263,36 @@ def test_config_rejects_bad_values_saying_what_to_fix(kwargs: dict, message: str
 def test_prune_rejects_negative_threshold() -> None:
     with pytest.raises(ValueError, match="min_weight"):
         prune(RoomModel.from_points(GRID_XY), min_weight=-0.1)
+
+
+def test_appendix_replay_a_wire_seen_in_three_scans_fades_and_is_pruned() -> None:
+    # The memo's Appendix: a wire hanging in room 914 for the first three data sets is
+    # gone later; its points fade away while the room's stable features gain weight.
+    rng = np.random.default_rng(21)
+    room = make_room(rng, width_m=7.0, depth_m=5.5, n_furniture=0)
+    wire_xy = np.array([5.0, 3.5])
+    wired = add_features(room, (VerticalFeature(*wire_xy, 0.3, 2.6, "wire"),))
+    poses = [random_pose_in(room, rng) for _ in range(16)]
+    opts = {"hallucinations": 0.0, "blind_spot_prob": 0.05}
+    origin = poses[0]  # the room frame is the first scan's frame
+    wire_in_room = origin.inverse().apply(wire_xy[None, :])[0]
+    cfg = MaintenanceConfig(scheme="use_decay", use_decay_factor=0.8)
+    model = RoomModel.from_points(scan(wired, origin, rng, **opts))
+    assert has_point_near_m(model, wire_in_room, 0.3)
+    for k, pose in enumerate(poses[1:], start=1):
+        world = wired if k < 3 else room
+        model = merge_scan(
+            model, scan(world, pose, rng, **opts), origin.inverse() @ pose, now_s=k, config=cfg
+        )
+    assert not has_point_near_m(model, wire_in_room, 0.3)
+    # A room corner seen throughout is still there and heavy.
+    corner = origin.inverse().apply(room.walls_xy[:1])[0]
+    i = int(np.argmin(np.linalg.norm(model.points_xy - corner, axis=1)))
+    assert np.linalg.norm(model.points_xy[i] - corner) < 0.1
+    assert model.weights[i] > 5.0
+
+
+def has_point_near_m(model: RoomModel, xy: np.ndarray, radius_m: float) -> bool:
+    return (
+        bool(len(model)) and float(np.min(np.linalg.norm(model.points_xy - xy, axis=1))) < radius_m
+    )
