@@ -571,10 +571,12 @@ class Store:
             return _room_record(row)
 
     def delete_room(self, room_id: int) -> None:
+        """Delete a room and the rooms merged into it (they are the same place)."""
         with self.writing() as s:
             row = s.get(t.Room, room_id)
             if row is None:
                 raise NotFound(f"room {room_id} does not exist; GET /v1/rooms lists the rooms")
+            s.execute(delete(t.Room).where(t.Room.merged_into == room_id))
             s.delete(row)
 
     def annotations(self, room_id: int) -> list[AnnotationRecord]:

@@ -237,3 +237,13 @@ def test_merge_job_merges_a_duplicate_room(store: Store, clock: FakeClock) -> No
     assert store.get_robot("r2").room_id == m.survivor
     assert len(store.list_rooms()) == 1
     assert clock() - store.merges()[0].at < timedelta(seconds=1)
+
+
+def test_deleting_a_survivor_deletes_the_rooms_merged_into_it(store: Store) -> None:
+    rng = np.random.default_rng(2)
+    pts = room_points(rng)
+    a, b = _found_room(store, pts), _found_room(store, pts, robot="r2")
+    sa, sb = store.get_room(a), store.get_room(b)
+    store.apply_merge(survivor=sa, absorbed=sb, survivor_from_absorbed=Pose2(), merged=sa.model)
+    store.delete_room(a)
+    assert store.list_rooms(include_merged=True) == []
