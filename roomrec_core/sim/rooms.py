@@ -343,14 +343,17 @@ def similar_rooms(
     width_m: float,
     depth_m: float,
     jitter_m: float = 0.25,
-    **room_options: object,
+    shape: str = "rect",
 ) -> list[SimRoom]:
-    """``n`` differently furnished rooms of nearly the same size (like the memo's 913 and 914)."""
+    """``n`` differently furnished rooms of nearly the same size (like the memo's 913 and 914).
+
+    Each side is ``width_m`` / ``depth_m`` plus a uniform jitter of up to ``jitter_m``.
+    """
     rooms = []
     for i in range(n):
         w = width_m + float(rng.uniform(-jitter_m, jitter_m))
         d = depth_m + float(rng.uniform(-jitter_m, jitter_m))
-        rooms.append(make_room(rng, width_m=w, depth_m=d, name=f"similar-{i}", **room_options))  # type: ignore[arg-type]
+        rooms.append(make_room(rng, width_m=w, depth_m=d, shape=shape, name=f"similar-{i}"))
     return rooms
 
 

@@ -23,6 +23,7 @@ from roomrec_core.sim import (
     random_pose_in,
     scan,
     scan_segments,
+    similar_rooms,
 )
 from roomrec_core.sim.rooms import contains, feature_array
 from roomrec_core.sim.scan import visible_spans
@@ -177,3 +178,11 @@ def test_random_poses_are_inside_and_clear_of_walls() -> None:
         for _ in range(5):
             p = random_pose_in(room, rng, clearance_m=0.5)
             assert contains(room.walls_xy, np.array([[p.x, p.y]]))[0]
+
+
+def test_similar_rooms_have_nearly_the_same_size_but_differ_inside() -> None:
+    a, b = similar_rooms(np.random.default_rng(12), 2, width_m=7.0, depth_m=5.5, jitter_m=0.2)
+    size_a = np.ptp(a.walls_xy, axis=0)
+    size_b = np.ptp(b.walls_xy, axis=0)
+    assert np.all(np.abs(size_a - [7.0, 5.5]) <= 0.2) and np.all(np.abs(size_b - [7.0, 5.5]) <= 0.2)
+    assert len(a.features) != len(b.features) or not np.allclose(feature_array(a), feature_array(b))
