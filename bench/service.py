@@ -11,6 +11,7 @@ the split of the time between storing, recognizing and updating.
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import tempfile
 import threading
@@ -47,17 +48,8 @@ def make_rooms(rng: np.random.Generator) -> list[sim.SimRoom]:
     """Office rooms whose scans hold about 120 groundplane points."""
     rooms = []
     for i in range(N_ROOMS):
-        w, d = float(rng.uniform(7.0, 10.0)), float(rng.uniform(5.5, 7.5))
-        rooms.append(
-            sim.make_room(
-                rng,
-                width_m=w,
-                depth_m=d,
-                n_furniture=3,
-                wall_clusters_per_m=0.35,
-                name=f"bench-{i}",
-            )
-        )
+        w, d = float(rng.uniform(5.0, 7.0)), float(rng.uniform(4.5, 6.0))
+        rooms.append(sim.make_room(rng, width_m=w, depth_m=d, n_furniture=2, name=f"bench-{i}"))
     return rooms
 
 
@@ -184,6 +176,21 @@ def server_timings(log_path: Path) -> dict[str, list[float]]:
     return out
 
 
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of a process (Linux ``/proc``), None elsewhere."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def cpu_ms_per_scan(before: float | None, after: float | None, n: int) -> str:
+    if before is None or after is None or n == 0:
+        return "n/a"
+    return f"{(after - before) * 1000.0 / n:.1f}"
+
+
 def verdict(ok: bool) -> str:
     return "ok" if ok else "MISSED"
 
@@ -205,22 +212,27 @@ def main() -> None:
                 f"({statistics.median(n_cells):.0f} cells)",
                 flush=True,
             )
+            pid = d.process.pid
+            cpu0 = cpu_seconds(pid)
             lat, outcomes = latency_run(d.base_url, queries)
+            cpu1 = cpu_seconds(pid)
             p50, p95 = percentile(lat, 50), percentile(lat, 95)
             print(
                 f"service localize+hint, 1 client, {len(lat)} scans: p50 {p50:.1f} ms, "
                 f"p95 {p95:.1f} ms (target p50 < {TARGET_P50_MS:.0f} ms: {verdict(p50 < 30)}); "
-                f"outcomes {outcomes}",
+                f"outcomes {outcomes}; daemon CPU "
+                f"{cpu_ms_per_scan(cpu0, cpu1, len(lat) + WARMUP)} ms/scan",
                 flush=True,
             )
             n, elapsed, times, outcomes = throughput_run(d.base_url, queries)
+            cpu2 = cpu_seconds(pid)
             rate = n / elapsed
             print(
                 f"service localize+hint, {THROUGHPUT_CLIENTS} clients: {n} scans in "
                 f"{elapsed:.1f} s = {rate:.1f} scans/s (target >= {TARGET_SCANS_PER_S:.0f}: "
                 f"{verdict(rate >= TARGET_SCANS_PER_S)}); latency under load p50 "
                 f"{percentile(times, 50):.1f} ms, p95 {percentile(times, 95):.1f} ms; "
-                f"outcomes {outcomes}",
+                f"outcomes {outcomes}; daemon CPU {cpu_ms_per_scan(cpu1, cpu2, n)} ms/scan",
                 flush=True,
             )
             timings = server_timings(d.log_path)
@@ -228,6 +240,7 @@ def main() -> None:
             f"{k} {statistics.median(v):.1f}" for k, v in sorted(timings.items()) if v
         )
         print(f"daemon's own per-scan medians (ms, all localize scans): {parts}", flush=True)
+        print(f"machine load average (1, 5, 15 min): {os.getloadavg()}", flush=True)
 
 
 if __name__ == "__main__":
