@@ -484,10 +484,11 @@ def visible_features(
 ) -> NDArray[np.int64]:
     """Indices into ``room.features`` of the features a scan's images really show.
 
-    A feature counts when, in at least one view, it lies inside the image, is not hidden
-    behind a nearer surface (seen from the left camera), and shows a vertical intensity
-    edge of at least ``min_contrast`` over at least ``min_length_m`` of its height within
-    the image rows (the memo's filter would drop anything shorter).
+    A feature counts when, in at least one view, it lies inside both images and shows a
+    vertical intensity edge of at least ``min_contrast`` over at least ``min_length_m`` of
+    its height that is neither hidden behind a nearer surface (from either camera;
+    for a wall feature, on both sides of the edge) nor outside the image rows (the memo's
+    filter would drop anything shorter).
     """
     scene = _prepare(room, settings, np.random.default_rng(0))
     feats = room.features
@@ -497,31 +498,14 @@ def visible_features(
     s, kind = _classify(room, settings)
     origin = np.array([room_from_scan.x, room_from_scan.y])
     rel = xy - origin
-    range_m = np.linalg.norm(rel, axis=1)
-    # Occlusion: cast the ray towards each feature (seen from the left camera).
-    hits = _cast(scene, origin, rel / np.maximum(range_m, 1e-9)[:, None], settings.post_radius_m)
-    clearance = np.where(kind == 1, settings.post_radius_m, 0.0) + 0.03
-    behind_wall = hits.wall_depth < range_m - clearance
-    bands = []
+    edge_bands = []
     for i, f in enumerate(feats):
         if kind[i] == 0:
-            spans = _edge_band(scene, f, float(s[i]), settings, min_contrast)
+            edge_bands.append(_edge_band(scene, f, float(s[i]), settings, min_contrast))
         else:
-            spans = [(max(f.z_bottom_m, 0.0), min(f.z_top_m, scene.height_m))]
-        for layer in range(len(hits.fore_depth)):
-            depth = hits.fore_depth[layer, i]
-            if not depth < range_m[i] - clearance[i]:
-                continue
-            owner = hits.fore_owner[layer, i]
-            if kind[i] == 2 and owner >= 0 and room.obstacles[owner].group == f.group:
-                spans = []  # a back corner, behind its own object
-                break
-            # What stands in front hides its height band, seen in perspective.
-            lo, hi = camera.height_m + (hits.fore_z[layer, i] - camera.height_m) * (
-                range_m[i] / depth
-            )
-            spans = _subtract(spans, float(lo), float(hi))
-        bands.append([] if behind_wall[i] else spans)
+            edge_bands.append([(max(f.z_bottom_m, 0.0), min(f.z_top_m, scene.height_m))])
+    every = np.ones(len(feats), dtype=bool)
+    left_bands = _unoccluded(room, scene, kind, xy, origin, camera, settings, edge_bands, every)
     seen = np.zeros(len(feats), dtype=bool)
     for k in range(n_views):
         yaw = room_from_scan.theta + 2.0 * math.pi * k / n_views
@@ -530,13 +514,74 @@ def visible_features(
         left = -rel[:, 0] * s_ + rel[:, 1] * c
         with np.errstate(divide="ignore", invalid="ignore"):
             u = camera.cx - camera.fx * left / fwd
-        in_image = (fwd > 0.1) & (u >= 2) & (u <= width - 3)
+            u_right = camera.cx - camera.fx * (left + camera.baseline_m) / fwd
+        in_image = (fwd > 0.1) & (u >= 2) & (u <= width - 3) & (u_right >= 2) & ~seen
+        if not in_image.any():
+            continue
+        # The right camera must see the edge too, or it cannot be matched.
+        right_origin = origin + camera.baseline_m * np.array([s_, -c])
+        right_bands = _unoccluded(
+            room, scene, kind, xy, right_origin, camera, settings, left_bands, in_image
+        )
         z_lo = camera.height_m - (height - 1 - camera.cy) / camera.fy * fwd
         z_hi = camera.height_m + camera.cy / camera.fy * fwd
-        for n in np.nonzero(in_image & ~seen)[0]:
-            if any(min(hi, z_hi[n]) - max(lo, z_lo[n]) >= min_length_m for lo, hi in bands[n]):
+        for n in np.nonzero(in_image)[0]:
+            if any(
+                min(hi, z_hi[n]) - max(lo, z_lo[n]) >= min_length_m for lo, hi in right_bands[n]
+            ):
                 seen[n] = True
     return np.nonzero(seen)[0].astype(np.int64)
+
+
+def _unoccluded(
+    room: SimRoom,
+    scene: _Scene,
+    kind: NDArray[np.int64],
+    xy: FloatArray,
+    origin: FloatArray,
+    camera: Camera,
+    settings: RenderSettings,
+    bands: list[list[tuple[float, float]]],
+    which: NDArray[np.bool_],
+) -> list[list[tuple[float, float]]]:
+    """``bands`` (height intervals per feature) minus what hides them from ``origin``.
+
+    Casts the ray towards each feature selected by ``which`` and, for wall features,
+    rays two pixels to either side (both panels of the edge must show). Features not
+    selected keep their bands.
+    """
+    feats = room.features
+    out = [list(b) for b in bands]
+    rel = xy - origin
+    range_m = np.linalg.norm(rel, axis=1)
+    bearing = np.arctan2(rel[:, 1], rel[:, 0])
+    clearance = np.where(kind == 1, settings.post_radius_m, 0.0) + 0.03
+    idx = np.nonzero(which)[0]
+    for offset in (0.0, 2.0 / camera.fx, -2.0 / camera.fx):
+        ang = bearing[idx] + offset
+        hits = _cast(
+            scene, origin, np.stack([np.cos(ang), np.sin(ang)], axis=1), settings.post_radius_m
+        )
+        for r, i in enumerate(idx):
+            if (offset != 0.0 and kind[i] != 0) or not out[i]:
+                continue
+            if hits.wall_depth[r] < range_m[i] - clearance[i]:
+                out[i] = []  # behind a wall
+                continue
+            for layer in range(len(hits.fore_depth)):
+                depth = hits.fore_depth[layer, r]
+                if not out[i] or not depth < range_m[i] - clearance[i]:
+                    continue
+                owner = hits.fore_owner[layer, r]
+                if kind[i] == 2 and owner >= 0 and room.obstacles[owner].group == feats[i].group:
+                    out[i] = []  # a back corner, behind its own object
+                    break
+                # What stands in front hides its height band, seen in perspective.
+                lo, hi = camera.height_m + (hits.fore_z[layer, r] - camera.height_m) * (
+                    range_m[i] / depth
+                )
+                out[i] = _subtract(out[i], float(lo), float(hi))
+    return out
 
 
 def _subtract(spans: list[tuple[float, float]], lo: float, hi: float) -> list[tuple[float, float]]:
