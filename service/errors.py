@@ -9,6 +9,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
+from service.jobs import JobFailed
 from service.store import Conflict, Invalid, NotFound, VersionConflict
 
 log = logging.getLogger("roomrec.errors")
@@ -62,6 +63,13 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(VersionConflict)
     async def _version(_: Request, exc: VersionConflict) -> JSONResponse:
         return JSONResponse(status_code=409, content={"detail": str(exc)})
+
+    @app.exception_handler(JobFailed)
+    async def _job(_: Request, exc: JobFailed) -> JSONResponse:
+        return JSONResponse(
+            status_code=500,
+            content={"detail": f"{exc}; it was logged and runs again at its next interval"},
+        )
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

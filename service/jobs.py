@@ -47,12 +47,22 @@ class Jobs:
         What the jobs read, write and count.
     holder : str
         This daemon's name in the lease table.
+    find_duplicates : callable, optional
+        ``(models, *, threshold) -> [DuplicatePair]``; the core's
+        ``roomrec_core.duplicates.find_duplicates`` by default.
     """
 
     def __init__(
-        self, *, store: Store, settings: Settings, metrics: Metrics, holder: str | None = None
+        self,
+        *,
+        store: Store,
+        settings: Settings,
+        metrics: Metrics,
+        holder: str | None = None,
+        find_duplicates: Callable[..., list[Any]] | None = None,
     ) -> None:
         self.store = store
+        self._find_duplicates = find_duplicates
         self.settings = settings
         self.metrics = metrics
         self.holder = holder or default_holder()
@@ -120,12 +130,14 @@ class Jobs:
             )
 
     def _merge_duplicates(self) -> dict[str, Any]:
-        duplicates = importlib.import_module("roomrec_core.duplicates")
+        find = self._find_duplicates
+        if find is None:
+            find = importlib.import_module("roomrec_core.duplicates").find_duplicates
 
         # 1. Every active model, and the pairs the core says are one place.
         states = self.store.active_models()
         n = len(states)
-        pairs = duplicates.find_duplicates(
+        pairs = find(
             {rid: st.model for rid, st in states.items()},
             threshold=self.settings.duplicate_threshold,
         )

@@ -22,7 +22,7 @@ from roomrec_core import Pose2
 from service.app import create_app
 from service.settings import Settings
 from tests.service.conftest import PG_URL_ENV, postgres_schema
-from tests.service.helpers import requires_recognition
+from tests.service.helpers import requires_recognition, separated_points
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
@@ -33,16 +33,6 @@ def free_port() -> int:
         s.bind(("127.0.0.1", 0))
         port: int = s.getsockname()[1]
         return port
-
-
-def separated_points(rng: np.random.Generator, n: int, *, min_gap_m: float = 1.0) -> np.ndarray:
-    """``n`` features at least ``min_gap_m`` apart (each its own grid cell in any frame)."""
-    pts: list[np.ndarray] = []
-    while len(pts) < n:
-        p = rng.uniform([0.0, 0.0], [12.0, 9.0])
-        if all(np.linalg.norm(p - q) >= min_gap_m for q in pts):
-            pts.append(p)
-    return np.array(pts)
 
 
 @pytest.fixture(params=["sqlite", "postgres"])

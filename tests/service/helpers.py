@@ -43,3 +43,13 @@ def requires_module(name: str) -> Any:
         return importlib.import_module(name)
     except ImportError:
         pytest.skip(f"{name} is not available yet")
+
+
+def separated_points(rng: np.random.Generator, n: int, *, min_gap_m: float = 1.0) -> np.ndarray:
+    """``n`` features at least ``min_gap_m`` apart: each its own grid cell in any frame."""
+    pts: list[np.ndarray] = []
+    while len(pts) < n:
+        p = rng.uniform([0.0, 0.0], [12.0, 9.0])
+        if all(np.linalg.norm(p - q) >= min_gap_m for q in pts):
+            pts.append(p)
+    return np.array(pts)

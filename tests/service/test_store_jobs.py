@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import timedelta
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +19,8 @@ from service.jobs import Jobs
 from service.metrics import Metrics
 from service.settings import Settings
 from service.store import Invalid, ModelUpdate, Store, VersionConflict
-from tests.service.conftest import FakeClock
-from tests.service.helpers import room_points
+from tests.service.conftest import FakeClock, make_client
+from tests.service.helpers import room_points, separated_points
 
 pytestmark = pytest.mark.postgres
 
@@ -247,3 +249,59 @@ def test_deleting_a_survivor_deletes_the_rooms_merged_into_it(store: Store) -> N
     store.apply_merge(survivor=sa, absorbed=sb, survivor_from_absorbed=Pose2(), merged=sa.model)
     store.delete_room(a)
     assert store.list_rooms(include_merged=True) == []
+
+
+@dataclass(frozen=True)
+class Pair:
+    survivor_id: int
+    absorbed_id: int
+    survivor_from_absorbed: Pose2
+
+
+def test_merge_job_merges_the_pairs_it_is_given_once_each(store: Store) -> None:
+    """The job's own logic, with a known pair: models combined in the survivor's frame."""
+    rng = np.random.default_rng(8)
+    pts = separated_points(rng, 40)
+    tf = Pose2(0.5, 2.0, -0.8)
+    a = _found_room(store, pts)
+    b = _found_room(store, tf.inverse().apply(pts), robot="r2")
+    c = _found_room(store, room_points(rng) + 40.0, robot="r3")
+    found: list[object] = []
+
+    def finder(models: dict[int, RoomModel], *, threshold: float) -> list[Pair]:
+        found.append((sorted(models), threshold))
+        # b into a, and a stale pair that names the absorbed room again.
+        return [Pair(a, b, tf), Pair(b, c, Pose2())]
+
+    s = Settings(db_url="sqlite://", duplicate_threshold=0.65)
+    jobs = Jobs(
+        store=store,
+        settings=s,
+        metrics=Metrics(count_rooms=lambda: 0),
+        holder="me",
+        find_duplicates=finder,
+    )
+    assert jobs.merge_duplicates() == {"ran": True, "merged": 1, "compared": 3}
+    assert found == [([a, b, c], 0.65)]
+    merged = store.get_room(a)
+    assert merged.record.version == 2
+    # Every absorbed point lands on a survivor point: weights add, nothing is added.
+    assert len(merged.model) == len(store.get_room(b).model)
+    assert_allclose(merged.model.weights, 2.0)
+    assert store.get_room(b).record.merged_into == a
+    assert store.get_room(c).record.merged_into is None
+    assert store.get_robot("r2").room_id == a
+
+
+def test_merge_job_failure_is_answered_with_detail(tmp_path: Path) -> None:
+    with make_client(tmp_path, raise_server_exceptions=False) as c:
+        jobs = c.app.state.roomrec.jobs  # type: ignore[attr-defined]
+
+        def broken(models: object, *, threshold: float) -> list[Pair]:
+            raise RuntimeError("finder exploded")
+
+        jobs._find_duplicates = broken
+        r = c.post("/v1/admin/jobs/merge-duplicates")
+        assert r.status_code == 500
+        assert "finder exploded" in r.json()["detail"]
+        assert c.get("/healthz").status_code == 200
