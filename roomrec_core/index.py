@@ -320,6 +320,8 @@ class RoomIndex:
         if len(data) < 2:
             # Nothing to rank by: keep the mapping order.
             return [int(i) for i in self.room_ids[:keep]]
+        # A fixed order of the points, so that the ranking does not depend on theirs.
+        data = data[np.lexsort((data[:, 1], data[:, 0]))]
         # 1. descriptor similarity (and a rotation estimate) for every room
         score, theta = self.shape_scores(data)
         n_short = self.config.shortlist_size(n_rooms, keep)

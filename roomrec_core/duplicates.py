@@ -1,0 +1,258 @@
+"""Finding and merging room models of the same place (memo, Section 7).
+
+A robot that fails to recognize a room it knows (a false negative) starts a new model
+of it. A background process compares the models with each other and merges the ones
+that turn out to be the same place.
+
+Two models ``a`` and ``b`` are duplicates when
+
+1. each recognizes the other: ``match(a, b.points_xy)`` and ``match(b, a.points_xy)``
+   both reach ``threshold`` *overlap* (below), and
+2. the two fits agree: ``a_from_b`` composed with ``b_from_a`` is the identity within
+   ``max_pose_disagreement_m`` and ``max_angle_disagreement_rad``.
+
+Overlap
+-------
+``Match.matched_fraction`` is relative to the data's points, so a small model seen as
+data inside a large one scores high while the large one seen as data inside the small
+one scores low, though both describe the same place (the large one has simply seen
+more of it). The overlap used here divides the matched data points by the size of
+the *smaller* of the two models::
+
+    overlap(a <- b) = matched data points of match(a, b) / min(len(a), len(b))
+
+(capped at 1). For models of equal size it is the memo's matched share, so the test
+reduces to "each recognizes the other above the threshold"; a model that lies inside
+a larger one is found as its duplicate in both directions. Models with fewer than
+``min_points`` points are never paired (there is too little to tell places apart).
+
+Survivor
+--------
+The heavier model (sum of point weights: it has absorbed more data) survives; on
+equal weight, the older one (lower id). The pair's ``survivor_from_absorbed`` maps
+points of the absorbed model's frame into the survivor's frame; it is the mean of the
+two fits' estimates.
+
+Each call pairs a room at most once: candidate pairs are taken greedily by quality
+(the smaller of the two overlaps). With many rooms, each room's candidates come from
+the lost-mode index (:func:`roomrec_core.index.prerank`) instead of all other rooms.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from roomrec_core.geometry import FloatArray, Pose2, wrap_angle
+from roomrec_core.index import prerank
+from roomrec_core.model import DEFAULT_CONFIG, MaintenanceConfig, RoomModel, merge_models
+from roomrec_core.recognize import Match, match
+
+
+@dataclass(frozen=True)
+class DuplicatePair:
+    """Two models of the same place.
+
+    Attributes
+    ----------
+    survivor_id, absorbed_id : int
+        The model that stays and the one merged into it.
+    survivor_from_absorbed : Pose2
+        Maps points of the absorbed model's frame into the survivor's frame.
+    overlap : float
+        The smaller of the two overlaps (see the module notes), in [0, 1].
+    """
+
+    survivor_id: int
+    absorbed_id: int
+    survivor_from_absorbed: Pose2
+    overlap: float = 1.0
+
+
+def _overlap(m: Match, n_small: int) -> float:
+    return min(1.0, m.matched_fraction * m.data_points / max(n_small, 1))
+
+
+def _mean_pose(p: Pose2, q: Pose2) -> Pose2:
+    theta = wrap_angle(p.theta + 0.5 * wrap_angle(q.theta - p.theta))
+    return Pose2(0.5 * (p.x + q.x), 0.5 * (p.y + q.y), theta)
+
+
+def _refine(
+    a_xy: FloatArray, b_xy: FloatArray, a_from_b: Pose2, radii_m: tuple[float, ...]
+) -> Pose2:
+    """Least-squares ``a_from_b`` over mutual nearest neighbours, for shrinking radii.
+
+    Mutual pairs only: a cell whose mean moved because the two views saw different
+    features in it has no mutual partner and drops out.
+    """
+    tree_a = cKDTree(a_xy)
+    pose = a_from_b
+    for radius in radii_m:
+        moved = pose.apply(b_xy)
+        d_ba, ia = tree_a.query(moved, distance_upper_bound=radius)
+        d_ab, ib = cKDTree(moved).query(a_xy, distance_upper_bound=radius)
+        nb = np.nonzero(np.isfinite(d_ba))[0]
+        nb = nb[ib[ia[nb]] == nb]  # mutual: b's nearest in a has b as its nearest
+        if len(nb) < 3:
+            break
+        src, dst = b_xy[nb], a_xy[ia[nb]]
+        mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
+        h = (src - mu_s).T @ (dst - mu_d)
+        theta = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+        c, s = math.cos(theta), math.sin(theta)
+        t = mu_d - np.array([[c, -s], [s, c]]) @ mu_s
+        pose = Pose2(float(t[0]), float(t[1]), theta)
+    return pose
+
+
+def check_pair(
+    id_a: int,
+    a: RoomModel,
+    id_b: int,
+    b: RoomModel,
+    *,
+    threshold: float = 0.7,
+    max_pose_disagreement_m: float = 0.3,
+    max_angle_disagreement_rad: float = math.radians(3.0),
+    min_points: int = 10,
+) -> DuplicatePair | None:
+    """Whether models ``a`` and ``b`` are the same place; the pair if so.
+
+    Parameters and criteria as in :func:`find_duplicates`.
+    """
+    n_small = min(len(a), len(b))
+    if n_small < min_points:
+        return None
+    ab = match(a, b.points_xy)  # pose: a_from_b
+    if ab is None or _overlap(ab, n_small) < threshold:
+        return None
+    ba = match(b, a.points_xy)  # pose: b_from_a
+    if ba is None or _overlap(ba, n_small) < threshold:
+        return None
+    loop = ab.pose @ ba.pose
+    if (
+        math.hypot(loop.x, loop.y) > max_pose_disagreement_m
+        or abs(loop.theta) > max_angle_disagreement_rad
+    ):
+        return None
+    a_from_b = _refine(
+        a.points_xy, b.points_xy, _mean_pose(ab.pose, ba.pose.inverse()), (0.3, 0.2, 0.15, 0.15)
+    )
+    quality = min(_overlap(ab, n_small), _overlap(ba, n_small))
+    weight_a, weight_b = float(a.weights.sum()), float(b.weights.sum())
+    a_survives = weight_a > weight_b or (weight_a == weight_b and id_a < id_b)
+    if a_survives:
+        return DuplicatePair(id_a, id_b, a_from_b, quality)
+    return DuplicatePair(id_b, id_a, a_from_b.inverse(), quality)
+
+
+def find_duplicates(
+    models: Mapping[int, RoomModel],
+    *,
+    threshold: float = 0.7,
+    max_pose_disagreement_m: float = 0.3,
+    max_angle_disagreement_rad: float = math.radians(3.0),
+    min_points: int = 10,
+    candidates_per_room: int = 4,
+    all_pairs_up_to: int = 24,
+) -> list[DuplicatePair]:
+    """Pairs of room models that describe the same place.
+
+    Parameters
+    ----------
+    models : mapping of int to RoomModel
+        Room id -> model, each in its own frame.
+    threshold : float
+        Least overlap, in both directions (see the module notes), in (0, 1].
+    max_pose_disagreement_m, max_angle_disagreement_rad : float
+        How far ``a_from_b @ b_from_a`` may be from the identity.
+    min_points : int
+        Models with fewer points are never paired.
+    candidates_per_room : int
+        With more than ``all_pairs_up_to`` rooms, each room is checked only against
+        the rooms the lost-mode index ranks best for its points.
+    all_pairs_up_to : int
+        Up to this many rooms, every pair is checked.
+
+    Returns
+    -------
+    list of DuplicatePair
+        Best overlap first; no room appears in two pairs.
+    """
+    if not 0.0 < threshold <= 1.0:
+        raise ValueError(f"threshold must be in (0, 1], got {threshold}")
+    if max_pose_disagreement_m < 0.0 or max_angle_disagreement_rad < 0.0:
+        raise ValueError("max_pose_disagreement_m and max_angle_disagreement_rad must be >= 0")
+    if candidates_per_room < 1:
+        raise ValueError(f"candidates_per_room must be >= 1, got {candidates_per_room}")
+    ids = [i for i, m in models.items() if len(m) >= min_points]
+
+    # 1. candidate pairs: all of them for few rooms, else the index's best per room
+    pairs: set[tuple[int, int]] = set()
+    if len(ids) <= all_pairs_up_to:
+        pairs = {(a, b) for n, a in enumerate(ids) for b in ids[n + 1 :]}
+    else:
+        eligible = {i: models[i] for i in ids}
+        for a in ids:
+            for b in prerank(eligible, models[a].points_xy, keep=candidates_per_room + 1):
+                if b != a:
+                    pairs.add((min(a, b), max(a, b)))
+
+    # 2. the two-way check of every candidate pair
+    found = []
+    for a, b in sorted(pairs):
+        pair = check_pair(
+            a,
+            models[a],
+            b,
+            models[b],
+            threshold=threshold,
+            max_pose_disagreement_m=max_pose_disagreement_m,
+            max_angle_disagreement_rad=max_angle_disagreement_rad,
+            min_points=min_points,
+        )
+        if pair is not None:
+            found.append(pair)
+
+    # 3. greedy by quality: a room is merged at most once per call
+    found.sort(key=lambda p: (-p.overlap, p.survivor_id, p.absorbed_id))
+    used: set[int] = set()
+    out = []
+    for pair in found:
+        if pair.survivor_id in used or pair.absorbed_id in used:
+            continue
+        used.update((pair.survivor_id, pair.absorbed_id))
+        out.append(pair)
+    return out
+
+
+def merge_duplicate(
+    survivor: RoomModel,
+    absorbed: RoomModel,
+    pair: DuplicatePair,
+    *,
+    config: MaintenanceConfig = DEFAULT_CONFIG,
+) -> RoomModel:
+    """Merge the absorbed model into the survivor, in the survivor's frame.
+
+    Parameters
+    ----------
+    survivor, absorbed : RoomModel
+        The models named by ``pair.survivor_id`` and ``pair.absorbed_id``.
+    pair : DuplicatePair
+        From :func:`find_duplicates`; its transform brings ``absorbed`` into the
+        survivor's frame.
+    config : MaintenanceConfig
+        Weighting scheme and pruning of the merge.
+
+    Returns
+    -------
+    RoomModel
+        The merged model (see :func:`roomrec_core.model.merge_models`).
+    """
+    return merge_models(survivor, absorbed, pair.survivor_from_absorbed, config=config)

@@ -1,0 +1,136 @@
+"""The lost-mode index keeps the true room among the few it hands to the full fit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from roomrec_core.geometry import Pose2
+from roomrec_core.index import IndexConfig, RoomIndex, pair_histogram, prerank
+from roomrec_core.model import RoomModel
+from roomrec_core.recognize import match
+from roomrec_core.sim import make_building, random_pose_in, scan
+
+N_ROOMS = 24
+
+
+@pytest.fixture(scope="module")
+def building() -> tuple[dict[int, RoomModel], list[tuple[int, np.ndarray, Pose2]]]:
+    """Room models from one scan each, and queries: (room id, data, model_from_data)."""
+    rng = np.random.default_rng(7)
+    rooms = make_building(rng, N_ROOMS)
+    models: dict[int, RoomModel] = {}
+    poses: dict[int, Pose2] = {}
+    for i, room in enumerate(rooms):
+        poses[100 + i] = random_pose_in(room, rng)
+        models[100 + i] = RoomModel.from_points(scan(room, poses[100 + i], rng))
+    queries = []
+    for i in range(N_ROOMS):
+        room = rooms[i]
+        pose = random_pose_in(room, rng)
+        queries.append((100 + i, scan(room, pose, rng), poses[100 + i].inverse() @ pose))
+    return models, queries
+
+
+def test_true_room_is_kept_whenever_the_full_fit_recognizes_it(building) -> None:
+    models, queries = building
+    recognizable = kept = 0
+    for room_id, data, truth in queries:
+        m = match(models[room_id], data)
+        if m is None or m.matched_fraction < 0.7:
+            continue
+        dist, ang = m.pose.distance_to(truth)
+        if dist > 0.5 or ang > math.radians(5):
+            continue
+        recognizable += 1
+        kept += room_id in prerank(models, data, keep=4)
+    assert recognizable >= N_ROOMS // 2
+    assert kept == recognizable
+
+
+def test_ranking_ignores_the_pose_of_the_data(building) -> None:
+    models, queries = building
+    moved = Pose2(3.7, -12.0, 2.1)
+    firsts = 0
+    for room_id, data, _ in queries[:12]:
+        if prerank(models, data, keep=3)[0] != room_id:
+            continue  # a view that matches no room well: the order of the rest is noise
+        firsts += 1
+        assert prerank(models, moved.apply(data), keep=3)[0] == room_id
+    assert firsts >= 6
+
+
+def test_shape_scores_are_invariant_and_estimate_the_rotation(building) -> None:
+    models, queries = building
+    index = RoomIndex(models)
+    column = {rid: n for n, rid in enumerate(models)}
+    for room_id, data, truth in queries[:8]:
+        score, theta = index.shape_scores(data)
+        moved = Pose2(-5.0, 2.5, 0.7)
+        score_moved, theta_moved = index.shape_scores(moved.apply(data))
+        np.testing.assert_allclose(score_moved, score, atol=0.03)
+        # model_from_moved = model_from_data @ data_from_moved rotates by -0.7 more
+        n = column[room_id]
+        for got, want in ((theta[n], truth.theta), (theta_moved[n], truth.theta - 0.7)):
+            err = (got - want) % math.pi
+            if score[n] > 0.5:
+                assert min(err, math.pi - err) < math.radians(4)
+
+
+def test_pair_histogram_does_not_change_under_translation_and_counts_pairs() -> None:
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, 6, (40, 2))
+    cfg = IndexConfig()
+    h = pair_histogram(pts, config=cfg)
+    np.testing.assert_allclose(pair_histogram(pts + [10.0, -4.0], config=cfg), h, atol=1e-9)
+    d = np.hypot(*(pts[:, None] - pts[None]).T)[np.triu_indices(40, 1)]
+    in_range = np.count_nonzero((d >= cfg.min_pair_m) & (d < cfg.max_pair_m))
+    assert h.sum() == pytest.approx(in_range)
+    # a quarter turn shifts the directions (taken modulo pi) by half the bins
+    quarter = Pose2(0.0, 0.0, math.pi / 2).apply(pts)
+    np.testing.assert_allclose(
+        pair_histogram(quarter, config=cfg), np.roll(h, cfg.angle_bins // 2, axis=1), atol=1e-9
+    )
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.permutations(list(range(30))))
+def test_ranking_does_not_depend_on_point_order(building, order) -> None:
+    models, queries = building
+    data = queries[3][1][:30]
+    assert prerank(models, data[list(order)], keep=5) == prerank(models, data, keep=5)
+
+
+def test_repeated_calls_reuse_the_index_and_notice_a_changed_model(building) -> None:
+    models, queries = building
+    room_id, data, _ = queries[0]
+    first = prerank(models, data, keep=3)
+    assert prerank(dict(models), data, keep=3) == first
+    # a new model object under the same id is seen: it is the data itself, so it wins
+    changed = dict(models)
+    changed[room_id] = RoomModel.from_points(Pose2(1.0, 2.0, 0.3).apply(queries[1][1]))
+    assert prerank(changed, queries[1][1], keep=1) == [room_id]
+
+
+def test_empty_inputs() -> None:
+    model = RoomModel.from_points([[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0]])
+    models = {5: model, 2: RoomModel.from_points(np.empty((0, 2))), 9: model}
+    assert prerank({}, [[0.0, 1.0], [2.0, 3.0]], keep=4) == []
+    assert prerank(models, [[0.0, 1.0], [2.0, 3.0]], keep=0) == []
+    assert prerank(models, np.empty((0, 2)), keep=2) == [5, 2]
+    assert sorted(prerank(models, [[0.0, 0.0], [3.0, 0.0], [3.0, 2.0]], keep=10)) == [2, 5, 9]
+    with pytest.raises(ValueError, match="keep"):
+        prerank(models, [[0.0, 1.0]], keep=-1)
+    with pytest.raises(ValueError, match="shape"):
+        prerank(models, [0.0, 1.0, 2.0], keep=1)
+
+
+def test_config_rejects_bad_options() -> None:
+    with pytest.raises(ValueError, match="angle_bins"):
+        IndexConfig(angle_bins=7)
+    with pytest.raises(ValueError, match="max_pair_m"):
+        IndexConfig(min_pair_m=5.0, max_pair_m=1.0)
