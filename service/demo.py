@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import tempfile
 import time
 from collections import Counter
@@ -293,11 +294,19 @@ def summarize(report: DemoReport, daemon: Daemon, *, keep_running: bool) -> None
 
 
 def wait_for_interrupt(daemon: Daemon) -> None:
+    """Wait until Ctrl-C or SIGTERM (the daemon is then stopped by the caller)."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
     say("The daemon keeps running; press Ctrl-C to stop it.")
+    previous = signal.signal(signal.SIGTERM, interrupt)
     try:
         daemon.process.wait()
     except KeyboardInterrupt:
         say("stopping")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -343,7 +352,7 @@ def add_parser(sub: Any) -> None:
         "--explore-views", type=int, default=50, help="log views that build the map (0: no log)"
     )
     p.add_argument(
-        "--lost-views", type=int, default=24, help="later log views sent as a lost robot's"
+        "--lost-views", type=int, default=16, help="later log views sent as a lost robot's"
     )
     p.add_argument("--seed", type=int, default=1989, help="seed of the simulated rooms")
     p.add_argument("--port", type=int, default=None, help="port (default: a free one)")
