@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.sim.rooms import SimRoom, VerticalFeature
 from roomrec_core.stereo import Camera, StereoView
+from roomrec_core.stereo.camera import MIN_IMAGE_PX, check_camera
 
 
 @dataclass(frozen=True)
@@ -435,8 +436,11 @@ def render_scan(
     """
     if n_views < 1:
         raise ValueError(f"n_views must be at least 1, got {n_views}")
-    if width < 8 or height < 8:
-        raise ValueError(f"image size must be at least 8x8 pixels, got {width}x{height}")
+    if width < MIN_IMAGE_PX or height < MIN_IMAGE_PX:
+        raise ValueError(
+            f"images must be at least {MIN_IMAGE_PX}x{MIN_IMAGE_PX} pixels, got {width}x{height}"
+        )
+    check_camera(camera, width=width, height=height)
     scene = _prepare(room, settings, rng)
     origin = np.array([room_from_scan.x, room_from_scan.y])
     views = []

@@ -74,10 +74,10 @@ def detect_edges(image: NDArray[np.uint8], *, config: StereoConfig = DEFAULT_CON
         Canny edge pixels whose gradient is within ``max_edge_tilt_deg`` of horizontal and
         peaks along their row, sorted by (row, column).
     """
-    smooth = cv2.GaussianBlur(image, (0, 0), config.smooth_sigma_px)
     smooth_f = np.asarray(
         cv2.GaussianBlur(image.astype(np.float32), (0, 0), config.smooth_sigma_px), dtype=np.float32
     )
+    smooth = np.clip(smooth_f + 0.5, 0, 255).astype(np.uint8)
     canny = cv2.Canny(smooth, config.canny_low, config.canny_high, L2gradient=True)
     # Canny (on the 8-bit image) may mark the pixel next to the float gradient's peak.
     mask = cv2.dilate(canny, np.ones((1, 3), np.uint8)) > 0
