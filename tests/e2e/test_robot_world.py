@@ -114,6 +114,8 @@ def test_forced_duplicate_room_is_merged_by_the_job(tmp_path: Path) -> None:
         gone = c.get(f"/v1/rooms/{absorbed}").json()
         assert gone["merged_into"] == survivor
         assert [r["id"] for r in c.get("/v1/rooms").json()["data"]] == [survivor]
+        everything = c.get("/v1/rooms", params={"include_merged": "true"}).json()
+        assert everything["count"] == 2
         kept = c.get(f"/v1/rooms/{survivor}").json()
         assert sorted(x["kind"] for x in kept["annotations"]) == ["charger", "door"]
         for robot in ("r1", "r2"):
