@@ -29,7 +29,14 @@ from roomrec_core.stereo.segments import fit_segments, link_chains, rotate_segme
 def view_segments(
     view: StereoView, camera: Camera, *, config: StereoConfig = DEFAULT_CONFIG
 ) -> FloatArray:
-    """Unfiltered 3-D segments (N, 6) of one view, in that view's robot frame (metres)."""
+    """Unfiltered 3-D segments of one view: edges, matches, chains, fitted segments.
+
+    Returns
+    -------
+    ndarray, shape (N, 6)
+        ``x1, y1, z1, x2, y2, z2`` in the robot frame at this view's heading, metres;
+        the memo's filter is not applied (see :func:`extract_segments`).
+    """
     height, width = view.left.shape
     fb = camera.fx * camera.baseline_m
     left = detect_edges(view.left, config=config)

@@ -186,9 +186,12 @@ def fit_segments(
 ) -> FloatArray:
     """Fit straight segments to each chain and triangulate their end points.
 
-    Lines are fitted in image space (column and disparity as functions of the row),
-    where the matching error is about the same everywhere; the end points are then
-    triangulated. Segments outside the depth range, or whose depth error
+    Lines are fitted in (column, row, disparity) space, column and disparity as
+    functions of the row: that space is a projective image of 3-D space
+    (``(u, v, d) = (fx x + cx z, fy y + cy z, fx b) / z`` in camera coordinates), so its
+    straight lines are exactly the straight 3-D lines, and the matching error there is
+    about the same at every depth. The end points are then triangulated. Segments
+    outside the depth range, or whose depth error
     ``z**2 * disparity_sigma_px / (fx * baseline_m)`` exceeds ``max_depth_sigma_m``,
     are dropped.
 
