@@ -305,3 +305,34 @@ def test_merge_job_failure_is_answered_with_detail(tmp_path: Path) -> None:
         assert r.status_code == 500
         assert "finder exploded" in r.json()["detail"]
         assert c.get("/healthz").status_code == 200
+
+
+def test_two_daemons_starting_a_job_at_once_run_it_once(store: Store) -> None:
+    import threading
+    import time
+
+    runs: list[str] = []
+    daemons = [_jobs(store), _jobs(store)]
+    for name, jobs in zip(("a", "b"), daemons, strict=True):
+        jobs.holder = name
+
+        def slow(name: str = name) -> dict[str, int]:
+            runs.append(name)
+            time.sleep(0.5)
+            return {"rooms": 0, "pruned_points": 0}
+
+        jobs._decay = slow  # type: ignore[method-assign]
+    start = threading.Barrier(2)
+    results: list[dict[str, object]] = []
+
+    def go(jobs: Jobs) -> None:
+        start.wait()
+        results.append(jobs.decay(trigger="schedule"))
+
+    threads = [threading.Thread(target=go, args=(j,)) for j in daemons]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(runs) == 1
+    assert sorted(bool(r["ran"]) for r in results) == [False, True]
