@@ -10,11 +10,16 @@ from service import images, shapes
 from service import schemas as s
 from service.deps import AdminDep, SettingsDep, StoreDep
 from service.routes.errors import ADMIN_ERRORS, ERRORS
+from service.settings import Settings
+from service.store import RoomState, Store
 
 router = APIRouter(prefix="/v1/rooms", tags=["rooms"], responses=ERRORS)
 
 
-def _current_weights(store: StoreDep, settings: SettingsDep, room_id: int) -> tuple:
+def _current_weights(
+    store: Store, settings: Settings, room_id: int
+) -> tuple[RoomState, np.ndarray]:
+    """The room and its points' weights as of now (decay applied)."""
     state = store.get_room(room_id)
     weights = core_model.current_weights(
         state.model, now_s=store.clock().timestamp(), config=settings.maintenance_config()
