@@ -16,6 +16,13 @@ against data from a third room of another size. Here the rooms are simulated
 - ``third_own`` (beyond the memo): each data set of the third room (an L-shaped room,
   whose views differ more) against the other data sets of all three rooms.
 
+With ``weighted`` (memo, Section 8: "the error rates are even lower when using weighted
+models that have been built up over time"), a fourth group: each data set of 914 and
+913 against one weighted model per room, built as in the memo's Appendix from that
+room's other data sets (the first is the initial model; each next one is recognized
+with ``match`` and, when it reaches the threshold, merged with ``merge_scan``; points
+seen only once are then eliminated, as in the memo's Figure 12).
+
 Scoring. A recognition is correct when it names a model of the data's own room and
 its pose is within ``max_pose_error_m`` / ``max_pose_error_rad`` of the true
 transform. A false positive is a recognition of another room's model, or of the
@@ -35,8 +42,8 @@ from typing import Any
 import numpy as np
 
 from roomrec_core.geometry import FloatArray, Pose2
-from roomrec_core.model import RoomModel
-from roomrec_core.recognize import Decision, decide
+from roomrec_core.model import RoomModel, merge_scan, prune
+from roomrec_core.recognize import Decision, decide, match
 from roomrec_core.sim import SimRoom, make_room, random_pose_in, scan
 
 DecideFn = Callable[[Mapping[int, RoomModel], FloatArray, float], Decision]
@@ -133,6 +140,9 @@ class PaperResult:
     third_own : tuple of Tally
         Per trial: each data set of the third room against the 17 models and the third
         room's other data sets.
+    weighted : tuple of Tally
+        Per trial (empty unless asked for): each data set of 914 and 913 against one
+        weighted model per room built from the room's other data sets.
     threshold : float
         The recognition threshold (share of data points matched).
     seed : int
@@ -144,6 +154,7 @@ class PaperResult:
     third_own: tuple[Tally, ...]
     threshold: float
     seed: int
+    weighted: tuple[Tally, ...] = ()
 
     @property
     def trials(self) -> int:
@@ -162,8 +173,12 @@ class PaperResult:
         return sum(self.third_own, Tally())
 
     @property
+    def weighted_total(self) -> Tally:
+        return sum(self.weighted, Tally())
+
+    @property
     def total(self) -> Tally:
-        return self.similar_total + self.novel_total + self.third_own_total
+        return self.similar_total + self.novel_total + self.third_own_total + self.weighted_total
 
     @property
     def pair_false_negative_rate(self) -> float:
@@ -184,7 +199,8 @@ class PaperSetup:
     """The rooms and data sets of the experiment (the memo's numbers by default).
 
     Sizes in metres; the memo's rooms 914 and 913 have similar dimensions, the third
-    room another size and shape.
+    room another size and shape. ``weighted_min_weight``: the low-weight elimination of
+    the weighted models (2: points seen only once are dropped).
     """
 
     n_first: int = 11
@@ -195,6 +211,7 @@ class PaperSetup:
     third_size_m: tuple[float, float] = (9.5, 6.5)
     max_pose_error_m: float = 0.5
     max_pose_error_rad: float = math.radians(5.0)
+    weighted_min_weight: float = 2.0
 
 
 DEFAULT_SETUP = PaperSetup()
@@ -280,8 +297,12 @@ def run_trial(
     threshold: float = 0.7,
     setup: PaperSetup = DEFAULT_SETUP,
     decide_fn: DecideFn = decide,
-) -> tuple[Tally, Tally, Tally]:
-    """One trial, new rooms and data sets: the (similar, novel, third_own) tallies."""
+    weighted: bool = False,
+) -> tuple[Tally, Tally, Tally, Tally]:
+    """One trial, new rooms and data sets: the (similar, novel, third_own, weighted) tallies.
+
+    The ``weighted`` tally is empty unless ``weighted`` is true.
+    """
     first, second, third = _rooms(rng, setup)
     labels: list[str] = []
     poses: list[Pose2] = []
@@ -307,8 +328,53 @@ def run_trial(
             tally += _judge(decision, labels[i], room_of, pose_of, poses[i], setup, threshold)
         return tally
 
+    def built(data_ids: list[int]) -> RoomModel:
+        # The memo's Appendix: one data set is the initial model (here the richest one),
+        # each next one is recognized against the model so far and merged when it reaches
+        # the threshold (data sets that did not, are tried again once the model has
+        # grown); then the low-weight points (seen once) are eliminated (its Figure 12).
+        model = models[data_ids[0]]
+        pending = data_ids[1:]
+        clock_s = 0.0
+        while pending:
+            left = []
+            for j in pending:
+                m = match(model, scans[j])
+                if m is not None and m.matched_fraction >= threshold:
+                    clock_s += 1.0
+                    model = merge_scan(model, scans[j], m.pose, now_s=clock_s)
+                else:
+                    left.append(j)
+            if len(left) == len(pending):
+                break
+            pending = left
+        return prune(model, min_weight=setup.weighted_min_weight) if model.uses else model
+
+    def run_weighted() -> Tally:
+        tally = Tally()
+        rooms = sorted(set(labels[:n_similar]))
+        for i in similar_ids:
+            members = [
+                sorted(
+                    (j for j in similar_ids if labels[j] == r and j != i),
+                    key=lambda j: -len(models[j]),
+                )
+                for r in rooms
+            ]
+            cands = {r: built(ids) for r, ids in enumerate(members)}
+            decision = decide_fn(cands, scans[i], threshold)
+            room_of = dict(enumerate(rooms))
+            origin_pose = {r: poses[ids[0]] for r, ids in enumerate(members)}
+            tally += _judge(decision, labels[i], room_of, origin_pose, poses[i], setup, threshold)
+        return tally
+
     third_ids = every_id[n_similar:]
-    return run(similar_ids, similar_ids), run(third_ids, similar_ids), run(third_ids, every_id)
+    return (
+        run(similar_ids, similar_ids),
+        run(third_ids, similar_ids),
+        run(third_ids, every_id),
+        run_weighted() if weighted else Tally(),
+    )
 
 
 def run_paper_experiment(
@@ -318,6 +384,7 @@ def run_paper_experiment(
     threshold: float = 0.7,
     setup: PaperSetup = DEFAULT_SETUP,
     decide_fn: DecideFn = decide,
+    weighted: bool = False,
 ) -> PaperResult:
     """Replay the memo's experiment ``trials`` times on freshly simulated rooms.
 
@@ -334,6 +401,8 @@ def run_paper_experiment(
     decide_fn : callable
         The decision rule ``(candidates, data_points_xy, threshold) -> Decision``;
         ``roomrec_core.decide`` by default.
+    weighted : bool
+        Also test against weighted models built up over time (slower).
     """
     if trials < 1:
         raise ValueError(f"trials must be at least 1, got {trials}")
@@ -341,12 +410,16 @@ def run_paper_experiment(
         raise ValueError(f"threshold is a share of data points in (0, 1], got {threshold}")
     tallies = [
         run_trial(
-            np.random.default_rng([seed, t]), threshold=threshold, setup=setup, decide_fn=decide_fn
+            np.random.default_rng([seed, t]),
+            threshold=threshold,
+            setup=setup,
+            decide_fn=decide_fn,
+            weighted=weighted,
         )
         for t in range(trials)
     ]
-    similar, novel, third_own = (tuple(group) for group in zip(*tallies, strict=True))
-    return PaperResult(similar, novel, third_own, threshold, seed)
+    similar, novel, third_own, built = (tuple(group) for group in zip(*tallies, strict=True))
+    return PaperResult(similar, novel, third_own, threshold, seed, built if weighted else ())
 
 
 def _pct(x: float) -> str:
@@ -377,6 +450,11 @@ def format_table(result: PaperResult) -> str:
         summary("decide(): 914 + 913 data sets", result.similar_total),
         summary("decide(): third room vs 914/913", result.novel_total, fn=False),
         summary("decide(): third room vs all", result.third_own_total),
+        *(
+            [summary("decide(): 914 + 913 vs weighted models", result.weighted_total)]
+            if result.weighted
+            else []
+        ),
         "",
         "Per pair: a same-room pair not fitted at the true pose reaching the threshold is a false "
         "negative; a pair",
@@ -407,6 +485,8 @@ def format_table(result: PaperResult) -> str:
     lines.append(row("all: 914 + 913", result.similar_total))
     lines.append(row("all: third vs 914/913", result.novel_total))
     lines.append(row("all: third vs all", result.third_own_total))
+    if result.weighted:
+        lines.append(row("all: 914 + 913 vs weighted", result.weighted_total))
     total = result.total
     if total.pose_errors_m:
         err_m = np.asarray(total.pose_errors_m)
@@ -429,10 +509,17 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--threshold", type=float, default=0.7, help="share of data points matched (default 0.70)"
     )
+    p.add_argument(
+        "--weighted",
+        action="store_true",
+        help="also test against weighted models built up over time (memo, Section 8; slower)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    result = run_paper_experiment(trials=args.trials, seed=args.seed, threshold=args.threshold)
+    result = run_paper_experiment(
+        trials=args.trials, seed=args.seed, threshold=args.threshold, weighted=args.weighted
+    )
     print(format_table(result))
     return 0 if result.total.false_positives == 0 else 1

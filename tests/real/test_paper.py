@@ -58,13 +58,13 @@ def test_scoring_counts_no_recognition_as_a_false_negative() -> None:
 @pytest.fixture(scope="module")
 def five_trials() -> PaperResult:
     # The done-when of issue 2 is over 5 trials; seed 1, while the command defaults to seed 0.
-    return run_paper_experiment(trials=5, seed=1)
+    return run_paper_experiment(trials=5, seed=1, weighted=True)
 
 
 @pytest.mark.slow
 def test_memo_experiment_makes_no_false_recognition(five_trials: PaperResult) -> None:
     t = five_trials.total
-    assert t.queries == 5 * (11 + 6 + 6 + 6)
+    assert t.queries == 5 * (11 + 6 + 6 + 6 + 17)
     assert t.wrong_room == 0 and t.wrong_pose == 0
     # Somewhere new (the third room against 914/913 only) is never taken for a known room.
     assert five_trials.novel_total.correct == five_trials.novel_total.queries
@@ -82,3 +82,9 @@ def test_memo_experiment_makes_no_false_recognition(five_trials: PaperResult) ->
 )
 def test_memo_experiment_misses_at_most_5_percent(five_trials: PaperResult) -> None:
     assert five_trials.similar_total.false_negative_rate <= 0.05
+
+
+@pytest.mark.slow
+def test_weighted_models_built_over_time_miss_at_most_5_percent(five_trials: PaperResult) -> None:
+    # The memo, Section 8: the error rates are even lower with weighted models.
+    assert five_trials.weighted_total.false_negative_rate <= 0.05
