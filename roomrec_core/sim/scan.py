@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 from roomrec_core.features import SegmentFilter, project_segments
-from roomrec_core.geometry import FloatArray, Pose2, wrap_angle
+from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.sim.rooms import Obstacle, SimRoom, VerticalFeature, contains, feature_array
 
 DEFAULT_FILTER = SegmentFilter()
@@ -224,7 +224,7 @@ def scan_segments(
         rng_m = np.linalg.norm(xy_scan, axis=1)
         bearing = np.arctan2(xy_scan[:, 1], xy_scan[:, 0])
         headings = np.arange(0.0, 2 * math.pi - 1e-9, VIEW_STEP_RAD)
-        offsets = np.vectorize(wrap_angle)(bearing[:, None] - headings[None, :])
+        offsets = (bearing[:, None] - headings[None, :] + math.pi) % (2 * math.pi) - math.pi
         n_views = np.maximum(np.sum(np.abs(offsets) < VIEW_FOV_RAD / 2, axis=1), 1)
         which = np.repeat(np.arange(len(xy_scan)), n_views)
         r = rng_m[which]
