@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from roomrec_core.geometry import FloatArray, Pose2
-from roomrec_core.sim.rooms import SimRoom, VerticalFeature
+from roomrec_core.sim.rooms import SimRoom
 from roomrec_core.stereo import Camera, StereoView
 from roomrec_core.stereo.camera import MIN_IMAGE_PX, check_camera
 
@@ -276,7 +276,7 @@ def _cast(
     )
 
 
-def _render_image(
+def _shade(
     scene: _Scene,
     origin_xy: FloatArray,
     yaw_rad: float,
@@ -284,8 +284,9 @@ def _render_image(
     width: int,
     height: int,
     settings: RenderSettings,
-    rng: np.random.Generator,
-) -> NDArray[np.uint8]:
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """Untextured grey levels (H, W) in 0..1, and at each pixel centre the depth (H, W) of
+    the surface seen and the ray direction (W, 2) in the room frame."""
     ss = max(1, int(settings.supersample))
     u = (np.arange(width * ss) + 0.5) / ss - 0.5  # sub-column centres, pixels
     lateral = -(u - camera.cx) / camera.fx  # robot-left per unit forward
@@ -329,9 +330,25 @@ def _render_image(
         img[:, cols] = np.where(solid, hits.fore_level[layer, cols][None, :], img[:, cols])
         seen_depth[:, cols] = np.where(solid, d_f[None, :], seen_depth[:, cols])
     img = img.reshape(height, width, ss).mean(axis=2)
-    # A smooth solid texture on whatever surface each pixel centre sees.
     centre = seen_depth.reshape(height, width, ss)[:, :, ss // 2]
     dirs_c = dirs.reshape(width, ss, 2)[:, ss // 2].astype(np.float32)
+    return img, centre, dirs_c
+
+
+def _render_image(
+    scene: _Scene,
+    origin_xy: FloatArray,
+    yaw_rad: float,
+    camera: Camera,
+    width: int,
+    height: int,
+    settings: RenderSettings,
+    rng: np.random.Generator,
+) -> NDArray[np.uint8]:
+    img, centre, dirs_c = _shade(scene, origin_xy, yaw_rad, camera, width, height, settings)
+    cam_h = np.float32(camera.height_m)
+    tan_down = ((np.arange(height) - camera.cy) / camera.fy).astype(np.float32)[:, None]
+    # A smooth solid texture on whatever surface each pixel centre sees.
     hx = np.float32(origin_xy[0]) + centre * dirs_c[None, :, 0]
     hy = np.float32(origin_xy[1]) + centre * dirs_c[None, :, 1]
     hz = np.clip(cam_h - centre * tan_down, 0.0, scene.height_m)
@@ -488,142 +505,90 @@ def visible_features(
 ) -> NDArray[np.int64]:
     """Indices into ``room.features`` of the features a scan's images really show.
 
-    A feature counts when, in at least one view, it lies inside both images and shows a
-    vertical intensity edge of at least ``min_contrast`` over at least ``min_length_m`` of
-    its height that is neither hidden behind a nearer surface (from either camera;
-    for a wall feature, on both sides of the edge) nor outside the image rows (the memo's
-    filter would drop anything shorter).
+    Read off untextured, noise-free renders of every view: a feature counts when, in at
+    least one view, both the left and the right image show, at its columns, an intensity
+    step of at least ``min_contrast`` (of full scale) with the feature's surface on one
+    side (its depth within 8 cm of the feature's), over rows spanning at least
+    ``min_length_m`` of height (the memo's filter drops anything shorter). That accounts
+    for occlusion in either camera, the image borders, and edges without contrast
+    (panels of one grey, an object's side against a background of its own grey). A post
+    shows two edges, at its silhouette's columns.
     """
-    scene = _prepare(room, settings, np.random.default_rng(0))
     feats = room.features
     if not feats:
         return np.empty(0, dtype=np.int64)
+    scene = _prepare(room, settings, np.random.default_rng(0))
     xy = np.array([[f.x_m, f.y_m] for f in feats], dtype=np.float64)
-    s, kind = _classify(room, settings)
+    _, kind = _classify(room, settings)
+    radius = np.where(kind == 1, settings.post_radius_m, 0.0)
     origin = np.array([room_from_scan.x, room_from_scan.y])
     rel = xy - origin
-    edge_bands = []
-    for i, f in enumerate(feats):
-        if kind[i] == 0:
-            edge_bands.append(_edge_band(scene, f, float(s[i]), settings, min_contrast))
-        else:
-            edge_bands.append([(max(f.z_bottom_m, 0.0), min(f.z_top_m, scene.height_m))])
-    every = np.ones(len(feats), dtype=bool)
-    left_bands = _unoccluded(room, scene, kind, xy, origin, camera, settings, edge_bands, every)
     seen = np.zeros(len(feats), dtype=bool)
     for k in range(n_views):
         yaw = room_from_scan.theta + 2.0 * math.pi * k / n_views
         c, s_ = math.cos(yaw), math.sin(yaw)
-        fwd = rel[:, 0] * c + rel[:, 1] * s_
-        left = -rel[:, 0] * s_ + rel[:, 1] * c
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = camera.cx - camera.fx * left / fwd
-            u_right = camera.cx - camera.fx * (left + camera.baseline_m) / fwd
-        in_image = (fwd > 0.1) & (u >= 2) & (u <= width - 3) & (u_right >= 2) & ~seen
-        if not in_image.any():
+        fwd = rel[:, 0] * c + rel[:, 1] * s_  # camera depth, both cameras
+        left_m = -rel[:, 0] * s_ + rel[:, 1] * c
+        todo = np.nonzero((fwd > 0.2) & ~seen)[0]
+        if len(todo) == 0:
             continue
-        # The right camera must see the edge too, or it cannot be matched.
+        rows_ok = np.ones((len(todo), height), dtype=bool)
         right_origin = origin + camera.baseline_m * np.array([s_, -c])
-        right_bands = _unoccluded(
-            room, scene, kind, xy, right_origin, camera, settings, left_bands, in_image
-        )
-        z_lo = camera.height_m - (height - 1 - camera.cy) / camera.fy * fwd
-        z_hi = camera.height_m + camera.cy / camera.fy * fwd
-        for n in np.nonzero(in_image)[0]:
-            if any(
-                min(hi, z_hi[n]) - max(lo, z_lo[n]) >= min_length_m for lo, hi in right_bands[n]
-            ):
-                seen[n] = True
+        for cam_origin, shift_m in ((origin, 0.0), (right_origin, camera.baseline_m)):
+            img, depth, _ = _shade(scene, cam_origin, yaw, camera, width, height, settings)
+            rows_ok &= _edge_rows(
+                img, depth, fwd[todo], left_m[todo] + shift_m, radius[todo], camera, min_contrast
+            )
+        for n, i in enumerate(todo):
+            run = _longest_run(rows_ok[n])
+            seen[i] = run * fwd[i] / camera.fy >= min_length_m
     return np.nonzero(seen)[0].astype(np.int64)
 
 
-def _unoccluded(
-    room: SimRoom,
-    scene: _Scene,
-    kind: NDArray[np.int64],
-    xy: FloatArray,
-    origin: FloatArray,
+def _edge_rows(
+    img: NDArray[np.float32],
+    depth: NDArray[np.float32],
+    fwd_m: FloatArray,
+    left_m: FloatArray,
+    radius_m: FloatArray,
     camera: Camera,
-    settings: RenderSettings,
-    bands: list[list[tuple[float, float]]],
-    which: NDArray[np.bool_],
-) -> list[list[tuple[float, float]]]:
-    """``bands`` (height intervals per feature) minus what hides them from ``origin``.
+    min_contrast: float,
+    *,
+    depth_tolerance_m: float = 0.08,
+) -> NDArray[np.bool_]:
+    """Rows (N, H) where the image shows each feature's edge (see ``visible_features``).
 
-    Casts the ray towards each feature selected by ``which`` and, for wall features,
-    rays two pixels to either side (both panels of the edge must show). Features not
-    selected keep their bands.
+    Features are given in this camera's frame: depth ``fwd_m``, offset ``left_m`` to the
+    left of its axis; a post (``radius_m > 0``) is looked for at both silhouette columns.
     """
-    feats = room.features
-    out = [list(b) for b in bands]
-    rel = xy - origin
-    range_m = np.linalg.norm(rel, axis=1)
-    bearing = np.arctan2(rel[:, 1], rel[:, 0])
-    clearance = np.where(kind == 1, settings.post_radius_m, 0.0) + 0.03
-    idx = np.nonzero(which)[0]
-    for offset in (0.0, 2.0 / camera.fx, -2.0 / camera.fx):
-        ang = bearing[idx] + offset
-        hits = _cast(
-            scene, origin, np.stack([np.cos(ang), np.sin(ang)], axis=1), settings.post_radius_m
-        )
-        for r, i in enumerate(idx):
-            if (offset != 0.0 and kind[i] != 0) or not out[i]:
-                continue
-            if hits.wall_depth[r] < range_m[i] - clearance[i]:
-                out[i] = []  # behind a wall
-                continue
-            for layer in range(len(hits.fore_depth)):
-                depth = hits.fore_depth[layer, r]
-                if not out[i] or not depth < range_m[i] - clearance[i]:
-                    continue
-                owner = hits.fore_owner[layer, r]
-                if kind[i] == 2 and owner >= 0 and room.obstacles[owner].group == feats[i].group:
-                    out[i] = []  # a back corner, behind its own object
-                    break
-                # What stands in front hides its height band, seen in perspective.
-                lo, hi = camera.height_m + (hits.fore_z[layer, r] - camera.height_m) * (
-                    range_m[i] / depth
-                )
-                out[i] = _subtract(out[i], float(lo), float(hi))
+    height, width = img.shape
+    out = np.zeros((len(fwd_m), height), dtype=bool)
+    centre = camera.cx - camera.fx * left_m / fwd_m
+    half = camera.fx * radius_m / fwd_m
+    for sign in (-1.0, 1.0):
+        u = centre + sign * half
+        a = np.floor(u).astype(np.int64) - 1  # pixels wholly on either side of the edge
+        b = a + 3
+        inside = (a >= 0) & (b < width)
+        if sign > 0 and not np.any(radius_m > 0):
+            break
+        for n in np.nonzero(inside & ((radius_m > 0) | (sign < 0)))[0]:
+            step = np.abs(img[:, b[n]] - img[:, a[n]]) >= min_contrast
+            near = fwd_m[n] - radius_m[n]
+            own = (np.abs(depth[:, a[n]] - near) <= depth_tolerance_m + radius_m[n]) | (
+                np.abs(depth[:, b[n]] - near) <= depth_tolerance_m + radius_m[n]
+            )
+            out[n] |= step & own
     return out
 
 
-def _subtract(spans: list[tuple[float, float]], lo: float, hi: float) -> list[tuple[float, float]]:
-    """Height intervals ``spans`` minus the interval ``[lo, hi]``."""
-    out = []
-    for a, b in spans:
-        if a < lo:
-            out.append((a, min(b, lo)))
-        if b > hi:
-            out.append((max(a, hi), b))
-    return [(a, b) for a, b in out if b > a]
-
-
-def _edge_band(
-    scene: _Scene,
-    f: VerticalFeature,
-    s: float,
-    settings: RenderSettings,
-    min_contrast: float,
-) -> list[tuple[float, float]]:
-    """Height intervals where wall feature ``f`` shows an intensity edge (metres)."""
-    # The panel clockwise of feature i: the previous wall feature along the perimeter.
-    j = int(np.searchsorted(scene.panel_s, s, side="left")) - 1
-    prev_level, prev_z = scene.panel_level[j], scene.panel_z[j]
-    cuts = sorted(
-        {0.0, scene.height_m, *np.clip([*prev_z, f.z_bottom_m, f.z_top_m], 0.0, scene.height_m)}
-    )
-    bands: list[tuple[float, float]] = []
-    for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
-        mid = 0.5 * (lo + hi)
-        a = prev_level if prev_z[0] <= mid <= prev_z[1] else settings.wall_intensity
-        b = f.intensity if f.z_bottom_m <= mid <= f.z_top_m else settings.wall_intensity
-        if abs(a - b) >= min_contrast:
-            if bands and abs(bands[-1][1] - lo) < 1e-9:
-                bands[-1] = (bands[-1][0], hi)
-            else:
-                bands.append((lo, hi))
-    return bands
+def _longest_run(mask: NDArray[np.bool_]) -> int:
+    """Length of the longest run of True in a 1-D mask."""
+    if not mask.any():
+        return 0
+    padded = np.concatenate([[0], mask.astype(np.int8), [0]])
+    change = np.flatnonzero(np.diff(padded))
+    return int(np.max(change[1::2] - change[0::2]))
 
 
 __all__ = ["RenderSettings", "default_camera", "render_scan", "render_view", "visible_features"]
