@@ -194,8 +194,10 @@ def log_part(
 
     def truth_error(ans: dict[str, Any], world_from_scan: Pose2) -> tuple[float, float] | None:
         rid = ans["room_id"]
-        if ans["outcome"] != "recognized" or rid not in world_from_room:
+        if ans["outcome"] != "recognized":
             return None
+        if rid not in world_from_room:  # one of the simulated rooms: surely the wrong place
+            return (math.inf, math.inf)
         truth = world_from_room[rid].inverse() @ world_from_scan
         return pose_error(pose_of(ans), truth)
 
