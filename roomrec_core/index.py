@@ -85,6 +85,11 @@ class IndexConfig:
     verify : int
         How many of the best-voted poses (at least ``2 * keep``) are checked against
         the model's points.
+    min_share : float
+        Rooms whose estimated matched share of the data is below this are not kept:
+        they cannot reach the recognition threshold (0.7) nor rival a winner (0.9 of
+        it). In the benchmark every room whose full fit reached 0.63 had an estimated
+        share of at least 0.49. Set it negative to keep ``keep`` rooms always.
     match_radius_m : float
         A data point agrees with the model at a voted pose when a model point lies
         within this distance (as in the full fit).
@@ -100,6 +105,7 @@ class IndexConfig:
     vote_cell_m: float = 0.4
     match_radius_m: float = 0.3
     verify: int = 64
+    min_share: float = 0.35
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_pair_m < self.max_pair_m:
@@ -235,31 +241,30 @@ class RoomIndex:
     def __init__(self, models: Mapping[int, RoomModel], *, config: IndexConfig = DEFAULT_CONFIG):
         self.config = config
         self.room_ids = np.fromiter(models.keys(), dtype=np.int64, count=len(models))
-        self._models = list(models.values())
-        self._refs = [weakref.ref(m) for m in self._models]
+        models_list = list(models.values())
+        # Weak references only: a cached index must not keep dropped models alive.
+        self._refs = [weakref.ref(m) for m in models_list]
         n_k = config.angle_bins // 2 + 1
         # (K, 2R, M): frequency, real then imaginary radial bins, room (innermost, so
         # that scoring streams over rooms).
-        self._spectra = np.empty((n_k, 2 * config.radial_bins, len(self._models)), np.float32)
+        self._spectra = np.empty((n_k, 2 * config.radial_bins, len(models_list)), np.float32)
         self._trees: list[cKDTree | None] = []
-        for n, model in enumerate(self._models):
+        for n, model in enumerate(models_list):
             found = _DESCRIPTORS.get(model, config)
             self._spectra[:, :, n] = found.spectrum
             self._trees.append(found.tree)
-        self._counts = np.array([len(m) for m in self._models], dtype=np.int64)
+        self._counts = np.array([len(m) for m in models_list], dtype=np.int64)
         self._starts = np.cumsum(self._counts) - self._counts
         self._points = (
-            np.concatenate([m.points_xy for m in self._models])
-            if self._models
-            else np.empty((0, 2))
+            np.concatenate([m.points_xy for m in models_list]) if models_list else np.empty((0, 2))
         )
 
     def __len__(self) -> int:
-        return len(self._models)
+        return len(self._refs)
 
     def holds(self, models: Mapping[int, RoomModel]) -> bool:
         """Whether this index was built from exactly these model objects and ids."""
-        if len(models) != len(self._models):
+        if len(models) != len(self._refs):
             return False
         if not np.array_equal(np.fromiter(models.keys(), np.int64, len(models)), self.room_ids):
             return False
@@ -310,16 +315,29 @@ class RoomIndex:
             The data (scan frame), metres.
         keep : int
             How many room ids to return.
+
+        Returns
+        -------
+        list of int
+            Rooms whose estimated matched share is below ``config.min_share`` are left
+            out, so fewer than ``keep`` may come back.
+        """
+        return [rid for rid, _ in self.rank_scored(data_points_xy, keep=keep)]
+
+    def rank_scored(self, data_points_xy: ArrayLike, *, keep: int) -> list[tuple[int, float]]:
+        """As :meth:`rank`, with each room's estimated matched share of the data.
+
+        The share is -1 for a room whose pose was not checked (it had too few votes).
         """
         if keep < 0:
             raise ValueError(f"keep must be >= 0, got {keep}")
         data = as_points(data_points_xy, name="data_points_xy")
-        n_rooms = len(self._models)
+        n_rooms = len(self._refs)
         if keep == 0 or n_rooms == 0:
             return []
         if len(data) < 2:
             # Nothing to rank by: keep the mapping order.
-            return [int(i) for i in self.room_ids[:keep]]
+            return [(int(i), -1.0) for i in self.room_ids[:keep]]
         # A fixed order of the points, so that the ranking does not depend on theirs.
         data = data[np.lexsort((data[:, 1], data[:, 0]))]
         # 1. descriptor similarity (and a rotation estimate) for every room
@@ -340,8 +358,9 @@ class RoomIndex:
             share = self._matched_share(data, int(short[hyp % n_s]), rot[hyp], trans[hyp])
             matched[hyp % n_s] = max(matched[hyp % n_s], share)
         room_peak = np.maximum(peak[:n_s], peak[n_s:])
-        order = np.lexsort((-score[short], -room_peak, -matched))
-        return [int(self.room_ids[short[i]]) for i in order[:keep]]
+        order = np.lexsort((-score[short], -room_peak, -matched))[:keep]
+        order = order[matched[order] >= self.config.min_share]
+        return [(int(self.room_ids[short[i]]), float(matched[i])) for i in order]
 
     def _vote_poses(
         self, data: FloatArray, rooms: NDArray[np.intp], theta_mod_pi: FloatArray
@@ -442,7 +461,7 @@ class RoomIndex:
 class _IndexCache:
     """The stacked indexes of the last few candidate sets, keyed by model identity."""
 
-    def __init__(self, size: int = 4) -> None:
+    def __init__(self, size: int = 2) -> None:
         self._size = size
         self._entries: list[RoomIndex] = []
 

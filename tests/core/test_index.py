@@ -122,7 +122,10 @@ def test_empty_inputs() -> None:
     assert prerank({}, [[0.0, 1.0], [2.0, 3.0]], keep=4) == []
     assert prerank(models, [[0.0, 1.0], [2.0, 3.0]], keep=0) == []
     assert prerank(models, np.empty((0, 2)), keep=2) == [5, 2]
-    assert sorted(prerank(models, [[0.0, 0.0], [3.0, 0.0], [3.0, 2.0]], keep=10)) == [2, 5, 9]
+    # the empty model matches nothing and is left out; the two others match all the data
+    assert sorted(prerank(models, [[0.0, 0.0], [3.0, 0.0], [3.0, 2.0]], keep=10)) == [5, 9]
+    keep_all = IndexConfig(min_share=-1.0)
+    assert len(prerank(models, [[0.0, 0.0], [3.0, 0.0]], keep=10, config=keep_all)) == 3
     with pytest.raises(ValueError, match="keep"):
         prerank(models, [[0.0, 1.0]], keep=-1)
     with pytest.raises(ValueError, match="shape"):
