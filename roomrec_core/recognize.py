@@ -119,6 +119,7 @@ def match_hypotheses(
     distinct_m: float = 0.3,
     distinct_rad: float = math.radians(3.0),
     min_fraction: float = 0.0,
+    max_optima: int = 4,
 ) -> tuple[Match, ...]:
     """Every distinct local optimum of the fit of ``model`` to the data, best first.
 
@@ -138,6 +139,8 @@ def match_hypotheses(
         Data points used to rank the alignments before refinement (early rejection).
     distinct_m, distinct_rad : float
         Refined poses closer than this are one optimum.
+    max_optima : int
+        Keep at most this many distinct optima (the best by inlier count).
     min_fraction : float
         Give up early (return nothing) when no guess brings even half this share of the data
         within twice the radius of the model: the fit cannot reach it.
@@ -193,6 +196,8 @@ def match_hypotheses(
         ):
             continue
         kept.append(p)
+        if len(kept) == max_optima:
+            break
     out = []
     for p in kept:
         pose = fit.polish_pose(lookup, data, Pose2(*map(float, p)), radius_m=radius_m)
@@ -274,6 +279,7 @@ def decide(
     same_place_agreement: float = 0.6,
     same_pose_m: float = 0.5,
     same_pose_rad: float = math.radians(5.0),
+    slide_ratio: float = 0.85,
 ) -> Decision:
     """Recognize the data among ``candidates`` (room id -> model).
 
@@ -281,10 +287,10 @@ def decide(
     the ``prerank_keep`` most promising rooms; (2) every kept room is matched and all its
     distinct fits are kept; (3) the memo's rule: the fit matching the largest share of the
     data wins, if that share reaches ``threshold``; (4) the answer must be pinned down: any
-    other fit scoring at least ``rival_ratio`` of the winner's share that is not the same
-    place makes the outcome ``ambiguous``, and so does the winner's fit when the data slid
-    by more than ``same_pose_m`` at the same rotation still scores ``rival_ratio`` of it (a
-    corridor). Two fits are the same place when they are the same
+    other fit that is not the same place and scores at least ``rival_ratio`` of the winner's
+    share makes the outcome ``ambiguous``, and so does the winner's fit when the data slid
+    by more than ``same_pose_m`` at the same rotation (then settled by least squares) still
+    scores ``slide_ratio`` of it (a corridor). Two fits are the same place when they are the same
     room at nearly the same pose (``same_pose_m``, ``same_pose_rad``), or two rooms whose
     points, mapped into the data frame, agree (each has at least ``same_place_agreement`` of
     its points within ``radius_m`` of the other's). Another pose of the same room is never
@@ -338,6 +344,7 @@ def decide(
         same_place_agreement=same_place_agreement,
         same_pose_m=same_pose_m,
         same_pose_rad=same_pose_rad,
+        slide_ratio=slide_ratio,
     )
 
 
@@ -348,14 +355,18 @@ def _slide_rival(
     *,
     radius_m: float,
     exclude_m: float,
+    exclude_rad: float,
     reach_m: float = 3.0,
     step_m: float = 0.15,
+    n_seeds: int = 12,
 ) -> tuple[Pose2, float]:
     """The best score of the data slid away from ``pose`` by more than ``exclude_m``.
 
     Scores (grid-approximate inlier counts) every translation of the data up to ``reach_m``
-    on a ``step_m`` grid at the fit's rotation, and returns the best slid pose and the ratio
-    of its score to the score at ``pose``. A corridor slides: the ratio stays near 1.
+    on a ``step_m`` grid at the fit's rotation, lets the ``n_seeds`` best slid poses settle by
+    least squares, and returns the best one that stays away from ``pose`` (by ``exclude_m``
+    or ``exclude_rad``) with the ratio of its score to the score at ``pose``. A corridor
+    slides: the ratio stays near 1.
     """
     lookup = fit.model_lookup(model)
     g = np.arange(-reach_m, reach_m + 1e-9, step_m)
@@ -363,11 +374,21 @@ def _slide_rival(
     sx, sy = gx.ravel(), gy.ravel()
     poses = np.column_stack((pose.x + sx, pose.y + sy, np.full(len(sx), pose.theta)))
     counts = fit.count_inliers(lookup, data, poses, radius_m=radius_m)
-    dist = np.hypot(sx, sy)
-    base = int(counts[np.argmin(dist)])
-    far = np.flatnonzero(dist > exclude_m)
-    k = far[np.argmax(counts[far])]
-    return Pose2(float(poses[k, 0]), float(poses[k, 1]), pose.theta), counts[k] / max(base, 1)
+    far = np.flatnonzero(np.hypot(sx, sy) > exclude_m)
+    # the best few slid poses, then let them settle into their own optimum
+    seeds = far[np.argsort(-counts[far], kind="stable")[:n_seeds]]
+    settled = fit.refine_poses(lookup, data, poses[seeds], final_radius_m=radius_m)
+    here = np.array([[pose.x, pose.y, pose.theta]])
+    settled_counts = fit.count_inliers(lookup, data, settled, radius_m=radius_m)
+    base = int(fit.count_inliers(lookup, data, here, radius_m=radius_m)[0])
+    moved = np.hypot(settled[:, 0] - pose.x, settled[:, 1] - pose.y) > exclude_m
+    turned = np.abs(np.angle(np.exp(1j * (settled[:, 2] - pose.theta)))) > exclude_rad
+    away = np.flatnonzero(moved | turned)
+    if len(away) == 0:
+        return pose, 0.0
+    k = away[np.argmax(settled_counts[away])]
+    p = settled[k]
+    return Pose2(float(p[0]), float(p[1]), float(p[2])), settled_counts[k] / max(base, 1)
 
 
 def _judge(
@@ -381,6 +402,7 @@ def _judge(
     same_place_agreement: float,
     same_pose_m: float,
     same_pose_rad: float,
+    slide_ratio: float,
 ) -> Decision:
     """Steps 3 and 4 of :func:`decide` on the collected fits."""
     if not hyps:
@@ -409,12 +431,27 @@ def _judge(
             continue
         rivals.append(h)
     slid, ratio = _slide_rival(
-        models[best.room_id], data, best.match.pose, radius_m=radius_m, exclude_m=same_pose_m
+        models[best.room_id],
+        data,
+        best.match.pose,
+        radius_m=radius_m,
+        exclude_m=same_pose_m,
+        exclude_rad=same_pose_rad,
     )
-    if ratio >= rival_ratio:
-        view = _predicted_view(models[best.room_id], slid, data, 2 * radius_m)
-        rivals.append(_Hypothesis(best.room_id, best.match, view))
+    if ratio >= slide_ratio:
+        slid_match = Match(slid, best.match.matched_fraction * ratio, 0, len(data), math.nan)
+        rivals.append(_Hypothesis(best.room_id, slid_match, np.empty((0, 2))))
     if rivals:
-        places = np.concatenate([_differences(best.view_xy, r.view_xy, radius_m) for r in rivals])
+        # where the hypotheses predict different features, anywhere in the models, mapped
+        # into the data frame (the robot may have to move to look)
+        mine = best.match.pose.inverse().apply(models[best.room_id].points_xy)
+        places = np.concatenate(
+            [
+                _differences(
+                    mine, r.match.pose.inverse().apply(models[r.room_id].points_xy), radius_m
+                )
+                for r in rivals
+            ]
+        )
         return Decision("ambiguous", best.room_id, best.match, ranked, places)
     return Decision("recognized", best.room_id, best.match, ranked)

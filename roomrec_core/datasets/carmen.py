@@ -164,7 +164,7 @@ def station_views(
     *,
     spacing_m: float = 2.0,
     window_m: float = 2.0,
-    view_range_m: float = 8.0,
+    view_range_m: float = 16.0,
     max_range_m: float = 50.0,
     convention: BeamConvention = "fixed_step",
     cell_size_m: float = CELL_SIZE_M,
@@ -175,7 +175,10 @@ def station_views(
     nearest that arc length). A view pastes together the scans taken within ``window_m`` of
     travel before or after the station (a turn on the spot costs no travel, so all of its scans
     count), expressed in the station frame and limited to ``view_range_m`` around the station,
-    then reduced to occupied cells.
+    then reduced to occupied cells. The default range of 16 m (the lasers reach 50 m or more)
+    gives views of ~90-200 cells: far walls are sampled sparsely, so the count grows slowly
+    with range, while corridor segments cut at 8 m look alike far more often (measured on the
+    four buildings: about three times as many wrong best fits).
 
     Returns
     -------
@@ -213,7 +216,7 @@ def load_station_views(
     *,
     spacing_m: float = 2.0,
     window_m: float = 2.0,
-    view_range_m: float = 8.0,
+    view_range_m: float = 16.0,
 ) -> list[StationView]:
     """Read a Carmen log and cut it into station views (see :func:`station_views`)."""
     return station_views(
