@@ -59,8 +59,14 @@ def _right(pose: Pose2, truth: Pose2) -> bool:
     return dt <= RIGHT_M and dr <= RIGHT_RAD
 
 
-def bench_roomrec(pairs: list[tuple[StationView, StationView, Pose2]]) -> tuple[float, float]:
-    """Share right and median milliseconds of ``match`` over the pairs."""
+def bench_roomrec(
+    pairs: list[tuple[StationView, StationView, Pose2]],
+) -> tuple[float, float, float]:
+    """Share right, median wall-clock ms and median CPU ms of ``match`` over the pairs.
+
+    The CPU time (``time.process_time``) is printed beside the wall time because the machine
+    is shared: under load the wall time also counts the waits for a core.
+    """
     models: dict[int, RoomModel] = {}
     build_s = []
     for a, _, _ in pairs:
@@ -71,14 +77,15 @@ def bench_roomrec(pairs: list[tuple[StationView, StationView, Pose2]]) -> tuple[
             model_lines(m)
             build_s.append(time.perf_counter() - t0)
             models[a.index] = m
-    times, right = [], 0
+    times, cpu, right = [], [], 0
     for a, b, truth in pairs:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         found = match(models[a.index], b.points_xy)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         right += found is not None and _right(found.pose, truth)
     print(f"  model preparation (once per model): median {1000 * np.median(build_s):.2f} ms")
-    return right / len(pairs), 1000 * float(np.median(times))
+    return right / len(pairs), 1000 * float(np.median(times)), 1000 * float(np.median(cpu))
 
 
 def bench_open3d(pairs: list[tuple[StationView, StationView, Pose2]]) -> tuple[float, float] | None:
@@ -135,8 +142,11 @@ def main() -> None:
         f"  intel: {len(views)} station views, {len(pairs)} true pairs "
         f"(overlap >= {MIN_OVERLAP:.0%}), median {np.median(cells):.0f} cells a view"
     )
-    share, ms = bench_roomrec(pairs)
-    print(f"  roomrec match: right {share:.1%} (0.3 m / 3 deg), median {ms:.2f} ms a match")
+    share, ms, cpu_ms = bench_roomrec(pairs)
+    print(
+        f"  roomrec match: right {share:.1%} (0.3 m / 3 deg), median {ms:.2f} ms a match "
+        f"(CPU {cpu_ms:.2f} ms)"
+    )
     o3d = bench_open3d(pairs)
     if o3d is None:
         print("  open3d: not installed (optional extra `open3d`), comparison skipped")

@@ -85,12 +85,14 @@ def hough_lines(
     r_off = r_bin.min(initial=0)
     r_span = r_bin.max(initial=0) - r_off + 1
     key = a_bin * r_span + (r_bin - r_off)
-    keys, votes = np.unique(key, return_counts=True)
-    order = np.argsort(-votes, kind="stable")
+    votes = np.bincount(key, minlength=n_ang * r_span)
+    n_top = min(4 * n_lines, len(votes))
+    top = np.argpartition(-votes, n_top - 1)[:n_top]
+    top = top[np.lexsort((top, -votes[top]))]  # most votes first, ties by bucket: order-free
+    top = top[votes[top] > 0]
 
     # refit the best buckets' lines at once (total least squares on the band's points)
-    top = order[: 4 * n_lines]
-    ab, rb = np.divmod(keys[top], r_span)
+    ab, rb = np.divmod(top, r_span)
     phi0 = (ab + 0.5) * (math.pi / n_ang)
     rho0 = (rb + r_off + 0.5) * rho_bin_m
     band = (
@@ -320,18 +322,21 @@ def translation_vote_guesses(
     data_xy: FloatArray,
     rotations_rad: FloatArray,
     *,
-    bin_m: float = CELL_SIZE_M,
+    bin_m: float = 0.4,
     peaks_per_rotation: int = 2,
+    max_model_points: int = 64,
 ) -> FloatArray:
     """For each rotation, the translations most model/data point pairs agree on.
 
     Every (model point, rotated data point) pair votes for the translation between them on a
-    ``bin_m`` grid (a sparse cross-correlation of the two point sets); the best bins (3x3
-    smoothed) of each rotation give the guesses, shape (G, 3).
+    ``bin_m`` grid (a sparse cross-correlation of the two point sets); the best bins of each
+    rotation, refined to the mean vote of their 3x3 neighbourhood, give the guesses, (G, 3).
+    At most about ``max_model_points`` (evenly strided) model points vote.
     """
     n_rot = len(rotations_rad)
     if n_rot == 0 or len(model_xy) == 0 or len(data_xy) == 0:
         return np.empty((0, 3))
+    model_xy = model_xy[:: max(1, len(model_xy) // max_model_points)]
     c, s = np.cos(rotations_rad), np.sin(rotations_rad)
     rdx = c[:, None] * data_xy[None, :, 0] - s[:, None] * data_xy[None, :, 1]
     rdy = s[:, None] * data_xy[None, :, 0] + c[:, None] * data_xy[None, :, 1]
@@ -343,14 +348,7 @@ def translation_vote_guesses(
     w = int(ix.max() - x0) + 2
     h = int(iy.max() - y0) + 2
     key = (np.arange(n_rot)[:, None] * h + (iy - y0)) * w + (ix - x0)
-    grid = np.bincount(key.ravel(), minlength=n_rot * h * w).reshape(n_rot, h, w)
-    sm = grid.astype(np.int32)
-    sm[:, 1:] += grid[:, :-1]
-    sm[:, :-1] += grid[:, 1:]
-    sm2 = sm.copy()
-    sm2[:, :, 1:] += sm[:, :, :-1]
-    sm2[:, :, :-1] += sm[:, :, 1:]
-    flat = sm2.reshape(n_rot, -1)
+    flat = np.bincount(key.ravel(), minlength=n_rot * h * w).reshape(n_rot, -1)
     k = min(peaks_per_rotation, flat.shape[1])
     top = np.argpartition(-flat, k - 1, axis=1)[:, :k]
     out = np.empty((n_rot, k, 3))

@@ -142,8 +142,8 @@ def match_hypotheses(
     max_optima : int
         Keep at most this many distinct optima (the best by inlier count).
     min_fraction : float
-        Give up early (return nothing) when no guess brings even half this share of the data
-        within twice the radius of the model: the fit cannot reach it.
+        Give up early (return nothing) when no guess brings even 60% of this share of the
+        data within twice the radius of the model: the fit cannot reach it.
 
     Returns
     -------
@@ -152,12 +152,44 @@ def match_hypotheses(
         variance. Empty when no alignment could be formed.
     """
     data = _as_cells(model, data_points_xy)
+    return _fit_cells(
+        model,
+        data,
+        align.hough_lines(data),
+        radius_m=radius_m,
+        n_guesses=n_guesses,
+        min_line_guesses=min_line_guesses,
+        n_vote_rotations=n_vote_rotations,
+        prescore_points=prescore_points,
+        distinct_m=distinct_m,
+        distinct_rad=distinct_rad,
+        min_fraction=min_fraction,
+        max_optima=max_optima,
+    )
+
+
+def _fit_cells(
+    model: RoomModel,
+    data: FloatArray,
+    d_lines: align.Lines,
+    *,
+    radius_m: float,
+    n_guesses: int,
+    min_line_guesses: int,
+    n_vote_rotations: int,
+    prescore_points: int,
+    distinct_m: float,
+    distinct_rad: float,
+    min_fraction: float,
+    max_optima: int,
+) -> tuple[Match, ...]:
+    """:func:`match_hypotheses` on data already reduced to cells, with its lines."""
     if len(data) < 3 or len(model) < 3:
         return ()
     lookup = fit.model_lookup(model)
 
     # 1. initial alignments: line pairs (memo), else/also the coarse rotation search
-    m_lines, d_lines = align.model_lines(model), align.hough_lines(data)
+    m_lines = align.model_lines(model)
     guesses, right_angle_err = align.line_pair_guesses(m_lines, d_lines)
     rot = align.rotation_candidates(m_lines, d_lines, n_rotations=n_vote_rotations)
     rot = np.concatenate((rot, rot + math.pi))
@@ -175,7 +207,7 @@ def match_hypotheses(
     # 2. early rejection: rank guesses by inliers of a data subsample, memo's angle rank on ties
     step = max(1, len(data) // prescore_points)
     score = fit.count_inliers(lookup, data[::step], guesses, radius_m=2 * radius_m)
-    if score.max() < 0.5 * min_fraction * len(data[::step]):
+    if score.max() < 0.6 * min_fraction * len(data[::step]):
         return ()
     order = np.lexsort((right_angle_err, -score))[:n_guesses]
 
@@ -327,10 +359,22 @@ def decide(
 
     # 2. all distinct fits of every kept room
     hyps: list[_Hypothesis] = []
+    data_lines = align.hough_lines(data)
     for rid in ids:
         model = candidates[rid]
-        found = match_hypotheses(
-            model, data, radius_m=radius_m, min_fraction=rival_ratio * threshold
+        found = _fit_cells(
+            model,
+            data,
+            data_lines,
+            radius_m=radius_m,
+            n_guesses=10,
+            min_line_guesses=8,
+            n_vote_rotations=3,
+            prescore_points=48,
+            distinct_m=0.3,
+            distinct_rad=math.radians(3.0),
+            min_fraction=rival_ratio * threshold,
+            max_optima=4,
         )
         for m in found:
             hyps.append(_Hypothesis(rid, m, _predicted_view(model, m.pose, data, 2 * cell)))
