@@ -91,17 +91,17 @@ def hough_lines(
     top = top[np.lexsort((top, -votes[top]))]  # most votes first, ties by bucket: order-free
     top = top[votes[top] > 0]
 
-    # refit the best buckets' lines at once (total least squares on the band's points)
-    ab, rb = np.divmod(top, r_span)
-    phi0 = (ab + 0.5) * (math.pi / n_ang)
-    rho0 = (rb + r_off + 0.5) * rho_bin_m
+    # refit the best buckets' lines at once (total least squares on the band's points
+    # around each bucket's mean line: a bucket's edge may run right along a wall)
+    phi0 = np.bincount(key, weights=phi, minlength=len(votes))[top] / votes[top]
+    rho0 = np.bincount(key, weights=rho, minlength=len(votes))[top] / votes[top]
     band = (
         np.abs(
             -points_xy[None, :, 0] * np.sin(phi0)[:, None]
             + points_xy[None, :, 1] * np.cos(phi0)[:, None]
             - rho0[:, None]
         )
-        < max(inlier_m, rho_bin_m)
+        < inlier_m
     ).astype(np.float64)
     cnt = band.sum(axis=1)
     cen = band @ points_xy / np.maximum(cnt, 1)[:, None]

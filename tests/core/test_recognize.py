@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from roomrec_core import Pose2, RoomModel, decide, match
+from roomrec_core import Pose2, RoomModel, decide, match, recognize
 
 SPACING_M = 0.5  # features at least this far apart: one per 1-foot cell in any frame
 
@@ -154,10 +156,24 @@ def test_decide_treats_two_models_of_the_same_place_as_one() -> None:
     assert dt < 0.05 and dr < math.radians(1.0)
 
 
-def test_decide_keeps_only_the_preranked_rooms_in_lost_mode() -> None:
+def test_decide_fits_only_the_rooms_the_index_keeps_in_lost_mode(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     rng = np.random.default_rng(16)
     models = {k: RoomModel.from_points(room(rng, width_m=5.0 + k, depth_m=4.0)) for k in range(5)}
     models[99] = RoomModel.from_points(ROOM)
-    data = TRUTH.inverse().apply(ROOM)
-    d = decide(models, data, prerank_keep=6)
+    calls: list[tuple[int, int]] = []
+
+    def spy(cands: Mapping[int, RoomModel], data: np.ndarray, *, keep: int) -> list[int]:
+        calls.append((len(cands), keep))
+        return [99, 0]
+
+    monkeypatch.setattr(recognize, "prerank", spy)
+    d = decide(models, TRUTH.inverse().apply(ROOM), prerank_keep=2)
+    assert calls == [(6, 2)]
     assert d.outcome == "recognized" and d.room_id == 99
+    assert {c.room_id for c in d.candidates} <= {99, 0}
+    # with no more rooms than the index would keep, every room is fitted without it
+    calls.clear()
+    assert decide(models, TRUTH.inverse().apply(ROOM), prerank_keep=6).room_id == 99
+    assert calls == []
