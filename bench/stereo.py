@@ -6,6 +6,8 @@
 - feature precision and recall on rendered scans of several simulated rooms and poses
   (a feature is found when a groundplane point lies within one grid cell of it; recall
   over the true features within 6 m that the images show);
+- recognition of stereo scans against models built from point scans of the same rooms
+  (another viewpoint): the share recognized as the right room, and the pose error;
 - edge-disparity accuracy on the real Middlebury "Motorcycle" pair shipped in scikit-image.
 """
 
@@ -115,6 +117,60 @@ def bench_features(n_scans: int = 8) -> None:
         )
 
 
+def bench_recognition(n_rooms: int = 6) -> None:
+    from roomrec_core import recognize
+    from roomrec_core.model import RoomModel
+    from roomrec_core.sim import scan
+
+    camera = default_camera(width=640, height=480)
+    rng = np.random.default_rng(300)
+    rooms = [
+        make_room(
+            rng,
+            width_m=float(rng.uniform(4.0, 10.0)),
+            depth_m=float(rng.uniform(3.5, 7.0)),
+            shape="L" if i % 3 == 2 else "rect",
+        )
+        for i in range(n_rooms)
+    ]
+    # Each room's model: one points scan (its frame is the room frame).
+    model_poses = [random_pose_in(room, rng) for room in rooms]
+    models = {
+        i: RoomModel.from_points(scan(room, pose, rng))
+        for i, (room, pose) in enumerate(zip(rooms, model_poses, strict=True))
+    }
+    right, right_points, wrong, wrong_points, errors_m, errors_deg = 0, 0, 0, 0, [], []
+    for i, room in enumerate(rooms):
+        pose = random_pose_in(room, rng)  # the stereo scan's room_from_scan
+        views = render_scan(room, pose, camera, rng)
+        points = project_segments(extract_segments(views, camera))
+        try:
+            decision = recognize.decide(models, points)
+            baseline = recognize.decide(models, scan(room, pose, rng))  # a points scan there
+        except NotImplementedError:
+            print("recognition: roomrec_core.recognize.decide is still a stub; skipped")
+            return
+        right_points += baseline.outcome == "recognized" and baseline.room_id == i
+        wrong_points += baseline.outcome == "recognized" and baseline.room_id != i
+        wrong += decision.outcome == "recognized" and decision.room_id != i
+        if decision.outcome == "recognized" and decision.room_id == i and decision.match:
+            right += 1
+            d_m, d_rad = decision.match.pose.distance_to(model_poses[i].inverse() @ pose)
+            errors_m.append(d_m)
+            errors_deg.append(float(np.degrees(d_rad)))
+    pose_text = (
+        f"; pose error median {np.median(errors_m):.3f} m / {np.median(errors_deg):.2f} deg, "
+        f"max {np.max(errors_m):.3f} m / {np.max(errors_deg):.2f} deg"
+        if errors_m
+        else ""
+    )
+    print(
+        f"recognition, 18-view stereo scans vs {n_rooms} points-scan models (other viewpoints): "
+        f"{right}/{n_rooms} right room, {wrong} wrong{pose_text}; points scans from the same "
+        f"poses: {right_points}/{n_rooms} right, {wrong_points} wrong"
+    )
+
+
 def bench_real_pair() -> None:
     try:
         from skimage import data
@@ -150,6 +206,7 @@ def bench_real_pair() -> None:
 def main() -> None:
     bench_speed()
     bench_features()
+    bench_recognition()
     bench_real_pair()
 
 
