@@ -215,3 +215,30 @@ def test_absurd_calibration_is_rejected(change: dict[str, float], message: str) 
 def test_bad_config_is_rejected() -> None:
     with pytest.raises(ValueError, match="min_depth_m"):
         StereoConfig(min_depth_m=5.0, max_depth_m=2.0)
+
+
+@pytest.mark.parametrize(
+    ("config", "kept_depths_m"),
+    [
+        (StereoConfig(), [2.5, 5.0]),
+        (StereoConfig(max_depth_m=4.0), [2.5]),  # the depth limit
+        (StereoConfig(min_depth_m=3.0), [5.0]),
+        # sigma_z = z^2 * 0.2 px / (fx b) = 0.11 m at 5 m, 0.03 m at 2.5 m (320 px wide)
+        (StereoConfig(max_depth_sigma_m=0.05), [2.5]),
+    ],
+)
+def test_depth_limits_and_depth_error_growth_drop_far_segments(
+    config: StereoConfig, kept_depths_m: list[float]
+) -> None:
+    # Seams on the wall x = 8 seen from x = 5.5 (2.5 m away) and from x = 3 (5 m away).
+    room = _box_room([(8.0, 3.5, 0.85), (8.0, 2.0, 0.2)])
+    found = []
+    for x_robot in (5.5, 3.0):
+        view = render_view(
+            room, Pose2(x_robot, 3.0, 0.0), CAMERA, np.random.default_rng(6), width=320, height=240
+        )
+        seg = extract_segments([view], CAMERA, config=config)
+        if len(seg):
+            assert_allclose(0.5 * (seg[:, 0] + seg[:, 3]), 8.0 - x_robot, atol=0.3)
+            found.append(8.0 - x_robot)
+    assert found == kept_depths_m
