@@ -1,16 +1,20 @@
 """Rectified stereo renders of a simulated room, with the true visible features.
 
-A ray caster per image column: walls are vertical planes (and free-standing features
-thin vertical posts), so each column's ray hits one surface at one depth; each row of
-that column is then floor, surface or ceiling by its elevation angle. Columns are
-supersampled so edges land at sub-pixel positions, as a real camera would see them.
+A ray caster per image column: walls, obstacle faces and posts are vertical, so each
+column's ray meets the wall at one depth and up to four nearer posts or faces; each row
+of that column is then floor, ceiling or one of those surfaces by its elevation angle
+(a post or face covers only its own height band; nothing has a top face). Columns are
+supersampled so edges land at sub-pixel positions, as a real camera would see them; a
+smooth solid texture, an optional lens blur and Gaussian noise are added last.
 
 Painting (see ``VerticalFeature.intensity``): going counter-clockwise along the wall
 polygon, the panel from one wall feature to the next has the first feature's grey
 level over that feature's height range ``[z_bottom_m, z_top_m]`` and the wall's base
 grey level elsewhere, so every vertical intensity edge on a wall is a feature (door
-frames and windows become bands). A feature farther than ``wall_snap_m`` from every
-wall is a post of radius ``post_radius_m`` in its own grey level.
+frames and windows become bands). ``room.obstacles`` are boxes: each face of a
+footprint, up to the obstacle's height, in the grey level of the feature at its first
+corner. Any other feature farther than ``wall_snap_m`` from every wall is a post of
+radius ``post_radius_m`` in its own grey level over its own height band.
 
 Rig geometry (the same one :func:`roomrec_core.stereo.extract_segments` assumes): the
 left camera's optical centre is on the robot's vertical axis at ``camera.height_m``
