@@ -115,11 +115,12 @@ def match_hypotheses(
     n_guesses: int = 10,
     min_line_guesses: int = 8,
     n_vote_rotations: int = 3,
-    prescore_points: int = 48,
+    prescore_points: int = 32,
     distinct_m: float = 0.3,
     distinct_rad: float = math.radians(3.0),
     min_fraction: float = 0.0,
     max_optima: int = 4,
+    data_lines: align.Lines | None = None,
 ) -> tuple[Match, ...]:
     """Every distinct local optimum of the fit of ``model`` to the data, best first.
 
@@ -141,6 +142,9 @@ def match_hypotheses(
         Refined poses closer than this are one optimum.
     max_optima : int
         Keep at most this many distinct optima (the best by inlier count).
+    data_lines : Lines, optional
+        The data's :func:`~roomrec_core.align.hough_lines`, when already computed (``decide``
+        matches one data set against many rooms).
     min_fraction : float
         Give up early (return nothing) when no guess brings even 60% of this share of the
         data within twice the radius of the model: the fit cannot reach it.
@@ -152,44 +156,13 @@ def match_hypotheses(
         variance. Empty when no alignment could be formed.
     """
     data = _as_cells(model, data_points_xy)
-    return _fit_cells(
-        model,
-        data,
-        align.hough_lines(data),
-        radius_m=radius_m,
-        n_guesses=n_guesses,
-        min_line_guesses=min_line_guesses,
-        n_vote_rotations=n_vote_rotations,
-        prescore_points=prescore_points,
-        distinct_m=distinct_m,
-        distinct_rad=distinct_rad,
-        min_fraction=min_fraction,
-        max_optima=max_optima,
-    )
-
-
-def _fit_cells(
-    model: RoomModel,
-    data: FloatArray,
-    d_lines: align.Lines,
-    *,
-    radius_m: float,
-    n_guesses: int,
-    min_line_guesses: int,
-    n_vote_rotations: int,
-    prescore_points: int,
-    distinct_m: float,
-    distinct_rad: float,
-    min_fraction: float,
-    max_optima: int,
-) -> tuple[Match, ...]:
-    """:func:`match_hypotheses` on data already reduced to cells, with its lines."""
     if len(data) < 3 or len(model) < 3:
         return ()
     lookup = fit.model_lookup(model)
 
-    # 1. initial alignments: line pairs (memo), else/also the coarse rotation search
+    # 1. initial alignments: line pairs (memo), and votes for the dominant rotations
     m_lines = align.model_lines(model)
+    d_lines = align.hough_lines(data) if data_lines is None else data_lines
     guesses, right_angle_err = align.line_pair_guesses(m_lines, d_lines)
     rot = align.rotation_candidates(m_lines, d_lines, n_rotations=n_vote_rotations)
     rot = np.concatenate((rot, rot + math.pi))
@@ -362,19 +335,12 @@ def decide(
     data_lines = align.hough_lines(data)
     for rid in ids:
         model = candidates[rid]
-        found = _fit_cells(
+        found = match_hypotheses(
             model,
             data,
-            data_lines,
             radius_m=radius_m,
-            n_guesses=10,
-            min_line_guesses=8,
-            n_vote_rotations=3,
-            prescore_points=48,
-            distinct_m=0.3,
-            distinct_rad=math.radians(3.0),
             min_fraction=rival_ratio * threshold,
-            max_optima=4,
+            data_lines=data_lines,
         )
         for m in found:
             hyps.append(_Hypothesis(rid, m, _predicted_view(model, m.pose, data, 2 * cell)))
