@@ -74,12 +74,6 @@ def test_memo_experiment_makes_no_false_recognition(five_trials: PaperResult) ->
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="decide() answers 'ambiguous' when the top candidates are models of the same room "
-    "at the right pose taken from other viewpoints (its same-place agreement test); see the "
-    "report of issue 2",
-    strict=False,
-)
 def test_memo_experiment_misses_at_most_5_percent(five_trials: PaperResult) -> None:
     assert five_trials.similar_total.false_negative_rate <= 0.05
 
