@@ -72,7 +72,8 @@ def detect_edges(image: NDArray[np.uint8], *, config: StereoConfig = DEFAULT_CON
     -------
     Edges
         Canny edge pixels whose gradient is within ``max_edge_tilt_deg`` of horizontal and
-        peaks along their row, sorted by (row, column).
+        peaks along their row, sorted by (row, column); none within ``2 smooth_sigma_px + 1``
+        columns of the left and right borders.
     """
     smooth_f = np.asarray(
         cv2.GaussianBlur(image.astype(np.float32), (0, 0), config.smooth_sigma_px), dtype=np.float32
@@ -86,6 +87,10 @@ def detect_edges(image: NDArray[np.uint8], *, config: StereoConfig = DEFAULT_CON
     mag = np.abs(gx)
     peak = np.zeros_like(mask)
     peak[:, 1:-1] = (mag[:, 1:-1] >= mag[:, :-2]) & (mag[:, 1:-1] > mag[:, 2:])
+    # Near the left and right borders the smoothing sees a mirrored image: no edges there.
+    margin = int(math.ceil(2.0 * config.smooth_sigma_px)) + 1
+    peak[:, :margin] = False
+    peak[:, -margin:] = False
     steep = np.abs(gy) <= math.tan(math.radians(config.max_edge_tilt_deg)) * mag
     row, col = np.nonzero(mask & peak & steep)
     row = row.astype(np.int64)

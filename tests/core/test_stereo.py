@@ -36,7 +36,7 @@ def _box_room(features: list[tuple[float, float, float]], *, height_m: float = 2
 
 
 def _step_pair(
-    edges_px: list[float], levels: list[float], disparity_px: float, *, width: int = 200
+    edges_px: list[float], levels: list[float], disparity_px: float, *, width: int = 240
 ) -> tuple[np.ndarray, np.ndarray]:
     """Rows of an anti-aliased step profile, and the same profile shifted left by the disparity."""
 
@@ -80,7 +80,7 @@ def test_match_edges_recovers_a_known_subpixel_disparity(
     left, right = _step_pair(edges, levels, disparity)
     el, er = detect_edges(left), detect_edges(right)
     m = match_edges(el, er, width=left.shape[1], min_disparity_px=1.0, max_disparity_px=70.0)
-    visible = [e for e in edges if e - disparity > 3]  # edges still inside the right image
+    visible = [e for e in edges if e - disparity > 4]  # edges clear of the right image border
     assert len(m) >= 0.9 * 40 * len(visible)
     assert_allclose(m.disparity_px, disparity, atol=0.15)
 
@@ -89,7 +89,11 @@ def test_match_edges_rejects_contrast_of_the_wrong_sign() -> None:
     left, _ = _step_pair([100.0], [50.0, 200.0], 10.0)
     right = 255 - _step_pair([100.0], [50.0, 200.0], 10.0)[1]  # same edge, inverted contrast
     m = match_edges(
-        detect_edges(left), detect_edges(right), width=200, min_disparity_px=1, max_disparity_px=40
+        detect_edges(left),
+        detect_edges(right),
+        width=left.shape[1],
+        min_disparity_px=1,
+        max_disparity_px=40,
     )
     assert len(m) == 0
 
