@@ -19,7 +19,7 @@ against data from a third room of another size. Here the rooms are simulated
 With ``weighted`` (memo, Section 8: "the error rates are even lower when using weighted
 models that have been built up over time"), a fourth group: each data set of 914 and
 913 against one weighted model per room, built as in the memo's Appendix from that
-room's other data sets (the first is the initial model; each next one is recognized
+room's other data sets (the richest is the initial model; each next one is recognized
 with ``match`` and, when it reaches the threshold, merged with ``merge_scan``; points
 seen only once are then eliminated, as in the memo's Figure 12).
 
@@ -27,8 +27,11 @@ Scoring. A recognition is correct when it names a model of the data's own room a
 its pose is within ``max_pose_error_m`` / ``max_pose_error_rad`` of the true
 transform. A false positive is a recognition of another room's model, or of the
 right room with a wrong pose. A false negative is no recognition (unrecognized or
-ambiguous) although a model of the same room was among the candidates (always the
-case here). Rates are over all data sets tested.
+ambiguous) although a model of the same room was among the candidates; for the
+``novel`` group, where there is none, not recognizing is the right answer. Rates are
+over the data sets of each group. The memo's own figures are per model-data pair, so
+the table also gives the memo's rule per pair (each pair as if that model were the only
+candidate).
 """
 
 from __future__ import annotations
