@@ -88,8 +88,13 @@ def bench_roomrec(
     return right / len(pairs), 1000 * float(np.median(times)), 1000 * float(np.median(cpu))
 
 
-def bench_open3d(pairs: list[tuple[StationView, StationView, Pose2]]) -> tuple[float, float] | None:
-    """Share right and median ms of Open3D FPFH + RANSAC + ICP, or None without open3d."""
+def bench_open3d(
+    pairs: list[tuple[StationView, StationView, Pose2]],
+) -> tuple[float, float, float] | None:
+    """Share right, median wall ms and median CPU ms of Open3D FPFH + RANSAC + ICP.
+
+    ``None`` when open3d does not import.
+    """
     try:
         o3d: Any = importlib.import_module("open3d")
     except ImportError:
@@ -103,9 +108,9 @@ def bench_open3d(pairs: list[tuple[StationView, StationView, Pose2]]) -> tuple[f
         pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.9, max_nn=30))
         return pc
 
-    times, right = [], 0
+    times, cpu, right = [], [], 0
     for a, b, truth in pairs:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         src, dst = cloud(b.points_xy), cloud(a.points_xy)
         param = o3d.geometry.KDTreeSearchParamHybrid(radius=1.5, max_nn=100)
         fs = reg.compute_fpfh_feature(src, param)
@@ -126,9 +131,10 @@ def bench_open3d(pairs: list[tuple[StationView, StationView, Pose2]]) -> tuple[f
             src, dst, 0.3, ransac.transformation, reg.TransformationEstimationPointToPoint()
         )
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         m = np.asarray(icp.transformation)
         right += _right(Pose2(float(m[0, 3]), float(m[1, 3]), math.atan2(m[1, 0], m[0, 0])), truth)
-    return right / len(pairs), 1000 * float(np.median(times))
+    return right / len(pairs), 1000 * float(np.median(times)), 1000 * float(np.median(cpu))
 
 
 def main() -> None:
@@ -151,9 +157,12 @@ def main() -> None:
     if o3d is None:
         print("  open3d: not installed (optional extra `open3d`), comparison skipped")
         return
-    o_share, o_ms = o3d
-    print(f"  open3d FPFH+RANSAC+ICP: right {o_share:.1%}, median {o_ms:.2f} ms a match")
-    print(f"  roomrec is {o_ms / ms:.1f}x faster")
+    o_share, o_ms, o_cpu = o3d
+    print(
+        f"  open3d FPFH+RANSAC+ICP: right {o_share:.1%}, median {o_ms:.2f} ms a match "
+        f"(CPU {o_cpu:.2f} ms)"
+    )
+    print(f"  roomrec is {o_ms / ms:.1f}x faster (wall), {o_cpu / cpu_ms:.1f}x (CPU)")
 
 
 if __name__ == "__main__":

@@ -109,6 +109,8 @@ def evaluate(
     log: str | Path,
     *,
     spacing_m: float = 2.0,
+    view_range_m: float = 16.0,
+    window_m: float = 2.0,
     threshold: float = 0.7,
     prerank_keep: int | None = None,
     max_queries: int | None = None,
@@ -121,8 +123,9 @@ def evaluate(
     ----------
     log : path
         A ``*-corrected.log(.gz)``.
-    spacing_m : float
-        Station spacing along the trajectory.
+    spacing_m, view_range_m, window_m : float
+        Station spacing, view range and travel window of the station views
+        (see :func:`~roomrec_core.datasets.carmen.station_views`).
     threshold : float
         Recognition threshold passed to ``decide``.
     prerank_keep : int, optional
@@ -132,7 +135,9 @@ def evaluate(
     progress : callable, optional
         Receives a progress line now and then.
     """
-    views = load_station_views(log, spacing_m=spacing_m)
+    views = load_station_views(
+        log, spacing_m=spacing_m, window_m=window_m, view_range_m=view_range_m
+    )
     half = len(views) // 2
     model_views, query_views = views[:half], views[half:]
     if max_queries is not None and max_queries < len(query_views):
@@ -216,6 +221,8 @@ def add_parser(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser("carmen", help="evaluate on a Carmen log")
     p.add_argument("log", help="path to a *-corrected.log(.gz)")
     p.add_argument("--spacing-m", type=float, default=2.0, help="station spacing (m)")
+    p.add_argument("--view-range-m", type=float, default=16.0, help="station view range (m)")
+    p.add_argument("--window-m", type=float, default=2.0, help="travel pasted into a view (m)")
     p.add_argument("--threshold", type=float, default=0.7, help="recognition threshold")
     p.add_argument(
         "--prerank-keep",
@@ -231,6 +238,8 @@ def run(args: argparse.Namespace) -> int:
     report = evaluate(
         args.log,
         spacing_m=args.spacing_m,
+        view_range_m=args.view_range_m,
+        window_m=args.window_m,
         threshold=args.threshold,
         prerank_keep=args.prerank_keep,
         max_queries=args.max_queries,
