@@ -15,7 +15,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Literal
@@ -99,6 +102,25 @@ def match_record(m: Match | None) -> MatchRecord | None:
     )
 
 
+class RoomLocks:
+    """One re-entrant lock per room, for the writers of this process."""
+
+    def __init__(self) -> None:
+        self._guard = threading.Lock()
+        self._locks: dict[int, threading.RLock] = {}
+
+    @contextmanager
+    def hold(self, room_id: int | None) -> Iterator[None]:
+        """Hold room ``room_id``'s lock (nothing when ``None``)."""
+        if room_id is None:
+            yield
+            return
+        with self._guard:
+            lock = self._locks.setdefault(room_id, threading.RLock())
+        with lock:
+            yield
+
+
 class Pipeline:
     """Handles scans against one store with one configuration."""
 
@@ -110,6 +132,7 @@ class Pipeline:
         self.workers = workers
         self.metrics = metrics
         self.config = settings.maintenance_config()
+        self._locks = RoomLocks()
 
     def ground_points(self, scan: ScanInput) -> FloatArray:
         """The scan's groundplane points (segments go through the memo's filter)."""
@@ -199,6 +222,22 @@ class Pipeline:
         )
         return result
 
+    def _conflict(self, scan: ScanInput, room_id: int, version: int, attempt: int) -> None:
+        """Another writer updated the room first: count it; the caller recognizes again."""
+        self.metrics.update_conflicts.inc()
+        log.info(
+            json.dumps(
+                {
+                    "event": "update_conflict",
+                    "robot_id": scan.robot_id,
+                    "room_id": room_id,
+                    "read_version": version,
+                    "attempt": attempt,
+                },
+                sort_keys=True,
+            )
+        )
+
     # ---- the modes -------------------------------------------------------------------
 
     def _now_s(self, scan: ScanInput) -> float:
@@ -254,52 +293,79 @@ class Pipeline:
         timings: dict[str, float],
     ) -> tuple[ScanResult, int]:
         n_cells = len(occupied_cells(points))
+        retry_room: int | None = None
         for attempt in range(1, self.settings.update_retries + 1):
-            # 2. Which rooms to search.
-            ctx = self.store.search_context(scan.robot_id)
-            if scan.hint_kind == "absent":
-                hint_room = ctx.robot_room_id
-            ids, searched = world.rooms_to_search(
-                hint_room_id=hint_room, all_room_ids=ctx.room_ids, edges=ctx.edges
-            )
-            models = self.store.load_models(ids)
-
-            # 3. Recognize, outside any transaction.
-            t = time.perf_counter()
-            decision = self._decide(models, points, n_cells)
-            if (
-                decision.outcome == "unrecognized"
-                and searched == "hint"
-                and self.settings.search_all_when_unrecognized
-                and len(ctx.room_ids) > len(ids)
-            ):
-                models = self.store.load_models(ctx.room_ids)
-                decision = self._decide(models, points, n_cells)
-                searched = "all"
-            timings["recognize_ms"] = (
-                timings.get("recognize_ms", 0.0) + (time.perf_counter() - t) * 1000.0
-            )
-            candidates = tuple(
-                CandidateOut(c.room_id, float(c.match.matched_fraction), c.match.pose)
-                for c in decision.candidates
-            )
-            if scan.mode == "query":
-                return self._answer(None, decision, candidates, searched), attempt
-
-            # 4. Apply the outcome in one transaction.
-            assert scan_id is not None
-            t = time.perf_counter()
-            if decision.outcome == "recognized":
-                assert decision.room_id is not None and decision.match is not None
-                state = models[decision.room_id]
-                merged = core_model.merge_scan(
-                    state.model,
-                    points,
-                    decision.match.pose,
-                    now_s=self._now_s(scan),
-                    config=self.config,
+            # A retry holds the room's lock throughout: no other writer in this process
+            # can slip in between its fresh read and its commit (only other daemons can).
+            with self._locks.hold(retry_room):
+                result, conflicted = self._localize_once(
+                    scan, scan_id, points, hint_room, n_cells, timings, attempt
                 )
-                try:
+            if result is not None:
+                return result, attempt
+            retry_room = conflicted
+        raise VersionConflict(
+            f"the model kept changing during {self.settings.update_retries} attempts; "
+            "send the scan again"
+        )
+
+    def _localize_once(
+        self,
+        scan: ScanInput,
+        scan_id: int | None,
+        points: FloatArray,
+        hint_room: int | None,
+        n_cells: int,
+        timings: dict[str, float],
+        attempt: int,
+    ) -> tuple[ScanResult | None, int | None]:
+        """One pass of steps 2-4; ``(None, room)`` when the room changed under us."""
+        # 2. Which rooms to search.
+        ctx = self.store.search_context(scan.robot_id)
+        if scan.hint_kind == "absent":
+            hint_room = ctx.robot_room_id
+        ids, searched = world.rooms_to_search(
+            hint_room_id=hint_room, all_room_ids=ctx.room_ids, edges=ctx.edges
+        )
+        models = self.store.load_models(ids)
+
+        # 3. Recognize, outside any transaction.
+        t = time.perf_counter()
+        decision = self._decide(models, points, n_cells)
+        if (
+            decision.outcome == "unrecognized"
+            and searched == "hint"
+            and self.settings.search_all_when_unrecognized
+            and len(ctx.room_ids) > len(ids)
+        ):
+            models = self.store.load_models(ctx.room_ids)
+            decision = self._decide(models, points, n_cells)
+            searched = "all"
+        timings["recognize_ms"] = (
+            timings.get("recognize_ms", 0.0) + (time.perf_counter() - t) * 1000.0
+        )
+        candidates = tuple(
+            CandidateOut(c.room_id, float(c.match.matched_fraction), c.match.pose)
+            for c in decision.candidates
+        )
+        if scan.mode == "query":
+            return self._answer(None, decision, candidates, searched), None
+
+        # 4. Apply the outcome in one transaction.
+        assert scan_id is not None
+        t = time.perf_counter()
+        if decision.outcome == "recognized":
+            assert decision.room_id is not None and decision.match is not None
+            state = models[decision.room_id]
+            merged = core_model.merge_scan(
+                state.model,
+                points,
+                decision.match.pose,
+                now_s=self._now_s(scan),
+                config=self.config,
+            )
+            try:
+                with self._locks.hold(decision.room_id):
                     self.store.record_outcome(
                         scan_id=scan_id,
                         robot_id=scan.robot_id,
@@ -311,31 +377,27 @@ class Pipeline:
                         model_update=ModelUpdate(decision.room_id, state.record.version, merged),
                         move_robot=True,
                     )
-                except VersionConflict:
-                    self.metrics.update_conflicts.inc()
-                    continue
-                finally:
-                    timings["update_ms"] = (time.perf_counter() - t) * 1000.0
-                return self._answer(scan_id, decision, candidates, searched), attempt
-            if decision.outcome == "ambiguous":
-                self.store.record_outcome(
-                    scan_id=scan_id,
-                    robot_id=scan.robot_id,
-                    outcome="ambiguous",
-                    searched=searched,
-                    room_id=None,
-                    pose=None,
-                    match=None,
-                )
+            except VersionConflict:
+                self._conflict(scan, decision.room_id, state.record.version, attempt)
+                return None, decision.room_id
+            finally:
                 timings["update_ms"] = (time.perf_counter() - t) * 1000.0
-                return self._answer(scan_id, decision, candidates, searched), attempt
-            result = self._new_room(scan, scan_id, points, searched=searched)
+            return self._answer(scan_id, decision, candidates, searched), None
+        if decision.outcome == "ambiguous":
+            self.store.record_outcome(
+                scan_id=scan_id,
+                robot_id=scan.robot_id,
+                outcome="ambiguous",
+                searched=searched,
+                room_id=None,
+                pose=None,
+                match=None,
+            )
             timings["update_ms"] = (time.perf_counter() - t) * 1000.0
-            return dataclasses.replace(result, candidates=candidates), attempt
-        raise VersionConflict(
-            f"the model kept changing during {self.settings.update_retries} attempts; "
-            "send the scan again"
-        )
+            return self._answer(scan_id, decision, candidates, searched), None
+        result = self._new_room(scan, scan_id, points, searched=searched)
+        timings["update_ms"] = (time.perf_counter() - t) * 1000.0
+        return dataclasses.replace(result, candidates=candidates), None
 
     def _decide(self, models: dict[int, RoomState], points: FloatArray, n_cells: int) -> Decision:
         if not models or n_cells == 0:
@@ -365,35 +427,36 @@ class Pipeline:
             ),
         )
 
-    def _extend(
+    def _extend_once(
         self,
         scan: ScanInput,
-        scan_id: int | None,
+        scan_id: int,
         points: FloatArray,
         room_id: int,
         timings: dict[str, float],
-    ) -> tuple[ScanResult, int]:
-        assert scan_id is not None
-        for attempt in range(1, self.settings.update_retries + 1):
-            state = self.store.load_models([room_id]).get(room_id)
-            if state is None:
-                raise Invalid(f"room {room_id} no longer exists; GET /v1/rooms lists the rooms")
-            t = time.perf_counter()
-            m = self.workers.match(state.model, points) if len(occupied_cells(points)) else None
-            timings["recognize_ms"] = (time.perf_counter() - t) * 1000.0
-            self.metrics.recognition_seconds.observe(time.perf_counter() - t)
-            if m is None or m.matched_fraction < self.settings.extend_min_fraction:
-                share = 0.0 if m is None else m.matched_fraction
-                raise Invalid(
-                    f"the scan cannot be aligned to room {room_id}: {share:.0%} of its cells "
-                    f"match, at least {self.settings.extend_min_fraction:.0%} are needed; "
-                    "take the scan where more of the room's features are in view, or send it "
-                    "with mode new_room"
-                )
-            merged = core_model.merge_scan(
-                state.model, points, m.pose, now_s=self._now_s(scan), config=self.config
+        attempt: int,
+    ) -> ScanResult | None:
+        """Align to the room and merge; ``None`` when the room changed under us."""
+        state = self.store.load_models([room_id]).get(room_id)
+        if state is None:
+            raise Invalid(f"room {room_id} no longer exists; GET /v1/rooms lists the rooms")
+        t = time.perf_counter()
+        m = self.workers.match(state.model, points) if len(occupied_cells(points)) else None
+        timings["recognize_ms"] = (time.perf_counter() - t) * 1000.0
+        self.metrics.recognition_seconds.observe(time.perf_counter() - t)
+        if m is None or m.matched_fraction < self.settings.extend_min_fraction:
+            share = 0.0 if m is None else m.matched_fraction
+            raise Invalid(
+                f"the scan cannot be aligned to room {room_id}: {share:.0%} of its cells "
+                f"match, at least {self.settings.extend_min_fraction:.0%} are needed; "
+                "take the scan where more of the room's features are in view, or send it "
+                "with mode new_room"
             )
-            try:
+        merged = core_model.merge_scan(
+            state.model, points, m.pose, now_s=self._now_s(scan), config=self.config
+        )
+        try:
+            with self._locks.hold(room_id):
                 self.store.record_outcome(
                     scan_id=scan_id,
                     robot_id=scan.robot_id,
@@ -405,14 +468,28 @@ class Pipeline:
                     model_update=ModelUpdate(room_id, state.record.version, merged),
                     move_robot=True,
                 )
-            except VersionConflict:
-                self.metrics.update_conflicts.inc()
-                continue
-            candidate = CandidateOut(room_id, float(m.matched_fraction), m.pose)
-            result = ScanResult(
-                scan_id, "recognized", room_id, m.pose, match_record(m), (candidate,), "hint"
-            )
-            return result, attempt
+        except VersionConflict:
+            self._conflict(scan, room_id, state.record.version, attempt)
+            return None
+        candidate = CandidateOut(room_id, float(m.matched_fraction), m.pose)
+        return ScanResult(
+            scan_id, "recognized", room_id, m.pose, match_record(m), (candidate,), "hint"
+        )
+
+    def _extend(
+        self,
+        scan: ScanInput,
+        scan_id: int | None,
+        points: FloatArray,
+        room_id: int,
+        timings: dict[str, float],
+    ) -> tuple[ScanResult, int]:
+        assert scan_id is not None
+        for attempt in range(1, self.settings.update_retries + 1):
+            with self._locks.hold(room_id if attempt > 1 else None):
+                result = self._extend_once(scan, scan_id, points, room_id, timings, attempt)
+            if result is not None:
+                return result, attempt
         raise VersionConflict(
             f"room {room_id} kept changing during {self.settings.update_retries} attempts; "
             "send the scan again"

@@ -66,11 +66,13 @@ def live_url(db_url: str) -> Iterator[str]:
     thread.join(timeout=20)
 
 
-def test_two_robots_uploading_at_once_lose_no_update(live_url: str) -> None:
+def test_robots_uploading_at_once_lose_no_update(live_url: str) -> None:
+    """Four robots in one room at once: every scan is merged, none is lost or refused."""
     requires_recognition()
     rng = np.random.default_rng(5)
     room = separated_points(rng, 40)
-    per_robot = 8
+    per_robot = 5
+    robots = ("r1", "r2", "r3", "r4")
     with httpx.Client(base_url=live_url, timeout=60) as c:
         r = c.post(
             "/v1/scans", json={"robot_id": "r0", "mode": "new_room", "points": room.tolist()}
@@ -81,9 +83,9 @@ def test_two_robots_uploading_at_once_lose_no_update(live_url: str) -> None:
         x, y = rng.uniform([2.0, 2.0], [10.0, 7.0])
         return Pose2(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
 
-    views = {robot: [pose() for _ in range(per_robot)] for robot in ("r1", "r2")}
-    outcomes: dict[str, list[str]] = {"r1": [], "r2": []}
-    start = threading.Barrier(2)
+    views = {robot: [pose() for _ in range(per_robot)] for robot in robots}
+    outcomes: dict[str, list[str]] = {r: [] for r in robots}
+    start = threading.Barrier(len(robots))
 
     def robot(name: str) -> None:
         with httpx.Client(base_url=live_url, timeout=60) as c:
@@ -101,10 +103,10 @@ def test_two_robots_uploading_at_once_lose_no_update(live_url: str) -> None:
         t.start()
     for t in threads:
         t.join()
-    assert outcomes == {"r1": ["recognized"] * per_robot, "r2": ["recognized"] * per_robot}
+    assert outcomes == {r: ["recognized"] * per_robot for r in robots}
     with httpx.Client(base_url=live_url) as c:
         final = c.get(f"/v1/rooms/{room_id}").json()
-    n = 2 * per_robot
+    n = len(robots) * per_robot
     assert final["version"] == 1 + n
     weights = np.array(final["points"])[:, 2]
     # Every scan saw every feature: each weight counts all merges, none was lost.
