@@ -72,8 +72,10 @@ class Settings(BaseSettings):
 
     # Model maintenance (the core's MaintenanceConfig).
     weighting_scheme: WeightingScheme = Field(
-        "increment",
-        description="How model weights evolve: increment, recency, time_decay, use_decay.",
+        "use_decay",
+        description="How model weights evolve: increment (the memo's), recency, time_decay, "
+        "use_decay (default: points not seen in a use fade, so a long-lived model sheds "
+        "hallucinations and moved furniture).",
     )
     half_life_s: float = Field(
         7 * 86400.0, gt=0, description="Half-life of a point's weight (time_decay), seconds."
