@@ -187,10 +187,10 @@ def test_tracking_moves_the_robot_to_the_room_it_is_recognized_in(replay: Replay
 
 
 @pytest.mark.xfail(
-    reason="finding for the core (2026-12-13): 3 of 75 recognitions wrong, all in room 2 and "
-    "about 90 deg off: view 105 (3.3 m from any explored station; 78% of its cells matched, "
-    "runner-up 68.5%, below the 0.9 rival ratio) as a lost query and tracked, 20.7 m off; "
-    "view 113 tracked, 24.3 m off. Remove this mark when decide() no longer makes them",
+    reason="finding for the core: decide() misplaces the robot on the intel log (2026-12-13, "
+    "06:25: 4 of 114 recognitions; lost view 105 in room 2, 20.8 m / 93 deg off with 78% of "
+    "its cells matched, 3.3 m from any explored station; tracked views 111-113 in room 4, "
+    "6.0 m off at the right heading: a corridor slide). Remove this mark when it makes none",
     strict=False,
 )
 def test_no_recognition_puts_the_robot_more_than_half_a_metre_or_5_degrees_off(
