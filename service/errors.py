@@ -29,8 +29,11 @@ def validation_detail(errors: list[dict[str, Any]]) -> str:
     """A readable sentence from pydantic's error list."""
     msgs = []
     for err in errors[:5]:
-        where = _location(err.get("loc", ()))
-        msgs.append(f"{where}: {err.get('msg', 'invalid')}")
+        loc = list(err.get("loc", ()))
+        msg = f"{_location(loc)}: {err.get('msg', 'invalid')}"
+        if loc == ["body"]:
+            msg += " (send a JSON object with the header Content-Type: application/json)"
+        msgs.append(msg)
     more = f" (and {len(errors) - 5} more)" if len(errors) > 5 else ""
     return "; ".join(msgs) + more
 

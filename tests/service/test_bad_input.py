@@ -177,3 +177,15 @@ def test_streamed_body_over_the_limit_is_refused_without_content_length(
     assert r.status_code == 413
     assert "limit" in r.json()["detail"]
     assert dump(app_engine(seeded)) == before
+
+
+def test_body_that_is_not_a_json_object_says_how_to_send_one(seeded: TestClient) -> None:
+    before = dump(app_engine(seeded))
+    r = seeded.post(
+        "/v1/scans",
+        content=b'{"robot_id": "r1", "points": [[1, 2]]}',
+        headers={"content-type": "application/x-www-form-urlencoded"},
+    )
+    assert r.status_code == 422
+    assert "Content-Type: application/json" in r.json()["detail"]
+    assert dump(app_engine(seeded)) == before
