@@ -280,7 +280,7 @@ def decide(
     *,
     radius_m: float = 0.3,
     prerank_keep: int = 16,
-    rival_ratio: float = 0.9,
+    rival_z: float = 2.0,
     same_place_agreement: float = 0.6,
     same_pose_m: float = 0.5,
     same_pose_rad: float = math.radians(5.0),
@@ -291,15 +291,17 @@ def decide(
     Steps: (1) in lost mode (more than ``prerank_keep`` candidates) the cheap index keeps
     the ``prerank_keep`` most promising rooms; (2) every kept room is matched and all its
     distinct fits are kept; (3) the memo's rule: the fit matching the largest share of the
-    data wins, if that share reaches ``threshold``; (4) the answer must be pinned down: any
-    other fit that is not the same place and scores at least ``rival_ratio`` of the winner's
-    share makes the outcome ``ambiguous``, and so does the winner's fit when the data slid
-    by more than ``same_pose_m`` at the same rotation (then settled by least squares) still
-    scores ``slide_ratio`` of it (a corridor). Two fits are the same place when they are the same
-    room at nearly the same pose (``same_pose_m``, ``same_pose_rad``), or two rooms whose
-    points, mapped into the data frame, agree (each has at least ``same_place_agreement`` of
-    its points within ``radius_m`` of the other's). Another pose of the same room is never
-    the same place (a corridor that slides, a symmetric room that turns).
+    data wins, if that share reaches ``threshold``; (4) the answer must be pinned down. Any
+    other fit that is not the same place and whose share is within ``rival_z`` standard
+    errors of the winner's (``sqrt(p (1 - p) / N)`` for a share ``p`` of ``N`` data cells:
+    statistically as good) makes the outcome ``ambiguous``; so does the winner's fit when
+    the data slid by more than ``same_pose_m`` at the same rotation (then settled by least
+    squares) still scores ``slide_ratio`` of it (a corridor). Two fits are the same place
+    when they are the same room at nearly the same pose (``same_pose_m``,
+    ``same_pose_rad``), or two rooms whose points, mapped into the data frame, agree (each
+    has at least ``same_place_agreement`` of its points within ``radius_m`` of the
+    other's). Another pose of the same room is never the same place (a corridor that
+    slides, a symmetric room that turns).
 
     Parameters
     ----------
@@ -339,7 +341,7 @@ def decide(
             model,
             data,
             radius_m=radius_m,
-            min_fraction=rival_ratio * threshold,
+            min_fraction=0.8 * threshold,
             data_lines=data_lines,
         )
         for m in found:
@@ -350,7 +352,7 @@ def decide(
         models=candidates,
         data=data,
         radius_m=radius_m,
-        rival_ratio=rival_ratio,
+        rival_z=rival_z,
         same_place_agreement=same_place_agreement,
         same_pose_m=same_pose_m,
         same_pose_rad=same_pose_rad,
@@ -408,7 +410,7 @@ def _judge(
     models: Mapping[int, RoomModel],
     data: FloatArray,
     radius_m: float,
-    rival_ratio: float,
+    rival_z: float,
     same_place_agreement: float,
     same_pose_m: float,
     same_pose_rad: float,
@@ -430,8 +432,10 @@ def _judge(
 
     # 4. is it pinned down?
     rivals = []
+    share = best.match.matched_fraction
+    margin = rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / len(data))
     for h in hyps[1:]:
-        if h.match.matched_fraction < rival_ratio * best.match.matched_fraction:
+        if h.match.matched_fraction < share - margin:
             break
         if h.room_id == best.room_id:
             dt, dr = h.match.pose.distance_to(best.match.pose)

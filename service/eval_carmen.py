@@ -110,7 +110,7 @@ def evaluate(
     *,
     spacing_m: float = 2.0,
     view_range_m: float = 16.0,
-    window_m: float = 2.0,
+    window_m: float = 3.0,
     threshold: float = 0.7,
     prerank_keep: int | None = None,
     max_queries: int | None = None,
@@ -222,7 +222,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("log", help="path to a *-corrected.log(.gz)")
     p.add_argument("--spacing-m", type=float, default=2.0, help="station spacing (m)")
     p.add_argument("--view-range-m", type=float, default=16.0, help="station view range (m)")
-    p.add_argument("--window-m", type=float, default=2.0, help="travel pasted into a view (m)")
+    p.add_argument("--window-m", type=float, default=3.0, help="travel pasted into a view (m)")
     p.add_argument("--threshold", type=float, default=0.7, help="recognition threshold")
     p.add_argument(
         "--prerank-keep",

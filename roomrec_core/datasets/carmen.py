@@ -163,7 +163,7 @@ def station_views(
     scans: list[LaserScan],
     *,
     spacing_m: float = 2.0,
-    window_m: float = 2.0,
+    window_m: float = 3.0,
     view_range_m: float = 16.0,
     max_range_m: float = 50.0,
     convention: BeamConvention = "fixed_step",
@@ -176,9 +176,10 @@ def station_views(
     travel before or after the station (a turn on the spot costs no travel, so all of its scans
     count), expressed in the station frame and limited to ``view_range_m`` around the station,
     then reduced to occupied cells. The default range of 16 m (the lasers reach 50 m or more)
-    gives views of ~90-200 cells: far walls are sampled sparsely, so the count grows slowly
-    with range, while corridor segments cut at 8 m look alike far more often (measured on the
-    four buildings: about three times as many wrong best fits).
+    and the 3 m window give views of ~100-280 cells (median ~150): far walls are sampled
+    sparsely, so the count grows slowly with range, while corridor segments cut at 8 m or
+    pasted from 2 m of travel look alike far more often (measured on the four buildings:
+    about three times as many wrong best fits at 8 m).
 
     Returns
     -------
@@ -215,7 +216,7 @@ def load_station_views(
     path: str | Path,
     *,
     spacing_m: float = 2.0,
-    window_m: float = 2.0,
+    window_m: float = 3.0,
     view_range_m: float = 16.0,
 ) -> list[StationView]:
     """Read a Carmen log and cut it into station views (see :func:`station_views`)."""
