@@ -107,10 +107,23 @@ def post_scan(client: httpx.Client, body: dict[str, Any]) -> dict[str, Any]:
     return answer
 
 
+def run_merge_job(client: httpx.Client) -> int:
+    """Run the duplicate merge now and print what it did; the number of rooms merged."""
+    # On its own connection: a daemon that fails a request may close the connection.
+    base_url = str(client.base_url).rstrip("/")
+    r = httpx.post(f"{base_url}/v1/admin/jobs/merge-duplicates", timeout=120.0)
+    if r.status_code != 200:
+        say(f"   duplicate-merge job failed ({r.status_code}): {r.text[:200]}")
+        return 0
+    merged = int(r.json()["merged"])
+    say(f"   duplicate-merge job: {merged} merged, {r.json()['compared']} compared")
+    return merged
+
+
 # ---- 1. simulated rooms ----------------------------------------------------------------
 
 
-def simulated_part(client: httpx.Client, rng: np.random.Generator) -> PhaseReport:
+def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[PhaseReport, int]:
     """A robot explores three simulated rooms, revisits them, then gets lost in one."""
     from roomrec_core import sim
 
@@ -150,6 +163,22 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> PhaseRepor
         else:
             report.add(outcome)
             say(f"   in the {name:6s}: {outcome}")
+    # A room founded twice (a revisit not recognized) is found and merged by the job; the
+    # merge's transform is checked against the truth like a pose.
+    merged = run_merge_job(client)
+    for m in client.get("/v1/admin/merges").json():
+        if m["survivor"] in origin and m["absorbed"] in origin:
+            (s_name, s_pose), (a_name, a_pose) = origin[m["survivor"]], origin[m["absorbed"]]
+            t = m["transform"]
+            got = Pose2(float(t["x"]), float(t["y"]), float(t["theta"]))
+            same = s_name == a_name
+            merge_err = pose_error(got, s_pose.inverse() @ a_pose) if same else (math.inf, 0.0)
+            report.add("merge", merge_err)
+            verdict = f"off by {merge_err[0]:.2f} m" if same else "WRONG: different rooms"
+            say(
+                f"   room {m['absorbed']} ({a_name}) merged into room {m['survivor']} "
+                f"({s_name}), transform {fmt_pose(got)}: {verdict}"
+            )
     # The robot is switched off and on again somewhere in the office: lost, nothing stored.
     true_pose = sim.random_pose_in(rooms["office"], rng)
     pts = sim.scan(rooms["office"], true_pose, rng)
@@ -168,7 +197,7 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> PhaseRepor
     else:
         report.add(f"lost query {ans['outcome']}")
         say(f"   lost in the office (query, every room searched): {ans['outcome']}")
-    return report
+    return report, merged
 
 
 # ---- 2. a real building ----------------------------------------------------------------
@@ -216,15 +245,7 @@ def log_part(
     building = PhaseReport("real log, exploring")
     say(f"   exploring: views 0-{len(explore) - 1}, the robot tracked (hint absent)")
     feed(building, explore, {})
-    # On its own connection: a daemon that fails a request may close the connection.
-    base_url = str(client.base_url).rstrip("/")
-    r = httpx.post(f"{base_url}/v1/admin/jobs/merge-duplicates", timeout=120.0)
-    merged = 0
-    if r.status_code == 200:
-        merged = int(r.json()["merged"])
-        say(f"   duplicate-merge job: {merged} merged, {r.json()['compared']} compared")
-    else:
-        say(f"   duplicate-merge job failed ({r.status_code}): {r.text[:200]}")
+    merged = run_merge_job(client)
     lost = PhaseReport("real log, lost robot")
     if later:
         say(
@@ -260,12 +281,14 @@ def run_demo(
         say(f"daemon up at {daemon.base_url}")
         say()
         with httpx.Client(base_url=daemon.base_url, timeout=120.0) as client:
-            report.phases.append(simulated_part(client, np.random.default_rng(seed)))
+            simulated, report.merged = simulated_part(client, np.random.default_rng(seed))
+            report.phases.append(simulated)
             if explore_views > 0:
-                building, lost, report.merged = log_part(
+                building, lost, merged = log_part(
                     client, log_path, explore_views=explore_views, lost_views=lost_views
                 )
                 report.phases += [building, lost]
+                report.merged += merged
             world = client.get("/v1/map").json()
             report.rooms, report.edges = len(world["rooms"]), len(world["edges"])
         summarize(report, daemon, keep_running=keep_running)
