@@ -25,7 +25,16 @@ from typing import Literal
 
 import numpy as np
 
-from roomrec_core import Decision, Match, Pose2, RoomModel, occupied_cells, project_segments, world
+from roomrec_core import (
+    CELL_SIZE_M,
+    Decision,
+    Match,
+    Pose2,
+    RoomModel,
+    occupied_cells,
+    project_segments,
+    world,
+)
 from roomrec_core import model as core_model
 from roomrec_core.geometry import FloatArray
 from service.metrics import Metrics
@@ -158,6 +167,13 @@ class Pipeline:
         timings: dict[str, float] = {}
         hint_room = self.resolve_hint(scan)
         points = self.ground_points(scan)
+        n_cells = len(occupied_cells(points))
+        if n_cells > self.settings.max_scan_cells:
+            raise Invalid(
+                f"the scan covers {n_cells} occupied {CELL_SIZE_M} m grid cells, at most "
+                f"{self.settings.max_scan_cells} can be recognized; send the features of one "
+                "place (a room's scan covers a few hundred cells)"
+            )
 
         # 1. Store the scan before anything else happens to it.
         scan_id: int | None = None

@@ -101,6 +101,12 @@ class Settings(BaseSettings):
     max_coordinate_m: float = Field(
         100.0, gt=0, description="Largest absolute coordinate accepted, metres."
     )
+    max_scan_cells: int = Field(
+        2000,
+        ge=1,
+        description="Most occupied grid cells in one scan (recognition cost grows with the "
+        "square of the cells; a room's scan has a few hundred).",
+    )
     max_body_bytes: int = Field(
         64 * 1024 * 1024, ge=1024, description="Largest request body accepted (413 above), bytes."
     )

@@ -21,7 +21,7 @@ GOOD = [[1.0, 2.0], [3.0, 0.5], [4.0, 4.0], [0.5, 3.0]]
 def seeded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     """One room (id 1) founded by robot r1; small limits so the limit cases are cheap."""
     tmp: Path = tmp_path_factory.mktemp("bad")
-    with make_client(tmp, max_body_bytes=200_000, max_points=1000) as c:
+    with make_client(tmp, max_body_bytes=200_000, max_points=1000, max_scan_cells=100) as c:
         pts = room_points(np.random.default_rng(1))
         r = c.post("/v1/scans", json=body(pts, mode="new_room"))
         assert r.status_code == 201
@@ -62,6 +62,12 @@ BAD_SCANS: list[tuple[str, dict[str, Any], int, str]] = [
     ),
     ("neither points nor segments", _json({"robot_id": "r1"}), 422, "neither"),
     ("too many points", _json(body([[0.1, 0.1]] * 1001)), 422, "at most 1000"),
+    (
+        "too many occupied cells",
+        _json(body([[float(i % 15), float(i // 15)] for i in range(150)])),
+        422,
+        "at most 100",
+    ),
     ("coordinate beyond 100 m", _json(body([[1.0, 2.0], [150.0, 0.0]])), 422, "100 m"),
     (
         "segment beyond 100 m",
