@@ -1,31 +1,33 @@
 """Lost-mode benchmark: ``decide`` over 1,000 and 10,000 rooms, and its recall.
 
 Run with ``python -m bench core_lost``. Environment: ``ROOMREC_BENCH_QUERIES`` (queries
-per room count, default 40), ``ROOMREC_BENCH_FULL`` (queries that also run the full loop
-over every room, default 8 at 1k and 3 at 10k), ``ROOMREC_BENCH_SIM=1`` to build the 1k
-set with ``roomrec_core.sim`` as well (about 10 ms a room).
+per block, default 40), ``ROOMREC_BENCH_FULL`` (queries that also run the full loop over
+every room: default 6 at 1k, 1 at 10k), ``ROOMREC_BENCH_SIM=0`` to skip the block built
+with ``roomrec_core.sim``.
 
 Rooms
 -----
-Building 10,000 rooms with the full simulator would take minutes, so the rooms here come
-from a lightweight generator with the simulator's statistics: rectangles and Ls of 3.5
-to 10 m by 3 to 7 m, corners, door and window frames, bookcases, wall clutter at about
-one filtered edge a metre, free-standing furniture; scans with an 8 m range, occlusion
-by the walls, a missed-feature rate, range-dependent noise, a blind sector and
-hallucinated points. Each room model is one scan; each query is a scan of one of the
-rooms from another random pose.
+Three blocks: 1,000 rooms of the project's simulator (``sim.make_building``, about
+10 ms a room), then 1,000 and 10,000 rooms of a lightweight generator here, because
+10,000 simulator rooms would take minutes to build. The generator follows the
+simulator's statistics: rectangles and Ls of 3.5 to 10 m by 3 to 7 m, corners, door and
+window frames, bookcases, wall clutter, free-standing furniture; scans with an 8 m
+range, occlusion by the walls, missed features, range-dependent noise, a blind sector
+and hallucinated points. Each room model is one scan; each query is a scan of one of
+the rooms from another random pose.
 
 What is printed
 ---------------
-* ``decide`` time in lost mode (all rooms as candidates), median and 90th percentile,
-  wall clock and process CPU time (the machine is shared: wall time includes others'
-  load); the index is warm (the daemon keeps models in memory), its build time apart.
-* ``truth``: queries whose true room matches the data (``match(true model, data)``
-  reaches the threshold at a pose within 0.5 m / 5 degrees of the truth), i.e. the ones
-  the full loop can recognize. ``kept``: share of those whose true room is among the
-  rooms kept by ``prerank`` (the index's recall).
+* ``decide`` time in lost mode (every room a candidate), median and 90th percentile of
+  the wall clock, and the median process CPU time (the machine is shared: wall time
+  includes others' load), with the CPU time of ``prerank`` alone. The index is warm
+  (the daemon keeps models in memory); its build time is printed apart.
+* Index recall: among the queries whose true room the full fit recognizes
+  (``match(true model, data)`` reaches the threshold at a pose within 0.5 m / 5 degrees
+  of the truth), the share whose true room ``prerank`` keeps, at 1, 4, 8 and 16 kept.
 * Recall of ``decide`` (recognized, right room, right pose) over all queries, and on
-  a subset the full loop (``decide`` with every room fitted) and the ratio.
+  the first few queries the full loop (``decide`` fitting every room), side by side,
+  and their ratio.
 """
 
 from __future__ import annotations
@@ -34,10 +36,13 @@ import math
 import os
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from roomrec_core import sim
 from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
@@ -147,55 +152,80 @@ def _right(dec: Decision, room_id: int, truth: Pose2) -> bool:
     return dist <= RIGHT_M and ang <= RIGHT_RAD
 
 
+@dataclass(frozen=True)
+class World:
+    """How a benchmark makes rooms, poses in them and scans (occupied cells, scan frame)."""
+
+    name: str
+    make_rooms: Callable[[np.random.Generator, int], list[Any]]
+    random_pose: Callable[[Any, np.random.Generator], Pose2]
+    scan_cells: Callable[[Any, Pose2, np.random.Generator], FloatArray]
+
+
+FAST = World(
+    "light generator",
+    lambda rng, n: [make_fast_room(rng) for _ in range(n)],
+    random_fast_pose,
+    fast_scan,
+)
+SIM = World(
+    "roomrec_core.sim",
+    sim.make_building,
+    sim.random_pose_in,
+    lambda room, pose, rng: occupied_cells(sim.scan(room, pose, rng)),
+)
+
+
 def _build(
-    n_rooms: int, rng: np.random.Generator
-) -> tuple[list[FastRoom], dict[int, RoomModel], dict[int, Pose2]]:
-    rooms = [make_fast_room(rng) for _ in range(n_rooms)]
+    world: World, n_rooms: int, rng: np.random.Generator
+) -> tuple[list[Any], dict[int, RoomModel], dict[int, Pose2]]:
+    rooms = world.make_rooms(rng, n_rooms)
     models: dict[int, RoomModel] = {}
     poses: dict[int, Pose2] = {}
     for i, room in enumerate(rooms):
-        pose = random_fast_pose(room, rng)
-        models[i] = RoomModel.from_points(fast_scan(room, pose, rng))
+        pose = world.random_pose(room, rng)
+        models[i] = RoomModel.from_points(world.scan_cells(room, pose, rng))
         poses[i] = pose
     return rooms, models, poses
 
 
-def run(n_rooms: int, n_queries: int, n_full: int, rng: np.random.Generator) -> None:
+def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.Generator) -> None:
     """Benchmark lost-mode ``decide`` over ``n_rooms`` rooms and print one block."""
     t0 = time.perf_counter()
-    rooms, models, poses = _build(n_rooms, rng)
+    rooms, models, poses = _build(world, n_rooms, rng)
     t1 = time.perf_counter()
     prerank(models, np.zeros((3, 2)), keep=KEEP)  # warm the index
     t2 = time.perf_counter()
     print(
-        f"{n_rooms} rooms: built in {t1 - t0:.1f} s "
+        f"{n_rooms} rooms ({world.name}): built in {t1 - t0:.1f} s "
         f"(mean {np.mean([len(m) for m in models.values()]):.0f} cells a model), "
         f"index {t2 - t1:.1f} s",
         flush=True,
     )
-    wall, cpu = [], []
-    truth_ok = kept_ok = decide_ok = full_ok = full_decide_ok = 0
-    full_n = 0
+    wall, cpu, prerank_cpu = [], [], []
+    truth_rank: list[int] = []
+    decide_ok = full_ok = full_decide_ok = full_n = 0
     for q in range(n_queries):
         rid = int(rng.integers(n_rooms))
-        pose = random_fast_pose(rooms[rid], rng)
-        data = fast_scan(rooms[rid], pose, rng)
+        pose = world.random_pose(rooms[rid], rng)
+        data = world.scan_cells(rooms[rid], pose, rng)
         model_from_data = poses[rid].inverse() @ pose
         ts, tc = time.perf_counter(), time.process_time()
         dec = decide(models, data, THRESHOLD)
         wall.append(time.perf_counter() - ts)
         cpu.append(time.process_time() - tc)
         decide_ok += _right(dec, rid, model_from_data)
+        tc = time.process_time()
+        kept = prerank(models, data, keep=KEEP)
+        prerank_cpu.append(time.process_time() - tc)
         m = match(models[rid], data)
-        recognizable = (
+        if (
             m is not None
             and m.matched_fraction >= THRESHOLD
             and m.pose.distance_to(model_from_data)[0] <= RIGHT_M
             and m.pose.distance_to(model_from_data)[1] <= RIGHT_RAD
-        )
-        if recognizable:
-            truth_ok += 1
-            kept_ok += rid in prerank(models, data, keep=KEEP)
+        ):
+            truth_rank.append(kept.index(rid) if rid in kept else KEEP)
         if q < n_full:
             full = decide(models, data, THRESHOLD, prerank_keep=len(models))
             full_n += 1
@@ -205,18 +235,21 @@ def run(n_rooms: int, n_queries: int, n_full: int, rng: np.random.Generator) -> 
     print(
         f"  decide (lost, keep {KEEP}): median {np.median(ms):.1f} ms, "
         f"p90 {np.percentile(ms, 90):.1f} ms wall; median {1e3 * statistics.median(cpu):.1f} ms "
-        f"CPU; {n_queries} queries"
+        f"CPU, of which prerank {1e3 * statistics.median(prerank_cpu):.1f} ms; "
+        f"{n_queries} queries"
     )
+    ranks = np.asarray(truth_rank)
+    at = ", ".join(f"@{k} {np.mean(ranks < k):.1%}" for k in (1, 4, 8, KEEP)) if len(ranks) else ""
     print(
-        f"  index recall: true room kept in {kept_ok}/{truth_ok} queries the full fit "
-        f"recognizes ({kept_ok / max(truth_ok, 1):.1%})"
+        f"  index recall: true room kept in {np.sum(ranks < KEEP)}/{len(ranks)} queries whose "
+        f"true room the full fit recognizes ({at})"
     )
     print(f"  decide recall (right room and pose): {decide_ok}/{n_queries}")
     if full_n:
-        ratio = full_decide_ok / full_ok if full_ok else float("nan")
+        ratio = f"{full_decide_ok / full_ok:.2f}" if full_ok else "n/a (full loop recognized none)"
         print(
-            f"  full loop on {full_n} queries: {full_ok}/{full_n} right; decide on the same "
-            f"queries {full_decide_ok}/{full_n}; ratio {ratio:.2f}",
+            f"  full loop (every room fitted) on {full_n} queries: {full_ok}/{full_n} right; "
+            f"decide on the same queries {full_decide_ok}/{full_n}; ratio {ratio}",
             flush=True,
         )
 
@@ -224,9 +257,11 @@ def run(n_rooms: int, n_queries: int, n_full: int, rng: np.random.Generator) -> 
 def main() -> None:
     rng = np.random.default_rng(20261213)
     n_queries = int(os.environ.get("ROOMREC_BENCH_QUERIES", "40"))
-    full_1k = int(os.environ.get("ROOMREC_BENCH_FULL", "8"))
-    run(1_000, n_queries, full_1k, rng)
-    run(10_000, n_queries, max(1, full_1k // 3), rng)
+    n_full = int(os.environ.get("ROOMREC_BENCH_FULL", "6"))
+    if os.environ.get("ROOMREC_BENCH_SIM", "1") != "0":
+        run(SIM, 1_000, n_queries, n_full, rng)
+    run(FAST, 1_000, n_queries, n_full, rng)
+    run(FAST, 10_000, n_queries, max(1, n_full // 6), rng)
 
 
 if __name__ == "__main__":

@@ -6,10 +6,28 @@ that turn out to be the same place.
 
 Two models ``a`` and ``b`` are duplicates when
 
-1. each recognizes the other: ``match(a, b.points_xy)`` and ``match(b, a.points_xy)``
-   both reach ``threshold`` *overlap* (below), and
-2. the two fits agree: ``a_from_b`` composed with ``b_from_a`` is the identity within
-   ``max_pose_disagreement_m`` and ``max_angle_disagreement_rad``.
+1. each recognizes the other: ``a``'s best fit to ``b``'s points and ``b``'s best fit
+   to ``a``'s points both reach ``threshold`` *overlap* (below);
+2. each fit is pinned down: no other distinct fit of the same two models matches
+   ``rival_ratio`` (0.9) of its share (a symmetric room or a corridor would merge at
+   the wrong pose, or merge two rooms that are only alike);
+3. the two fits agree: ``a_from_b`` composed with ``b_from_a`` is the identity within
+   ``max_pose_disagreement_m`` and ``max_angle_disagreement_rad``;
+4. what each should have seen of the other is there: of the points of one model
+   that the other's scan had an open line of sight to (see ``_view_agreement``), at
+   least ``min_view_agreement`` have a partner. This is the negative evidence the
+   match score alone lacks: two rooms of the same shape match well on their walls,
+   but their clutter differs.
+
+The transform is the mean of the two fits, refined by least squares over mutual
+nearest neighbours.
+
+Measured on ``sim.make_building`` rooms (120 rooms plus 15 second views, each model
+one scan): with ``min_view_agreement`` 0.75, 11 of the 15 true pairs were found and
+1 of 8 pairs of different rooms that passed the other tests slipped through; at 0.8
+(the default) 5 of the 15 and no false pair. A false merge corrupts the map, a
+missed one only waits for the models to grow (the job runs again), hence the
+conservative default.
 
 Overlap
 -------
@@ -50,7 +68,7 @@ from scipy.spatial import cKDTree
 from roomrec_core.geometry import FloatArray, Pose2, wrap_angle
 from roomrec_core.index import prerank
 from roomrec_core.model import DEFAULT_CONFIG, MaintenanceConfig, RoomModel, merge_models
-from roomrec_core.recognize import Match, match
+from roomrec_core.recognize import Match, match_hypotheses
 
 
 @dataclass(frozen=True)
@@ -110,6 +128,51 @@ def _refine(
     return pose
 
 
+def _view_agreement(a: RoomModel, b: RoomModel, a_from_b: Pose2, radius_m: float) -> float:
+    """Share of the points of ``a`` that ``b`` should have seen which ``b`` has too.
+
+    ``b`` should have seen a point of ``a`` when, seen from ``b``'s origin, ``b`` has
+    points in about that direction (within one 10-degree sector) at least as far
+    away: the line of sight was open that far. Points behind what ``b`` saw (hidden
+    by a corner or furniture), or in directions where ``b`` saw nothing (a blind
+    spot), say nothing either way.
+    """
+    n_sectors = 36
+    a_in_b = a_from_b.inverse().apply(a.points_xy)
+    r_a = np.hypot(a_in_b[:, 0], a_in_b[:, 1])
+    r_b = np.hypot(b.points_xy[:, 0], b.points_xy[:, 1])
+    sector_a = _sector(a_in_b, n_sectors)
+    reach = np.zeros(n_sectors)
+    np.maximum.at(reach, _sector(b.points_xy, n_sectors), r_b)
+    reach = np.maximum(reach, np.maximum(np.roll(reach, 1), np.roll(reach, -1)))
+    expected = r_a <= reach[sector_a] + radius_m
+    if not np.any(expected):
+        return 0.0
+    dist, _ = cKDTree(b.points_xy).query(a_in_b[expected], distance_upper_bound=radius_m)
+    return float(np.mean(np.isfinite(dist)))
+
+
+def _sector(points_xy: FloatArray, n_sectors: int) -> np.ndarray:
+    bearing = np.arctan2(points_xy[:, 1], points_xy[:, 0]) % (2.0 * math.pi)
+    return np.minimum((bearing / (2.0 * math.pi) * n_sectors).astype(np.int64), n_sectors - 1)
+
+
+def _pinned_fit(
+    model: RoomModel, data: RoomModel, threshold: float, rival_ratio: float
+) -> Match | None:
+    """The best fit of ``model`` to ``data``'s points, if it reaches ``threshold``
+    overlap and no other distinct fit scores ``rival_ratio`` of it."""
+    n_small = min(len(model), len(data))
+    fits = match_hypotheses(model, data.points_xy, min_fraction=rival_ratio * threshold)
+    if not fits or _overlap(fits[0], n_small) < threshold:
+        return None
+    best = max(fits, key=lambda m: m.matched_fraction)
+    rivals = [m for m in fits if m is not best]
+    if any(m.matched_fraction >= rival_ratio * best.matched_fraction for m in rivals):
+        return None
+    return best
+
+
 def check_pair(
     id_a: int,
     a: RoomModel,
@@ -120,6 +183,9 @@ def check_pair(
     max_pose_disagreement_m: float = 0.3,
     max_angle_disagreement_rad: float = math.radians(3.0),
     min_points: int = 10,
+    rival_ratio: float = 0.9,
+    min_view_agreement: float = 0.8,
+    radius_m: float = 0.3,
 ) -> DuplicatePair | None:
     """Whether models ``a`` and ``b`` are the same place; the pair if so.
 
@@ -128,12 +194,14 @@ def check_pair(
     n_small = min(len(a), len(b))
     if n_small < min_points:
         return None
-    ab = match(a, b.points_xy)  # pose: a_from_b
-    if ab is None or _overlap(ab, n_small) < threshold:
+    # 1. each recognizes the other, at one pose that is pinned down
+    ab = _pinned_fit(a, b, threshold, rival_ratio)  # pose: a_from_b
+    if ab is None:
         return None
-    ba = match(b, a.points_xy)  # pose: b_from_a
-    if ba is None or _overlap(ba, n_small) < threshold:
+    ba = _pinned_fit(b, a, threshold, rival_ratio)  # pose: b_from_a
+    if ba is None:
         return None
+    # 2. the two fits agree with each other
     loop = ab.pose @ ba.pose
     if (
         math.hypot(loop.x, loop.y) > max_pose_disagreement_m
@@ -143,7 +211,14 @@ def check_pair(
     a_from_b = _refine(
         a.points_xy, b.points_xy, _mean_pose(ab.pose, ba.pose.inverse()), (0.3, 0.2, 0.15, 0.15)
     )
-    quality = min(_overlap(ab, n_small), _overlap(ba, n_small))
+    # 3. what each should see of the other is there
+    view = min(
+        _view_agreement(a, b, a_from_b, radius_m),
+        _view_agreement(b, a, a_from_b.inverse(), radius_m),
+    )
+    if view < min_view_agreement:
+        return None
+    quality = min(_overlap(ab, n_small), _overlap(ba, n_small), view)
     weight_a, weight_b = float(a.weights.sum()), float(b.weights.sum())
     a_survives = weight_a > weight_b or (weight_a == weight_b and id_a < id_b)
     if a_survives:
@@ -158,6 +233,8 @@ def find_duplicates(
     max_pose_disagreement_m: float = 0.3,
     max_angle_disagreement_rad: float = math.radians(3.0),
     min_points: int = 10,
+    rival_ratio: float = 0.9,
+    min_view_agreement: float = 0.8,
     candidates_per_room: int = 4,
     all_pairs_up_to: int = 24,
 ) -> list[DuplicatePair]:
@@ -173,6 +250,13 @@ def find_duplicates(
         How far ``a_from_b @ b_from_a`` may be from the identity.
     min_points : int
         Models with fewer points are never paired.
+    rival_ratio : float
+        A fit is not pinned down when another distinct fit of the same two models
+        matches at least this share of its matched fraction (a symmetric room, a
+        corridor): such a pair is not merged.
+    min_view_agreement : float
+        Least share, both ways, of one model's points within the other's reach (see
+        the module notes) that the other has too.
     candidates_per_room : int
         With more than ``all_pairs_up_to`` rooms, each room is checked only against
         the rooms the lost-mode index ranks best for its points.
@@ -215,6 +299,8 @@ def find_duplicates(
             max_pose_disagreement_m=max_pose_disagreement_m,
             max_angle_disagreement_rad=max_angle_disagreement_rad,
             min_points=min_points,
+            rival_ratio=rival_ratio,
+            min_view_agreement=min_view_agreement,
         )
         if pair is not None:
             found.append(pair)

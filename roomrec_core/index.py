@@ -49,6 +49,7 @@ models cost only the scoring. A caller may also keep a :class:`RoomIndex` itself
 from __future__ import annotations
 
 import math
+import threading
 import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -104,7 +105,7 @@ class IndexConfig:
     vote_points: int = 48
     vote_cell_m: float = 0.4
     match_radius_m: float = 0.3
-    verify: int = 64
+    verify: int = 1000
     min_share: float = 0.35
 
     def __post_init__(self) -> None:
@@ -200,7 +201,6 @@ def _spectrum(points_xy: FloatArray, config: IndexConfig) -> NDArray[np.float32]
 @dataclass(frozen=True, eq=False)
 class _ModelDescriptor:
     spectrum: NDArray[np.float32]  # (K, 2R)
-    tree: cKDTree | None  # over the model's points, for the verification of stage two
 
 
 class _Descriptors:
@@ -210,13 +210,14 @@ class _Descriptors:
         self._cache: weakref.WeakKeyDictionary[RoomModel, dict[IndexConfig, _ModelDescriptor]] = (
             weakref.WeakKeyDictionary()
         )
+        self._lock = threading.Lock()
 
     def get(self, model: RoomModel, config: IndexConfig) -> _ModelDescriptor:
-        per_model = self._cache.setdefault(model, {})
-        found = per_model.get(config)
+        with self._lock:
+            per_model = self._cache.setdefault(model, {})
+            found = per_model.get(config)
         if found is None:
-            tree = cKDTree(model.points_xy) if len(model) else None
-            found = _ModelDescriptor(_spectrum(model.points_xy, config), tree)
+            found = _ModelDescriptor(_spectrum(model.points_xy, config))
             per_model[config] = found
         return found
 
@@ -248,15 +249,25 @@ class RoomIndex:
         # (K, 2R, M): frequency, real then imaginary radial bins, room (innermost, so
         # that scoring streams over rooms).
         self._spectra = np.empty((n_k, 2 * config.radial_bins, len(models_list)), np.float32)
-        self._trees: list[cKDTree | None] = []
         for n, model in enumerate(models_list):
             found = _DESCRIPTORS.get(model, config)
             self._spectra[:, :, n] = found.spectrum
-            self._trees.append(found.tree)
         self._counts = np.array([len(m) for m in models_list], dtype=np.int64)
         self._starts = np.cumsum(self._counts) - self._counts
         self._points = (
             np.concatenate([m.points_xy for m in models_list]) if models_list else np.empty((0, 2))
+        )
+        # Every room's points in one tree, each room moved far from all the others, so
+        # that one query checks poses in many rooms at once.
+        extent = float(np.max(np.abs(self._points))) if len(self._points) else 0.0
+        spacing = 2.0 * extent + 100.0
+        n_side = max(1, int(math.ceil(math.sqrt(len(models_list)))))
+        slot = np.arange(len(models_list))
+        self._offsets = np.stack([slot % n_side, slot // n_side], axis=1) * spacing
+        self._tree = (
+            cKDTree(self._points + np.repeat(self._offsets, self._counts, axis=0))
+            if len(self._points)
+            else None
         )
 
     def __len__(self) -> int:
@@ -350,13 +361,12 @@ class RoomIndex:
         # 2. translation vote under that rotation (theta and theta + pi), shortlist only
         n_s = len(short)
         rot, trans, peak = self._vote_poses(data, short, theta[short])
-        # 3. matched share of the data at the best-voted poses
+        # 3. matched share of the data at the best-voted poses, after refinement
         n_verify = min(2 * n_s, max(self.config.verify, 2 * keep))
         best = np.argpartition(-peak, n_verify - 1)[:n_verify]
+        shares = self._matched_shares(data, short[best % n_s], rot[best], trans[best])
         matched = np.full(n_s, -1.0)
-        for hyp in best:
-            share = self._matched_share(data, int(short[hyp % n_s]), rot[hyp], trans[hyp])
-            matched[hyp % n_s] = max(matched[hyp % n_s], share)
+        np.maximum.at(matched, best % n_s, shares)
         room_peak = np.maximum(peak[:n_s], peak[n_s:])
         order = np.lexsort((-score[short], -room_peak, -matched))[:keep]
         order = order[matched[order] >= self.config.min_share]
@@ -439,23 +449,74 @@ class RoomIndex:
         )
         return hyp, trans * cfg.vote_cell_m, n_in / max(n_a, 1)
 
-    def _matched_share(
-        self, data: FloatArray, room: int, theta: float, translation: FloatArray
-    ) -> float:
-        """Share of the data within ``match_radius_m`` of the model at the given pose,
-        after one translation-only refinement."""
-        tree = self._trees[room]
-        if tree is None:
-            return 0.0
-        cfg = self.config
-        c, s = math.cos(theta), math.sin(theta)
-        moved = data @ np.array([[c, s], [-s, c]]) + translation
-        dist, idx = tree.query(moved, distance_upper_bound=2.0 * cfg.match_radius_m)
-        near = np.isfinite(dist)
-        if np.any(near):
-            moved = moved + (tree.data[idx[near]] - moved[near]).mean(axis=0)
-        dist, _ = tree.query(moved, distance_upper_bound=cfg.match_radius_m)
-        return float(np.mean(np.isfinite(dist)))
+    def _matched_shares(
+        self, data: FloatArray, rooms: NDArray[np.intp], theta: FloatArray, trans: FloatArray
+    ) -> FloatArray:
+        """Share of the data within ``match_radius_m`` of each room's points at each pose.
+
+        Parameters
+        ----------
+        data : ndarray, shape (N, 2)
+            The data, scan frame.
+        rooms : ndarray, shape (H,)
+            Room (index position) of each pose.
+        theta, trans : ndarray, shapes (H,) and (H, 2)
+            The poses (model from data); each is first refined twice by rigid least
+            squares over the pairs within twice and once the match radius.
+
+        Returns
+        -------
+        ndarray, shape (H,)
+        """
+        n_h, n = len(rooms), len(data)
+        if self._tree is None or n_h == 0:
+            return np.zeros(n_h)
+        radius = self.config.match_radius_m
+        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        moved = (
+            np.stack([c * data[:, 0] - s * data[:, 1], s * data[:, 0] + c * data[:, 1]], axis=-1)
+            + trans[:, None, :]
+        )  # (H, N, 2), model frame
+        offset = self._offsets[rooms][:, None, :]
+        hyp = np.repeat(np.arange(n_h), n)
+        for bound in (2.0 * radius, radius):
+            flat = (moved + offset).reshape(-1, 2)
+            dist, idx = self._tree.query(flat, distance_upper_bound=bound)
+            near = np.isfinite(dist)
+            h = hyp[near]
+            src = moved.reshape(-1, 2)[near]
+            dst = self._tree.data[idx[near]] - offset[h, 0]
+            moved = _rigid_fits(src, dst, h, moved)
+        flat = (moved + offset).reshape(-1, 2)
+        dist, _ = self._tree.query(flat, distance_upper_bound=radius)
+        return np.isfinite(dist).reshape(n_h, n).mean(axis=1)
+
+
+def _rigid_fits(
+    src: FloatArray, dst: FloatArray, group: NDArray[np.intp], points: FloatArray
+) -> FloatArray:
+    """Each group's ``points`` (G, N, 2) moved by the rigid transform that best maps its
+    pairs ``src`` -> ``dst`` (K, 2) (``group`` (K,) says whose); groups with fewer than
+    three pairs stay put."""
+    n_g = len(points)
+    cnt = np.bincount(group, minlength=n_g).astype(np.float64)
+    ok = cnt >= 3
+    safe = np.maximum(cnt, 1.0)[:, None]
+    mu_s = np.stack([np.bincount(group, src[:, k], n_g) for k in (0, 1)], axis=1) / safe
+    mu_d = np.stack([np.bincount(group, dst[:, k], n_g) for k in (0, 1)], axis=1) / safe
+    sc, dc = src - mu_s[group], dst - mu_d[group]
+    sxx = np.bincount(group, sc[:, 0] * dc[:, 0], n_g)
+    syy = np.bincount(group, sc[:, 1] * dc[:, 1], n_g)
+    sxy = np.bincount(group, sc[:, 0] * dc[:, 1], n_g)
+    syx = np.bincount(group, sc[:, 1] * dc[:, 0], n_g)
+    theta = np.where(ok, np.arctan2(sxy - syx, sxx + syy), 0.0)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    rel = points - mu_s[:, None, :]
+    out = (
+        np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1]], axis=-1)
+        + mu_d[:, None, :]
+    )
+    return np.where(ok[:, None, None], out, points)
 
 
 class _IndexCache:
@@ -464,15 +525,17 @@ class _IndexCache:
     def __init__(self, size: int = 2) -> None:
         self._size = size
         self._entries: list[RoomIndex] = []
+        self._lock = threading.Lock()
 
     def get(self, models: Mapping[int, RoomModel], config: IndexConfig) -> RoomIndex:
-        for n, index in enumerate(self._entries):
-            if index.config == config and index.holds(models):
-                self._entries.insert(0, self._entries.pop(n))
-                return index
-        index = RoomIndex(models, config=config)
-        self._entries = [index, *self._entries[: self._size - 1]]
-        return index
+        with self._lock:  # the daemon recognizes in worker threads
+            for n, index in enumerate(self._entries):
+                if index.config == config and index.holds(models):
+                    self._entries.insert(0, self._entries.pop(n))
+                    return index
+            index = RoomIndex(models, config=config)
+            self._entries = [index, *self._entries[: self._size - 1]]
+            return index
 
 
 _INDEXES = _IndexCache()

@@ -70,10 +70,10 @@ def test_different_rooms_are_not_duplicates(rooms) -> None:
     assert find_duplicates(models) == []
 
 
-def test_three_rooms_with_one_duplicate_give_exactly_that_pair(rooms) -> None:
+def test_three_models_with_one_duplicate_pair_give_exactly_that_pair(rooms) -> None:
     rng = np.random.default_rng(4)
-    poses = {10: Pose2(2.0, 1.5, 0.3), 11: Pose2(2.8, 2.2, 2.5)}
-    models = {i: _view(rooms[1], p, rng) for i, p in poses.items()}
+    poses = {10: Pose2(3.0, 2.0, 0.3), 11: Pose2(3.8, 2.6, 2.5)}
+    models = {i: _view(rooms[0], p, rng) for i, p in poses.items()}
     models[12] = _view(rooms[2], Pose2(4.0, 1.7, 0.0), rng)
     pairs = find_duplicates(models)
     assert [{p.survivor_id, p.absorbed_id} for p in pairs] == [{10, 11}]
