@@ -22,12 +22,11 @@ Two models ``a`` and ``b`` are duplicates when
 The transform is the mean of the two fits, refined by least squares over mutual
 nearest neighbours.
 
-Measured on ``sim.make_building`` rooms (120 rooms plus 15 second views, each model
-one scan): with ``min_view_agreement`` 0.75, 11 of the 15 true pairs were found and
-1 of 8 pairs of different rooms that passed the other tests slipped through; at 0.8
-(the default) 5 of the 15 and no false pair. A false merge corrupts the map, a
-missed one only waits for the models to grow (the job runs again), hence the
-conservative default.
+Measured on ``sim.make_building`` rooms (120 rooms plus second views of 15 of them,
+each model one scan; 11 s for the 135 models): with ``min_view_agreement`` 0.75, 10 of
+the 15 true pairs were found and 1 pair of different rooms; at 0.8 (the default) 5 of
+the 15 and no false pair. A false merge corrupts the map, a missed one only waits for
+the models to grow (the job runs again), hence the conservative default.
 
 Overlap
 -------
