@@ -137,3 +137,14 @@ def test_config_rejects_bad_options() -> None:
         IndexConfig(angle_bins=7)
     with pytest.raises(ValueError, match="max_pair_m"):
         IndexConfig(min_pair_m=5.0, max_pair_m=1.0)
+
+
+def test_estimated_share_is_one_for_a_moved_copy_of_a_model(building) -> None:
+    models, _ = building
+    index = RoomIndex(models)
+    room_id = 107
+    moved = Pose2(-2.0, 6.0, -1.2)
+    ranked = index.rank_scored(moved.apply(models[room_id].points_xy), keep=3)
+    assert ranked[0][0] == room_id
+    assert ranked[0][1] == pytest.approx(1.0)
+    assert all(share <= 1.0 for _, share in ranked)
