@@ -8,7 +8,6 @@ recorded; the next scheduled run tries again. The daemon never dies of a job.
 from __future__ import annotations
 
 import asyncio
-import importlib
 import logging
 import os
 import socket
@@ -18,6 +17,7 @@ from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 
+from roomrec_core import duplicates
 from roomrec_core import model as core_model
 from service.metrics import Metrics
 from service.settings import Settings
@@ -62,7 +62,7 @@ class Jobs:
         find_duplicates: Callable[..., list[Any]] | None = None,
     ) -> None:
         self.store = store
-        self._find_duplicates = find_duplicates
+        self._find_duplicates = find_duplicates or duplicates.find_duplicates
         self.settings = settings
         self.metrics = metrics
         self.holder = holder or default_holder()
@@ -130,14 +130,10 @@ class Jobs:
             )
 
     def _merge_duplicates(self) -> dict[str, Any]:
-        find = self._find_duplicates
-        if find is None:
-            find = importlib.import_module("roomrec_core.duplicates").find_duplicates
-
         # 1. Every active model, and the pairs the core says are one place.
         states = self.store.active_models()
         n = len(states)
-        pairs = find(
+        pairs = self._find_duplicates(
             {rid: st.model for rid, st in states.items()},
             threshold=self.settings.duplicate_threshold,
         )

@@ -90,7 +90,6 @@ def test_robot_explores_three_rooms_and_is_recognized_on_revisits(tmp_path: Path
 
 def test_forced_duplicate_room_is_merged_by_the_job(tmp_path: Path) -> None:
     requires_recognition()
-    pytest.importorskip("roomrec_core.duplicates")
     rng = np.random.default_rng(7)
     room = _rooms(rng)[0]
     first = random_pose_in(room, rng)

@@ -221,8 +221,6 @@ def test_unknown_hint_room_is_invalid(store: Store) -> None:
 
 
 def test_merge_job_merges_a_duplicate_room(store: Store, clock: FakeClock) -> None:
-    duplicates = pytest.importorskip("roomrec_core.duplicates")
-    del duplicates
     rng = np.random.default_rng(21)
     pts = room_points(rng, n=70)
     tf = Pose2(1.0, 0.5, 0.7)
