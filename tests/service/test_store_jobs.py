@@ -316,7 +316,7 @@ def test_two_daemons_starting_a_job_at_once_run_it_once(store: Store) -> None:
 
         def slow(name: str = name) -> dict[str, int]:
             runs.append(name)
-            time.sleep(0.5)
+            time.sleep(1.0)  # long enough that the other daemon tries while this one runs
             return {"rooms": 0, "pruned_points": 0}
 
         jobs._decay = slow  # type: ignore[method-assign]
