@@ -25,7 +25,8 @@ What is printed
 * Index recall: among the queries whose true room the full fit recognizes
   (``match(true model, data)`` reaches the threshold at a pose within 0.5 m / 5 degrees
   of the truth), the share whose true room ``prerank`` keeps, at 1, 4, 8 and 16 kept.
-* Recall of ``decide`` (recognized, right room, right pose) over all queries, and on
+* Recall of ``decide`` (recognized, right room, right pose) over all queries; the same
+  for ``decide`` keeping 8 rooms instead of 16 (time and recall); and on
   the first few queries the full loop (``decide`` fitting every room), side by side,
   and their ratio.
 """
@@ -202,7 +203,8 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         f"index {t2 - t1:.1f} s",
         flush=True,
     )
-    wall, cpu, prerank_cpu = [], [], []
+    wall, cpu, prerank_cpu, wall8 = [], [], [], []
+    decide8_ok = 0
     truth_rank: list[int] = []
     decide_ok = full_ok = full_decide_ok = full_n = 0
     for q in range(n_queries):
@@ -215,6 +217,10 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         wall.append(time.perf_counter() - ts)
         cpu.append(time.process_time() - tc)
         decide_ok += _right(dec, rid, model_from_data)
+        ts = time.perf_counter()
+        dec8 = decide(models, data, THRESHOLD, prerank_keep=KEEP // 2)
+        wall8.append(time.perf_counter() - ts)
+        decide8_ok += _right(dec8, rid, model_from_data)
         tc = time.process_time()
         kept = prerank(models, data, keep=KEEP)
         prerank_cpu.append(time.process_time() - tc)
@@ -245,6 +251,10 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         f"true room the full fit recognizes ({at})"
     )
     print(f"  decide recall (right room and pose): {decide_ok}/{n_queries}")
+    print(
+        f"  decide keeping {KEEP // 2}: median {1e3 * np.median(wall8):.1f} ms wall, "
+        f"recall {decide8_ok}/{n_queries}"
+    )
     if full_n:
         ratio = f"{full_decide_ok / full_ok:.2f}" if full_ok else "n/a (full loop recognized none)"
         print(
