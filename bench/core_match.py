@@ -141,7 +141,7 @@ def main() -> None:
     if not LOG.is_file():
         print(f"  skipped: {LOG} not found (../shared is absent)")
         return
-    views = load_station_views(LOG)
+    views = load_station_views(LOG, window_m=2.0)  # ~120-cell views, as the target states
     pairs = true_pairs(views)
     cells = [len(b.points_xy) for _, b, _ in pairs]
     print(

@@ -200,8 +200,8 @@ def refine_poses(
     *,
     radii_m: tuple[float, ...] = (0.9, 0.6, 0.45),
     final_radius_m: float = 0.3,
-    max_iterations: int = 10,
-    tol_m: float = 1e-4,
+    max_iterations: int = 8,
+    tol_m: float = 1e-3,
 ) -> FloatArray:
     """Iterate correspondences + weighted least squares from each initial pose, batched.
 

@@ -204,8 +204,10 @@ def match_hypotheses(
         if len(kept) == max_optima:
             break
     out = []
-    for p in kept:
-        pose = fit.polish_pose(lookup, data, Pose2(*map(float, p)), radius_m=radius_m)
+    for k, p in enumerate(kept):
+        pose = Pose2(*map(float, p))
+        if k < 2:  # the two best by inliers get the exact (cKDTree) finish
+            pose = fit.polish_pose(lookup, data, pose, radius_m=radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=radius_m), pose))
     return tuple(sorted(out, key=_memo_order))
 
@@ -300,8 +302,9 @@ def decide(
     when they are the same room at nearly the same pose (``same_pose_m``,
     ``same_pose_rad``), or two rooms whose points, mapped into the data frame, agree (each
     has at least ``same_place_agreement`` of its points within ``radius_m`` of the
-    other's). Another pose of the same room is never the same place (a corridor that
-    slides, a symmetric room that turns).
+    other's) and that fit each other best, and unambiguously, at the implied transform.
+    Another pose of the same room is never the same place (a corridor that slides, a
+    symmetric room that turns).
 
     Parameters
     ----------
@@ -403,6 +406,44 @@ def _slide_rival(
     return Pose2(float(p[0]), float(p[1]), float(p[2])), settled_counts[k] / max(base, 1)
 
 
+def _pinned_relation(
+    a: RoomModel,
+    b: RoomModel,
+    a_from_b: Pose2,
+    *,
+    radius_m: float,
+    rival_z: float,
+    same_pose_m: float,
+    same_pose_rad: float,
+) -> bool:
+    """Whether models ``a`` and ``b`` fit each other at ``a_from_b``, and only there.
+
+    Two fits of the data to different rooms that agree in the data frame are the same place
+    only if the rooms themselves are tied by that transform: the best fit of ``b``'s points
+    into ``a`` is ``a_from_b`` (within ``same_pose_m`` / ``same_pose_rad``) and no other
+    distinct fit is statistically as good (``rival_z`` standard errors). A corridor seen
+    from both ends agrees with itself turned round, but its two fits tie: not pinned.
+    """
+    fits = match_hypotheses(a, b.points_xy, radius_m=radius_m)
+    if not fits:
+        return False
+    fits = tuple(sorted(fits, key=lambda m: -m.matched_fraction))
+    top = fits[0]
+    dt, dr = top.pose.distance_to(a_from_b)
+    if dt > same_pose_m or dr > same_pose_rad:
+        return False
+    share = top.matched_fraction
+    margin = rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / max(top.data_points, 1))
+    return all(
+        m.matched_fraction < share - margin
+        or (
+            m.pose.distance_to(top.pose)[0] <= same_pose_m
+            and m.pose.distance_to(top.pose)[1] <= same_pose_rad
+        )
+        for m in fits[1:]
+    )
+
+
 def _judge(
     hyps: list[_Hypothesis],
     threshold: float,
@@ -441,7 +482,17 @@ def _judge(
             dt, dr = h.match.pose.distance_to(best.match.pose)
             if dt <= same_pose_m and dr <= same_pose_rad:
                 continue
-        elif _agreement(h.view_xy, best.view_xy, radius_m) >= same_place_agreement:
+        elif _agreement(
+            h.view_xy, best.view_xy, radius_m
+        ) >= same_place_agreement and _pinned_relation(
+            models[best.room_id],
+            models[h.room_id],
+            best.match.pose @ h.match.pose.inverse(),
+            radius_m=radius_m,
+            rival_z=rival_z,
+            same_pose_m=same_pose_m,
+            same_pose_rad=same_pose_rad,
+        ):
             continue
         rivals.append(h)
     slid, ratio = _slide_rival(
