@@ -86,6 +86,8 @@ class IndexConfig:
     verify : int
         How many of the best-voted poses (at least ``2 * keep``) are checked against
         the model's points.
+    verify_points : int
+        At most this many data points (evenly spread) are checked per pose.
     min_share : float
         Rooms whose estimated matched share of the data is below this are not kept:
         they cannot reach the recognition threshold (0.7) nor rival a winner (0.9 of
@@ -106,6 +108,7 @@ class IndexConfig:
     vote_cell_m: float = 0.4
     match_radius_m: float = 0.3
     verify: int = 1000
+    verify_points: int = 256
     min_share: float = 0.35
 
     def __post_init__(self) -> None:
@@ -119,10 +122,8 @@ class IndexConfig:
             raise ValueError(f"angle_bins must be an even number >= 4, got {self.angle_bins}")
         if self.shortlist_min < 1 or not 0.0 <= self.shortlist_fraction <= 1.0:
             raise ValueError("need shortlist_min >= 1 and 0 <= shortlist_fraction <= 1")
-        if self.vote_points < 1 or self.verify < 1:
-            raise ValueError(
-                f"vote_points and verify must be >= 1, got {self.vote_points}, {self.verify}"
-            )
+        if min(self.vote_points, self.verify, self.verify_points) < 1:
+            raise ValueError("vote_points, verify and verify_points must be >= 1")
         if self.match_radius_m <= 0.0:
             raise ValueError(f"match_radius_m must be positive, got {self.match_radius_m}")
 
@@ -364,7 +365,8 @@ class RoomIndex:
         # 3. matched share of the data at the best-voted poses, after refinement
         n_verify = min(2 * n_s, max(self.config.verify, 2 * keep))
         best = np.argpartition(-peak, n_verify - 1)[:n_verify]
-        shares = self._matched_shares(data, short[best % n_s], rot[best], trans[best])
+        sample = data[:: max(1, int(math.ceil(len(data) / self.config.verify_points)))]
+        shares = self._matched_shares(sample, short[best % n_s], rot[best], trans[best])
         matched = np.full(n_s, -1.0)
         np.maximum.at(matched, best % n_s, shares)
         room_peak = np.maximum(peak[:n_s], peak[n_s:])
