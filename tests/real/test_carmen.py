@@ -40,7 +40,7 @@ def test_station_views_are_frames_of_the_true_poses(carmen_dir: Path, name: str)
     views = load_station_views(_log(carmen_dir, name))
     assert len(views) > 50
     cells = np.array([len(v.points_xy) for v in views])
-    assert 60 <= np.median(cells) <= 200
+    assert 80 <= np.median(cells) <= 250  # ~110-210 cells on the four buildings
     # consecutive stations are about 2 m apart along the trajectory
     steps = [
         np.hypot(
