@@ -83,6 +83,9 @@ class IndexConfig:
         At most this many data points (evenly spread) vote in stage two.
     vote_cell_m : float
         Cell of the translation vote, metres.
+    second_rotation_rooms : int
+        The best this many rooms of stage one are also voted under their second-best
+        rotation (a corridor or a Manhattan room can correlate best at a wrong turn).
     verify : int
         How many of the best-voted poses (at least ``2 * keep``) are checked against
         the model's points.
@@ -102,11 +105,12 @@ class IndexConfig:
     max_pair_m: float = 9.0
     pair_bin_m: float = 0.2
     angle_bins: int = 72
-    shortlist_min: int = 100
+    shortlist_min: int = 50
     shortlist_fraction: float = 0.05
-    vote_points: int = 48
+    vote_points: int = 32
     vote_cell_m: float = 0.4
     match_radius_m: float = 0.3
+    second_rotation_rooms: int = 50
     verify: int = 1000
     verify_points: int = 256
     min_share: float = 0.35
@@ -122,6 +126,8 @@ class IndexConfig:
             raise ValueError(f"angle_bins must be an even number >= 4, got {self.angle_bins}")
         if self.shortlist_min < 1 or not 0.0 <= self.shortlist_fraction <= 1.0:
             raise ValueError("need shortlist_min >= 1 and 0 <= shortlist_fraction <= 1")
+        if self.second_rotation_rooms < 0:
+            raise ValueError(f"second_rotation_rooms must be >= 0: {self.second_rotation_rooms}")
         if min(self.vote_points, self.verify, self.verify_points) < 1:
             raise ValueError("vote_points, verify and verify_points must be >= 1")
         if self.match_radius_m <= 0.0:
@@ -307,16 +313,23 @@ class RoomIndex:
         vec = np.stack([np.concatenate([c, d], axis=1), np.concatenate([-d, c], axis=1)], axis=1)
         parts = np.einsum("krm,ksr->ksm", self._spectra, vec)
         corr = np.fft.irfft(parts[:, 0, :] + 1j * parts[:, 1, :], n=n_a, axis=0)
-        shift = np.argmax(corr, axis=0)
-        cols = np.arange(corr.shape[1])
-        score = corr[shift, cols]
-        # Sub-bin rotation: the vertex of the parabola through the peak and its neighbours.
-        before, after = corr[(shift - 1) % n_a, cols], corr[(shift + 1) % n_a, cols]
-        curvature = before - 2.0 * score + after
-        safe = np.where(curvature < 0.0, curvature, -1.0)
-        delta = np.where(curvature < 0.0, 0.5 * (before - after) / safe, 0.0)
-        theta = ((shift + np.clip(delta, -0.5, 0.5)) * (np.pi / n_a)) % np.pi
+        score, theta = _peak(corr, np.argmax(corr, axis=0))
         return score.astype(np.float64), theta
+
+    def _second_rotation(self, data: FloatArray, rooms: NDArray[np.intp]) -> FloatArray:
+        """For the given rooms, the rotation (mod pi) of the best correlation peak at
+        least 20 degrees away from the best one (Manhattan rooms have several)."""
+        n_a, n_r = self.config.angle_bins, self.config.radial_bins
+        q = _spectrum(data, self.config)
+        c, d = q[:, :n_r], q[:, n_r:]
+        vec = np.stack([np.concatenate([c, d], axis=1), np.concatenate([-d, c], axis=1)], axis=1)
+        parts = np.einsum("krm,ksr->ksm", self._spectra[:, :, rooms], vec)
+        corr = np.fft.irfft(parts[:, 0, :] + 1j * parts[:, 1, :], n=n_a, axis=0)
+        first = np.argmax(corr, axis=0)
+        gap = int(math.ceil(math.radians(20.0) / (math.pi / n_a)))
+        away = np.abs((np.arange(n_a)[:, None] - first[None, :] + n_a // 2) % n_a - n_a // 2)
+        masked = np.where(away >= gap, corr, -np.inf)
+        return _peak(corr, np.argmax(masked, axis=0))[1]
 
     def rank(self, data_points_xy: ArrayLike, *, keep: int) -> list[int]:
         """Room ids most likely to match the data, best first (at most ``keep``).
@@ -359,17 +372,26 @@ class RoomIndex:
             short = np.argpartition(-score, n_short - 1)[:n_short]
         else:
             short = np.arange(n_rooms)
-        # 2. translation vote under that rotation (theta and theta + pi), shortlist only
+        # 2. translation vote under that rotation (theta and theta + pi), shortlist only;
+        #    the best rooms also under their second-best rotation
         n_s = len(short)
-        rot, trans, peak = self._vote_poses(data, short, theta[short])
+        n_second = min(n_s, self.config.second_rotation_rooms)
+        second = np.argpartition(-score[short], n_second - 1)[:n_second] if n_second else short[:0]
+        owner = np.concatenate([np.arange(n_s), second])  # position in short
+        slots = short[owner]
+        extra = self._second_rotation(data, short[second]) if n_second else np.empty(0)
+        thetas = np.concatenate([theta[short], extra])
+        n_v = len(slots)
+        rot, trans, peak = self._vote_poses(data, slots, thetas)
         # 3. matched share of the data at the best-voted poses, after refinement
-        n_verify = min(2 * n_s, max(self.config.verify, 2 * keep))
+        n_verify = min(2 * n_v, max(self.config.verify, 2 * keep))
         best = np.argpartition(-peak, n_verify - 1)[:n_verify]
         sample = data[:: max(1, int(math.ceil(len(data) / self.config.verify_points)))]
-        shares = self._matched_shares(sample, short[best % n_s], rot[best], trans[best])
+        shares = self._matched_shares(sample, slots[best % n_v], rot[best], trans[best])
         matched = np.full(n_s, -1.0)
-        np.maximum.at(matched, best % n_s, shares)
-        room_peak = np.maximum(peak[:n_s], peak[n_s:])
+        np.maximum.at(matched, owner[best % n_v], shares)
+        room_peak = np.zeros(n_s)
+        np.maximum.at(room_peak, np.concatenate([owner, owner]), peak)
         order = np.lexsort((-score[short], -room_peak, -matched))[:keep]
         order = order[matched[order] >= self.config.min_share]
         return [(int(self.room_ids[short[i]]), float(matched[i])) for i in order]
@@ -492,6 +514,19 @@ class RoomIndex:
         flat = (moved + offset).reshape(-1, 2)
         dist, _ = self._tree.query(flat, distance_upper_bound=radius)
         return np.isfinite(dist).reshape(n_h, n).mean(axis=1)
+
+
+def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+    """Value and sub-bin rotation (mod pi) of each column's correlation at ``shift``:
+    the vertex of the parabola through that bin and its neighbours."""
+    n_a = corr.shape[0]
+    cols = np.arange(corr.shape[1])
+    value = corr[shift, cols]
+    before, after = corr[(shift - 1) % n_a, cols], corr[(shift + 1) % n_a, cols]
+    curvature = before - 2.0 * value + after
+    safe = np.where(curvature < 0.0, curvature, -1.0)
+    delta = np.where(curvature < 0.0, 0.5 * (before - after) / safe, 0.0)
+    return value, ((shift + np.clip(delta, -0.5, 0.5)) * (np.pi / n_a)) % np.pi
 
 
 def _rigid_fits(
