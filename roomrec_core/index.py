@@ -26,9 +26,11 @@ Stages
    ``einsum`` over a (frequency, radial bin, room) array scores every room. The best
    shift is also a rotation estimate, modulo pi (refined to sub-bin by a parabola).
 2. The best ``shortlist_fraction`` of the rooms (at least ``shortlist_min``): a
-   translation vote under that rotation and under it plus pi. Every model point
-   minus every rotated data point votes on a coarse grid; the fullest cell gives a
-   pose.
+   translation vote under that rotation and under it plus pi (the best
+   ``second_rotation_rooms`` also under their second correlation peak, since a
+   corridor or a Manhattan room can correlate best at a wrong turn). Every model
+   point minus every rotated data point votes on a coarse grid; the fullest cell
+   gives a pose.
 3. The best-voted poses (``verify`` of them, at least twice ``keep``): the share of
    the data with a model point within ``match_radius_m`` at that pose, after one
    translation-only refinement, which is what the full fit measures.
