@@ -147,7 +147,8 @@ def match_hypotheses(
         matches one data set against many rooms).
     min_fraction : float
         Give up early (return nothing) when no guess brings even 60% of this share of the
-        data within twice the radius of the model: the fit cannot reach it.
+        data within twice the radius of the model, or no refined fit reaches 90% of it: the
+        fit cannot reach it.
 
     Returns
     -------
@@ -189,6 +190,8 @@ def match_hypotheses(
 
     # 4. distinct optima, exact quality
     counts = fit.count_inliers(lookup, data, refined, radius_m=radius_m)
+    if counts.max(initial=0) < 0.9 * min_fraction * len(data):
+        return ()  # the refined fits fall short too: skip the exact finish
     kept: list[FloatArray] = []
     for k in np.argsort(-counts, kind="stable"):
         p = refined[k]
