@@ -107,7 +107,7 @@ class IndexConfig:
     max_pair_m: float = 9.0
     pair_bin_m: float = 0.2
     angle_bins: int = 72
-    shortlist_min: int = 50
+    shortlist_min: int = 100
     shortlist_fraction: float = 0.05
     vote_points: int = 32
     vote_cell_m: float = 0.4
