@@ -16,10 +16,10 @@ from roomrec_core.datasets.carmen import (
 from service.eval_carmen import evaluate
 
 LOGS = ("intel", "aces", "csail", "freiburg-101")
-# The full lost-mode evaluation fits every query against every model: minutes per building
-# on this 2-core machine. The test runs the smallest building; `roomrec eval carmen LOG` runs
-# the others (their numbers are in the report / README).
-EVAL_LOGS = ("freiburg-101",)
+# The full lost-mode evaluation fits every query against every model: 15 s (freiburg-101) to
+# 2.5 min (intel) on this 2-core machine. The test runs the smallest building and the
+# corridor-heavy one (aces, ~1 min); `roomrec eval carmen LOG` runs intel and csail.
+EVAL_LOGS = ("freiburg-101", "aces")
 
 
 def _log(carmen_dir: Path, name: str) -> Path:
