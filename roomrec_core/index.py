@@ -66,7 +66,7 @@ from roomrec_core.model import RoomModel
 
 @dataclass(frozen=True)
 class IndexConfig:
-    """Options of the pair-vector descriptor and of the two ranking stages.
+    """Options of the pair-vector descriptor and of the three ranking stages.
 
     Attributes
     ----------
@@ -96,8 +96,9 @@ class IndexConfig:
     min_share : float
         Rooms whose estimated matched share of the data is below this are not kept:
         they cannot reach the recognition threshold (0.7) nor rival a winner (0.9 of
-        it). In the benchmark every room whose full fit reached 0.63 had an estimated
-        share of at least 0.49. Set it negative to keep ``keep`` rooms always.
+        it). In one measurement (light generator of ``bench.core_lost``, 1,000 rooms)
+        every kept room whose full fit reached 0.63 had an estimated share of at least
+        0.49. Set it negative to keep ``keep`` rooms always.
     match_radius_m : float
         A data point agrees with the model at a voted pose when a model point lies
         within this distance (as in the full fit).
