@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roomrec_core.fit import ModelLookup, transform_batch
+from roomrec_core.fit import CONTENT_CACHE_SIZE, ContentCache, ModelLookup, transform_batch
 from roomrec_core.geometry import FloatArray, wrap_angle
 from roomrec_core.grid import CELL_SIZE_M
 from roomrec_core.model import RoomModel
@@ -71,14 +71,18 @@ def hough_lines(
     n = len(points_xy)
     if n < 2:
         return Lines(np.empty(0), np.empty((0, 2)), np.empty(0))
-    i, j = np.triu_indices(n, k=1)
-    d = points_xy[j] - points_xy[i]
-    keep = d[:, 0] ** 2 + d[:, 1] ** 2 >= min_pair_distance_m**2
-    i, d = i[keep], d[keep]
-    phi = np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi)
+    x = np.ascontiguousarray(points_xy[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(points_xy[:, 1], dtype=np.float64)
+    # all pairs i < j (row-major, as np.triu_indices) at least min_pair_distance_m apart
+    dxm = x[None, :] - x[:, None]
+    dym = y[None, :] - y[:, None]
+    far = dxm * dxm + dym * dym >= min_pair_distance_m**2
+    far &= np.tri(n, n, 0, dtype=bool).T == 0
+    i, j = np.nonzero(far)
+    dx, dy = dxm[i, j], dym[i, j]
+    phi = np.mod(np.arctan2(dy, dx), math.pi)
     # normal (-sin, cos) gives rho = -x sin(phi) + y cos(phi)
-    p = points_xy[i]
-    rho = -p[:, 0] * np.sin(phi) + p[:, 1] * np.cos(phi)
+    rho = -x[i] * np.sin(phi) + y[i] * np.cos(phi)
     n_ang = int(round(math.pi / angle_bin_rad))
     a_bin = np.minimum((phi / (math.pi / n_ang)).astype(np.int64), n_ang - 1)
     r_bin = np.floor(rho / rho_bin_m).astype(np.int64)
@@ -112,26 +116,25 @@ def hough_lines(
     sxy = np.einsum("bn,bn,bn->b", band, dx, dy)
     fit_phi = np.mod(0.5 * np.arctan2(2 * sxy, sxx - syy), math.pi)
 
-    angles: list[float] = []
-    anchors: list[FloatArray] = []
-    line_votes: list[float] = []
-    for k in range(len(top)):
-        if cnt[k] < 2:
+    # same[k, q]: bucket k's line is bucket q's found again (same direction, same place)
+    dphi = 2 * (fit_phi[:, None] - fit_phi[None, :])
+    dang = np.abs((dphi + math.pi) % (2 * math.pi) - math.pi) / 2
+    off = np.abs(
+        -(cen[:, None, 0] - cen[None, :, 0]) * np.sin(fit_phi)[None, :]
+        + (cen[:, None, 1] - cen[None, :, 1]) * np.cos(fit_phi)[None, :]
+    )
+    same = (dang < merge_angle_rad) & (off < merge_m)
+    taken: list[int] = []
+    for k in np.flatnonzero(cnt >= 2):
+        if taken and same[k, taken].any():
             continue
-        line_phi, c = float(fit_phi[k]), cen[k]
-        # the same wall found again through a neighbouring bucket: same direction, same place
-        if any(
-            abs(wrap_angle(2 * (line_phi - a2))) / 2 < merge_angle_rad
-            and abs(-(c[0] - p2[0]) * math.sin(a2) + (c[1] - p2[1]) * math.cos(a2)) < merge_m
-            for a2, p2 in zip(angles, anchors, strict=True)
-        ):
-            continue
-        angles.append(line_phi)
-        anchors.append(c)
-        line_votes.append(float(votes[top[k]]))
-        if len(angles) == n_lines:
+        taken.append(int(k))
+        if len(taken) == n_lines:
             break
-    return Lines(np.array(angles), np.array(anchors).reshape(-1, 2), np.array(line_votes))
+    angles = fit_phi[taken]
+    anchors = cen[taken]
+    line_votes = votes[top[taken]].astype(np.float64)
+    return Lines(angles, anchors.reshape(-1, 2), line_votes)
 
 
 def _line_pairs(lines: Lines, min_angle_rad: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -271,13 +274,21 @@ def rotation_search_guesses(
 
 
 _MODEL_LINES: weakref.WeakKeyDictionary[RoomModel, Lines] = weakref.WeakKeyDictionary()
+_LINES_BY_CONTENT: ContentCache[Lines] = ContentCache(CONTENT_CACHE_SIZE)
 
 
 def model_lines(model: RoomModel) -> Lines:
-    """The (cached) default :func:`hough_lines` of a model, dropped with the model."""
+    """The (cached) default :func:`hough_lines` of a model, dropped with the model.
+
+    An equal model (same points and weights) seen recently shares the lines already found.
+    """
     found = _MODEL_LINES.get(model)
     if found is None:
-        found = hough_lines(np.asarray(model.points_xy))
+        key = ContentCache.key(model)
+        found = _LINES_BY_CONTENT.get(key)
+        if found is None:
+            found = hough_lines(np.asarray(model.points_xy))
+            _LINES_BY_CONTENT.put(key, found)
         _MODEL_LINES[model] = found
     return found
 
@@ -351,11 +362,15 @@ def translation_vote_guesses(
     flat = np.bincount(key.ravel(), minlength=n_rot * h * w).reshape(n_rot, -1)
     k = min(peaks_per_rotation, flat.shape[1])
     top = np.argpartition(-flat, k - 1, axis=1)[:, :k]
+    row, col = np.divmod(top, w)  # (n_rot, k)
+    # mean translation of the votes in the 3x3 window around each peak
+    sel = (np.abs((iy - y0)[:, None, :] - row[:, :, None]) <= 1) & (
+        np.abs((ix - x0)[:, None, :] - col[:, :, None]) <= 1
+    )
+    weight = sel.astype(np.float64)
+    n_sel = weight.sum(axis=2)
     out = np.empty((n_rot, k, 3))
-    for r in range(n_rot):
-        for q in range(k):
-            row, col = divmod(int(top[r, q]), w)
-            # mean translation of the votes in the 3x3 window around the peak
-            sel = (np.abs(iy[r] - y0 - row) <= 1) & (np.abs(ix[r] - x0 - col) <= 1)
-            out[r, q] = (tx[r, sel].mean(), ty[r, sel].mean(), wrap_angle(rotations_rad[r]))
+    out[..., 0] = np.einsum("rkv,rv->rk", weight, tx) / n_sel
+    out[..., 1] = np.einsum("rkv,rv->rk", weight, ty) / n_sel
+    out[..., 2] = (np.asarray(rotations_rad)[:, None] + math.pi) % (2 * math.pi) - math.pi
     return out.reshape(-1, 3)

@@ -13,10 +13,15 @@ the model does.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import threading
 import weakref
+from collections import OrderedDict
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -24,6 +29,7 @@ from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.model import RoomModel
 
 IntArray = np.ndarray
+T = TypeVar("T")
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,13 +70,60 @@ class ModelLookup:
 _LOOKUPS: weakref.WeakKeyDictionary[RoomModel, ModelLookup] = weakref.WeakKeyDictionary()
 LOOKUP_CELL_M = 0.1
 LOOKUP_REACH_M = 1.0
+CONTENT_CACHE_SIZE = 64
+
+
+class ContentCache(Generic[T]):
+    """A small least-recently-used cache keyed by a model's points and weights.
+
+    A caller that rebuilds equal models for every call (a daemon reading its rooms from a
+    database, a process pool unpickling them) still builds each one's derived structures
+    once: an unchanged room maps to the same key, an updated one to a new key. Thread-safe;
+    holds at most ``size`` entries.
+    """
+
+    def __init__(self, size: int) -> None:
+        self._size = size
+        self._items: OrderedDict[bytes, T] = OrderedDict()
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def key(model: RoomModel) -> bytes:
+        h = hashlib.blake2b(digest_size=20)
+        h.update(np.ascontiguousarray(model.points_xy, dtype=np.float64).tobytes())
+        h.update(np.ascontiguousarray(model.weights, dtype=np.float64).tobytes())
+        return h.digest()
+
+    def get(self, key: bytes) -> T | None:
+        with self._lock:
+            found = self._items.get(key)
+            if found is not None:
+                self._items.move_to_end(key)
+            return found
+
+    def put(self, key: bytes, value: T) -> None:
+        with self._lock:
+            self._items[key] = value
+            self._items.move_to_end(key)
+            while len(self._items) > self._size:
+                self._items.popitem(last=False)
+
+
+_LOOKUPS_BY_CONTENT: ContentCache[ModelLookup] = ContentCache(CONTENT_CACHE_SIZE)
 
 
 def model_lookup(model: RoomModel) -> ModelLookup:
-    """The (cached) lookup of ``model``: built on first use, dropped with the model."""
+    """The (cached) lookup of ``model``: built on first use, dropped with the model.
+
+    An equal model (same points and weights) seen recently shares the lookup already built.
+    """
     found = _LOOKUPS.get(model)
     if found is None:
-        found = build_lookup(model.points_xy, model.weights)
+        key = ContentCache.key(model)
+        found = _LOOKUPS_BY_CONTENT.get(key)
+        if found is None:
+            found = build_lookup(model.points_xy, model.weights)
+            _LOOKUPS_BY_CONTENT.put(key, found)
         _LOOKUPS[model] = found
     return found
 
@@ -93,13 +146,25 @@ def build_lookup(
     shape = np.ceil((hi - lo) / cell_m).astype(int) + 1
     xs = lo[0] + (np.arange(shape[0]) + 0.5) * cell_m
     ys = lo[1] + (np.arange(shape[1]) + 0.5) * cell_m
-    gx, gy = np.meshgrid(xs, ys)
-    dist, idx = tree.query(
-        np.column_stack((gx.ravel(), gy.ravel())), distance_upper_bound=reach_m + cell_m
-    )
-    nearest = np.where(np.isfinite(dist), idx, -1).astype(np.int32).reshape(shape[1], shape[0])
+    # only cells that can have a point within reach are queried: a point lies somewhere in
+    # its own cell, so a cell centre (di, dj) cells away is at least
+    # hypot(max(|di| - 1/2, 0), max(|dj| - 1/2, 0)) cells from it
+    bound = reach_m + cell_m
+    r = int(math.ceil(bound / cell_m + 0.5))
+    off = np.maximum(np.abs(np.arange(-r, r + 1)) - 0.5, 0.0)
+    disk = (np.hypot(off[:, None], off[None, :]) <= bound / cell_m).astype(np.uint8)
+    occupied = np.zeros((shape[1], shape[0]), dtype=np.uint8)
+    ij = np.floor((pts - lo) / cell_m).astype(np.int64)
+    occupied[ij[:, 1], ij[:, 0]] = 1
+    rows, cols = np.nonzero(cv2.dilate(occupied, disk))
+    dist, idx = tree.query(np.column_stack((xs[cols], ys[rows])), distance_upper_bound=bound)
+    hit = np.isfinite(dist)
+    nearest = np.full((shape[1], shape[0]), -1, dtype=np.int32)
+    nearest[rows[hit], cols[hit]] = idx[hit]
+    cell_dist = np.full(nearest.shape, np.inf, dtype=np.float32)
+    cell_dist[rows[hit], cols[hit]] = dist[hit]
     nearest[0, :] = nearest[-1, :] = nearest[:, 0] = nearest[:, -1] = -1
-    cell_dist = np.where(nearest >= 0, dist.reshape(nearest.shape), np.inf).astype(np.float32)
+    cell_dist[nearest < 0] = np.inf
     return ModelLookup(
         points_xy=pts,
         weights=np.asarray(weights, dtype=np.float64).reshape(-1),
@@ -126,10 +191,57 @@ def _flat_cells(lookup: ModelLookup, pts: FloatArray) -> IntArray:
     h, w = lookup.nearest.shape
     col = ((pts[..., 0] - lookup.origin_xy[0]) * (1.0 / lookup.cell_m)).astype(np.int64)
     row = ((pts[..., 1] - lookup.origin_xy[1]) * (1.0 / lookup.cell_m)).astype(np.int64)
-    np.clip(col, 0, w - 1, out=col)
-    np.clip(row, 0, h - 1, out=row)
+    np.minimum(np.maximum(col, 0, out=col), w - 1, out=col)
+    np.minimum(np.maximum(row, 0, out=row), h - 1, out=row)
     flat: IntArray = row * w + col
     return flat
+
+
+def _moved_xy(poses: FloatArray, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Components of :func:`transform_batch` (same arithmetic): two arrays (H, N)."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    return c * x - s * y + poses[:, 0:1], s * x + c * y + poses[:, 1:2]
+
+
+def _cells_xy(lookup: ModelLookup, mx: FloatArray, my: FloatArray) -> IntArray:
+    """Flat lookup-grid cells of points given by components (same as :func:`_flat_cells`)."""
+    h, w = lookup.nearest.shape
+    col = ((mx - lookup.origin_xy[0]) * (1.0 / lookup.cell_m)).astype(np.int64)
+    row = ((my - lookup.origin_xy[1]) * (1.0 / lookup.cell_m)).astype(np.int64)
+    np.minimum(np.maximum(col, 0, out=col), w - 1, out=col)
+    np.minimum(np.maximum(row, 0, out=row), h - 1, out=row)
+    row *= w
+    row += col
+    return row
+
+
+def _procrustes_xy(
+    x: FloatArray, y: FloatArray, qx: FloatArray, qy: FloatArray, w: FloatArray
+) -> FloatArray:
+    """:func:`weighted_procrustes` from the data points ``(x, y)`` (N,) onto ``(qx, qy)``
+    (H, N) with weights ``w`` (H, N), in components: (H, 3)."""
+    wsum = w.sum(axis=1)
+    safe = np.where(wsum > 0, wsum, 1.0)
+    csx = (w @ x) / safe
+    csy = (w @ y) / safe
+    cdx = np.einsum("hn,hn->h", w, qx) / safe
+    cdy = np.einsum("hn,hn->h", w, qy) / safe
+    wax = w * (x - csx[:, None])
+    way = w * (y - csy[:, None])
+    bx = qx - cdx[:, None]
+    by = qy - cdy[:, None]
+    sxx = np.einsum("hn,hn->h", wax, bx)
+    syy = np.einsum("hn,hn->h", way, by)
+    sxy = np.einsum("hn,hn->h", wax, by)
+    syx = np.einsum("hn,hn->h", way, bx)
+    theta = np.arctan2(sxy - syx, sxx + syy)
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.empty((len(w), 3))
+    out[:, 0] = cdx - (c * csx - s * csy)
+    out[:, 1] = cdy - (s * csx + c * csy)
+    out[:, 2] = theta
+    out[wsum <= 0] = 0.0
+    return out
 
 
 def nearest_batch(lookup: ModelLookup, pts: FloatArray) -> tuple[IntArray, FloatArray]:
@@ -153,7 +265,9 @@ def count_inliers(
     Uses the grid's cell-centre distances (accurate to half a grid cell): a fast score for
     ranking guesses, not the final quality.
     """
-    cells = _flat_cells(lookup, transform_batch(poses, data_xy))
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    mx, my = _moved_xy(poses, data_xy[:, 0], data_xy[:, 1])
+    cells = _cells_xy(lookup, mx, my)
     counts: IntArray = np.count_nonzero(lookup.cell_dist_m.ravel()[cells] < radius_m, axis=1)
     return counts
 
@@ -217,14 +331,19 @@ def refine_poses(
     """
     poses = np.array(poses, dtype=np.float64).reshape(-1, 3)
     schedule = list(radii_m) + [final_radius_m] * max(max_iterations - len(radii_m), 1)
+    x = np.ascontiguousarray(data_xy[:, 0])
+    y = np.ascontiguousarray(data_xy[:, 1])
+    px = np.ascontiguousarray(lookup.points_xy[:, 0])
+    py = np.ascontiguousarray(lookup.points_xy[:, 1])
+    nearest = lookup.nearest.ravel()
     for k, radius in enumerate(schedule):
-        moved = transform_batch(poses, data_xy)
-        idx, dist = nearest_batch(lookup, moved)
-        ok = dist < radius
-        w = np.where(ok, lookup.weights[np.maximum(idx, 0)], 0.0)
-        dst = lookup.points_xy[np.maximum(idx, 0)]
-        src = np.broadcast_to(data_xy, moved.shape)
-        new = weighted_procrustes(src, dst, w)
+        mx, my = _moved_xy(poses, x, y)
+        idx = nearest[_cells_xy(lookup, mx, my)]
+        qx, qy = px[idx], py[idx]  # idx -1 picks the last point: weight 0 below
+        ok = np.hypot(qx - mx, qy - my) < radius
+        ok &= idx >= 0
+        w = np.where(ok, lookup.weights[idx], 0.0)
+        new = _procrustes_xy(x, y, qx, qy, w)
         keep = w.sum(axis=1) < 3  # too few matches to fit: leave the guess as it is
         new[keep] = poses[keep]
         step = np.abs(new - poses).max(initial=0.0)
@@ -245,15 +364,21 @@ def polish_pose(
 ) -> Pose2:
     """A few exact (``cKDTree``) correspondence + weighted least-squares iterations."""
     p = np.array([[pose.x, pose.y, pose.theta]])
+    x = np.ascontiguousarray(data_xy[:, 0])
+    y = np.ascontiguousarray(data_xy[:, 1])
+    last = len(lookup.weights) - 1
     for _ in range(iterations):
-        moved = transform_batch(p, data_xy)[0]
-        dist, idx = lookup.tree.query(moved, distance_upper_bound=radius_m)
+        mx, my = _moved_xy(p, x, y)
+        dist, idx = lookup.tree.query(
+            np.column_stack((mx[0], my[0])), distance_upper_bound=radius_m
+        )
         ok = np.isfinite(dist)
         if np.count_nonzero(ok) < 3:
             break
-        w = np.where(ok, lookup.weights[np.minimum(idx, len(lookup.weights) - 1)], 0.0)
-        dst = lookup.points_xy[np.minimum(idx, len(lookup.weights) - 1)]
-        new = weighted_procrustes(data_xy[None], dst[None], w[None])
+        idx = np.minimum(idx, last)
+        w = np.where(ok, lookup.weights[idx], 0.0)
+        q = lookup.points_xy[idx]
+        new = _procrustes_xy(x, y, q[None, :, 0], q[None, :, 1], w[None])
         done = np.abs(new - p).max() < 1e-7
         p = new
         if done:
