@@ -358,15 +358,18 @@ def translation_vote_guesses(
     x0, y0 = ix.min() - 1, iy.min() - 1
     w = int(ix.max() - x0) + 2
     h = int(iy.max() - y0) + 2
-    key = (np.arange(n_rot)[:, None] * h + (iy - y0)) * w + (ix - x0)
+    ix -= x0
+    iy -= y0
+    key = (np.arange(n_rot)[:, None] * h + iy) * w + ix
     flat = np.bincount(key.ravel(), minlength=n_rot * h * w).reshape(n_rot, -1)
     k = min(peaks_per_rotation, flat.shape[1])
     top = np.argpartition(-flat, k - 1, axis=1)[:, :k]
     row, col = np.divmod(top, w)  # (n_rot, k)
-    # mean translation of the votes in the 3x3 window around each peak
-    sel = (np.abs((iy - y0)[:, None, :] - row[:, :, None]) <= 1) & (
-        np.abs((ix - x0)[:, None, :] - col[:, :, None]) <= 1
-    )
+    # mean translation of the votes in the 3x3 window around each peak (|d| <= 1 as
+    # 0 <= d + 1 <= 2, unsigned)
+    near_y = (iy[:, None, :] - (row - 1)[:, :, None]).astype(np.uint64) <= 2
+    near_x = (ix[:, None, :] - (col - 1)[:, :, None]).astype(np.uint64) <= 2
+    sel = near_y & near_x
     weight = sel.astype(np.float64)
     n_sel = weight.sum(axis=2)
     out = np.empty((n_rot, k, 3))

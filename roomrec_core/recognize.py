@@ -121,6 +121,7 @@ def match_hypotheses(
     min_fraction: float = 0.0,
     max_optima: int = 4,
     data_lines: align.Lines | None = None,
+    data_are_cells: bool = False,
 ) -> tuple[Match, ...]:
     """Every distinct local optimum of the fit of ``model`` to the data, best first.
 
@@ -145,6 +146,9 @@ def match_hypotheses(
     data_lines : Lines, optional
         The data's :func:`~roomrec_core.align.hough_lines`, when already computed (``decide``
         matches one data set against many rooms).
+    data_are_cells : bool
+        The data already are the occupied cells of the model's grid (as
+        :func:`~roomrec_core.grid.occupied_cells` returns them): skip that reduction.
     min_fraction : float
         Give up early (return nothing) when no guess brings even 60% of this share of the
         data within twice the radius of the model, or no refined fit reaches 90% of it: the
@@ -156,7 +160,11 @@ def match_hypotheses(
         Distinct fits ordered by the memo's rule: most matched model points, then lowest
         variance. Empty when no alignment could be formed.
     """
-    data = _as_cells(model, data_points_xy)
+    data = (
+        as_points(data_points_xy, name="data_points_xy")
+        if data_are_cells
+        else _as_cells(model, data_points_xy)
+    )
     if len(data) < 3 or len(model) < 3:
         return ()
     lookup = fit.model_lookup(model)
@@ -341,14 +349,19 @@ def decide(
     # 2. all distinct fits of every kept room
     hyps: list[_Hypothesis] = []
     data_lines = align.hough_lines(data)
+    # match_hypotheses reduces its data to cells of the model's grid: do it once here
+    cells_of = {cell: occupied_cells(data, cell_size_m=cell)}
     for rid in ids:
         model = candidates[rid]
+        if model.cell_size_m not in cells_of:
+            cells_of[model.cell_size_m] = occupied_cells(data, cell_size_m=model.cell_size_m)
         found = match_hypotheses(
             model,
-            data,
+            cells_of[model.cell_size_m],
             radius_m=radius_m,
             min_fraction=0.8 * threshold,
             data_lines=data_lines,
+            data_are_cells=True,
         )
         for m in found:
             hyps.append(_Hypothesis(rid, m, _predicted_view(model, m.pose, data, 2 * cell)))
@@ -437,7 +450,16 @@ def _pinned_relation(
     distinct fit is statistically as good (``rival_z`` standard errors). A corridor seen
     from both ends agrees with itself turned round, but its two fits tie: not pinned.
     """
-    fits = match_hypotheses(a, b.points_xy, radius_m=radius_m)
+    b_cells = occupied_cells(b.points_xy, cell_size_m=a.cell_size_m)
+    # a model's points usually are their own cells: then its cached lines are the data's
+    same = b.cell_size_m == a.cell_size_m and np.array_equal(b_cells, b.points_xy)
+    fits = match_hypotheses(
+        a,
+        b_cells,
+        radius_m=radius_m,
+        data_lines=align.model_lines(b) if same else None,
+        data_are_cells=True,
+    )
     if not fits:
         return False
     fits = tuple(sorted(fits, key=lambda m: -m.matched_fraction))
