@@ -272,6 +272,24 @@ def count_inliers(
     return counts
 
 
+def _procrustes_one(
+    x: FloatArray, y: FloatArray, qx: FloatArray, qy: FloatArray, w: FloatArray
+) -> FloatArray:
+    """One weighted rigid fit of ``(x, y)`` onto ``(qx, qy)``, all (N,): (1, 3)."""
+    wsum = float(w.sum())
+    if wsum <= 0:
+        return np.zeros((1, 3))
+    csx, csy = float(w @ x) / wsum, float(w @ y) / wsum
+    cdx, cdy = float(w @ qx) / wsum, float(w @ qy) / wsum
+    wax = w * (x - csx)
+    way = w * (y - csy)
+    bx = qx - cdx
+    by = qy - cdy
+    theta = math.atan2(float(wax @ by) - float(way @ bx), float(wax @ bx) + float(way @ by))
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[cdx - (c * csx - s * csy), cdy - (s * csx + c * csy), theta]])
+
+
 def weighted_procrustes(src: FloatArray, dst: FloatArray, w: FloatArray) -> FloatArray:
     """Closed-form weighted least-squares rigid fits, batched.
 
@@ -340,7 +358,8 @@ def refine_poses(
         mx, my = _moved_xy(poses, x, y)
         idx = nearest[_cells_xy(lookup, mx, my)]
         qx, qy = px[idx], py[idx]  # idx -1 picks the last point: weight 0 below
-        ok = np.hypot(qx - mx, qy - my) < radius
+        ex, ey = qx - mx, qy - my
+        ok = ex * ex + ey * ey < radius * radius
         ok &= idx >= 0
         w = np.where(ok, lookup.weights[idx], 0.0)
         new = _procrustes_xy(x, y, qx, qy, w)
@@ -378,7 +397,7 @@ def polish_pose(
         idx = np.minimum(idx, last)
         w = np.where(ok, lookup.weights[idx], 0.0)
         q = lookup.points_xy[idx]
-        new = _procrustes_xy(x, y, q[None, :, 0], q[None, :, 1], w[None])
+        new = _procrustes_one(x, y, q[:, 0], q[:, 1], w)
         done = np.abs(new - p).max() < 1e-7
         p = new
         if done:
