@@ -8,7 +8,8 @@ Nearest-model-point queries during the iterations go through a :class:`ModelLook
 grid over the model whose cells hold the index of the model point nearest to the cell centre
 (one array lookup per data point). The final quality uses the exact ``cKDTree``. A lookup is
 built once per model object and kept in a ``WeakKeyDictionary``, so it lives exactly as long as
-the model does.
+the model does; a small :class:`ContentCache` also shares it with equal models built later (a
+daemon reads its rooms afresh for every scan).
 """
 
 from __future__ import annotations
