@@ -51,7 +51,7 @@ from roomrec_core.model import RoomModel
 from roomrec_core.recognize import Decision, decide, match
 
 THRESHOLD = 0.7
-KEEP = 16
+KEEP = 8  # decide()'s default prerank_keep
 RIGHT_M = 0.5
 RIGHT_RAD = math.radians(5.0)
 
@@ -203,8 +203,8 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         f"index {t2 - t1:.1f} s",
         flush=True,
     )
-    wall, cpu, prerank_cpu, wall8 = [], [], [], []
-    decide8_ok = 0
+    wall, cpu, prerank_cpu, wall_wide = [], [], [], []
+    decide_wide_ok = 0
     truth_rank: list[int] = []
     decide_ok = full_ok = full_decide_ok = full_n = 0
     for q in range(n_queries):
@@ -218,11 +218,11 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         cpu.append(time.process_time() - tc)
         decide_ok += _right(dec, rid, model_from_data)
         ts = time.perf_counter()
-        dec8 = decide(models, data, THRESHOLD, prerank_keep=KEEP // 2)
-        wall8.append(time.perf_counter() - ts)
-        decide8_ok += _right(dec8, rid, model_from_data)
+        dec_wide = decide(models, data, THRESHOLD, prerank_keep=2 * KEEP)
+        wall_wide.append(time.perf_counter() - ts)
+        decide_wide_ok += _right(dec_wide, rid, model_from_data)
         tc = time.process_time()
-        kept = prerank(models, data, keep=KEEP)
+        kept = prerank(models, data, keep=2 * KEEP)
         prerank_cpu.append(time.process_time() - tc)
         m = match(models[rid], data)
         if (
@@ -231,7 +231,7 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
             and m.pose.distance_to(model_from_data)[0] <= RIGHT_M
             and m.pose.distance_to(model_from_data)[1] <= RIGHT_RAD
         ):
-            truth_rank.append(kept.index(rid) if rid in kept else KEEP)
+            truth_rank.append(kept.index(rid) if rid in kept else 2 * KEEP)
         if q < n_full:
             full = decide(models, data, THRESHOLD, prerank_keep=len(models))
             full_n += 1
@@ -245,15 +245,16 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         f"{n_queries} queries"
     )
     ranks = np.asarray(truth_rank)
-    at = ", ".join(f"@{k} {np.mean(ranks < k):.1%}" for k in (1, 4, 8, KEEP)) if len(ranks) else ""
+    levels = (1, 4, KEEP, 2 * KEEP)
+    at = ", ".join(f"@{k} {np.mean(ranks < k):.1%}" for k in levels) if len(ranks) else ""
     print(
         f"  index recall: true room kept in {np.sum(ranks < KEEP)}/{len(ranks)} queries whose "
         f"true room the full fit recognizes ({at})"
     )
     print(f"  decide recall (right room and pose): {decide_ok}/{n_queries}")
     print(
-        f"  decide keeping {KEEP // 2}: median {1e3 * np.median(wall8):.1f} ms wall, "
-        f"recall {decide8_ok}/{n_queries}"
+        f"  decide keeping {2 * KEEP}: median {1e3 * np.median(wall_wide):.1f} ms wall, "
+        f"recall {decide_wide_ok}/{n_queries}"
     )
     if full_n:
         ratio = f"{full_decide_ok / full_ok:.2f}" if full_ok else "n/a (full loop recognized none)"

@@ -292,7 +292,7 @@ def decide(
     threshold: float = 0.7,
     *,
     radius_m: float = 0.3,
-    prerank_keep: int = 16,
+    prerank_keep: int = 8,
     rival_z: float = 2.0,
     same_place_agreement: float = 0.6,
     same_pose_m: float = 0.5,
@@ -325,6 +325,9 @@ def decide(
         Data points in the scan frame, metres.
     threshold : float
         Least share of data points matched for a recognition (the memo's 0.70).
+    prerank_keep : int
+        Rooms the lost-mode index keeps for the full fit. With 8, ``roomrec eval carmen``
+        gave the same decisions as fitting every model on all four real logs.
 
     Returns
     -------
