@@ -43,9 +43,12 @@ class Workers:
         return self._pool.submit(roomrec_core.match, model, points_xy).result()
 
     def extract_segments(self, views: list[StereoView], camera: Camera) -> np.ndarray:
+        """Every fitted segment, unfiltered: the stored scan keeps them all so that a later,
+        better filter can be re-run; the pipeline applies the memo's filter when projecting."""
         from roomrec_core import stereo
 
-        return self._pool.submit(stereo.extract_segments, views, camera).result()
+        unfiltered = stereo.StereoConfig(limits=None)
+        return self._pool.submit(stereo.extract_segments, views, camera, config=unfiltered).result()
 
     def shutdown(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
