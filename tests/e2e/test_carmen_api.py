@@ -25,7 +25,6 @@ from fastapi.testclient import TestClient
 from roomrec_core import Pose2
 from roomrec_core.datasets import StationView, load_station_views
 from tests.service.conftest import make_client
-from tests.service.helpers import requires_recognition
 
 pytestmark = pytest.mark.slow
 
@@ -134,7 +133,6 @@ def tracking(rep: Replay) -> None:
 @pytest.fixture(scope="module")
 def replay(carmen_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Replay]:
     """The whole replay through the API: explore, merge, lost queries, tracking."""
-    requires_recognition()
     views = load_station_views(carmen_dir / LOG)
     assert len(views) > EXPLORE_VIEWS + LOST_STEP * LOST_VIEWS
     with make_client(tmp_path_factory.mktemp("carmen")) as client:
@@ -155,8 +153,7 @@ def test_exploring_founds_rooms_and_merges_views_into_them(replay: Replay) -> No
 
 
 def test_every_merge_brings_the_absorbed_frame_in_with_the_true_transform(replay: Replay) -> None:
-    if replay.merge_job is None:
-        pytest.skip("roomrec_core.duplicates (the duplicate finder) has not landed yet")
+    assert replay.merge_job is not None
     assert replay.duplicate is not None and replay.duplicate["outcome"] == "new_room"
     assert replay.merge_job["merged"] == len(replay.merges)
     for m in replay.merges:
@@ -176,8 +173,7 @@ def test_every_merge_brings_the_absorbed_frame_in_with_the_true_transform(replay
     strict=False,
 )
 def test_merge_job_absorbs_the_forced_duplicate(replay: Replay) -> None:
-    if replay.merge_job is None:
-        pytest.skip("roomrec_core.duplicates (the duplicate finder) has not landed yet")
+    assert replay.merge_job is not None
     assert replay.duplicate is not None
     dup = replay.duplicate["room_id"]
     assert any(dup in (m["survivor"], m["absorbed"]) for m in replay.merges), replay.merges

@@ -9,7 +9,6 @@ import pytest
 
 from service.cli import main
 from service.demo import DEFAULT_LOG
-from tests.service.helpers import requires_recognition
 
 pytestmark = pytest.mark.slow
 
@@ -17,7 +16,6 @@ pytestmark = pytest.mark.slow
 def test_demo_reports_recognized_revisits_with_small_pose_errors(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    requires_recognition()
     assert DEFAULT_LOG.is_file(), "examples/intel-corrected.log.gz is committed for the demo"
     db = tmp_path / "demo.db"
     code = main(["demo", "--db", str(db), "--explore-views", "12", "--lost-views", "4"])

@@ -22,7 +22,7 @@ from roomrec_core import Pose2
 from service.app import create_app
 from service.settings import Settings
 from tests.service.conftest import PG_URL_ENV, postgres_schema
-from tests.service.helpers import requires_recognition, separated_points
+from tests.service.helpers import separated_points
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
@@ -68,7 +68,6 @@ def live_url(db_url: str) -> Iterator[str]:
 
 def test_robots_uploading_at_once_lose_no_update(live_url: str) -> None:
     """Four robots in one room at once: every scan is merged, none is lost or refused."""
-    requires_recognition()
     rng = np.random.default_rng(5)
     room = separated_points(rng, 40)
     per_robot = 5

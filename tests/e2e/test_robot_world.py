@@ -15,7 +15,6 @@ from fastapi.testclient import TestClient
 from roomrec_core import Pose2
 from roomrec_core.sim import SimRoom, make_room, random_pose_in, remove_objects, scan
 from tests.service.conftest import FakeClock, make_client
-from tests.service.helpers import requires_recognition
 
 pytestmark = pytest.mark.slow
 
@@ -50,7 +49,6 @@ def _assert_pose(got: dict[str, float], want: Pose2) -> None:
 
 
 def test_robot_explores_three_rooms_and_is_recognized_on_revisits(tmp_path: Path) -> None:
-    requires_recognition()
     rng = np.random.default_rng(2026)
     rooms = _rooms(rng)
     origin = [random_pose_in(r, rng) for r in rooms]
@@ -89,7 +87,6 @@ def test_robot_explores_three_rooms_and_is_recognized_on_revisits(tmp_path: Path
 
 
 def test_forced_duplicate_room_is_merged_by_the_job(tmp_path: Path) -> None:
-    requires_recognition()
     rng = np.random.default_rng(7)
     room = _rooms(rng)[0]
     first = random_pose_in(room, rng)
@@ -126,7 +123,6 @@ def test_forced_duplicate_room_is_merged_by_the_job(tmp_path: Path) -> None:
 
 
 def test_decay_prunes_a_piece_of_furniture_that_went_away(tmp_path: Path) -> None:
-    requires_recognition()
     rng = np.random.default_rng(11)
     room = make_room(rng, width_m=6.0, depth_m=5.0, n_furniture=3)
     clock = FakeClock()

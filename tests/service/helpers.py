@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 import numpy as np
-import pytest
 
 from roomrec_core import Pose2
 
@@ -24,25 +22,6 @@ def seen_from(points_room: np.ndarray, room_from_scan: Pose2) -> np.ndarray:
 def body(points: np.ndarray | list[list[float]], **fields: Any) -> dict[str, Any]:
     pts = points.tolist() if isinstance(points, np.ndarray) else points
     return {"robot_id": "r1", "points": pts, **fields}
-
-
-def requires_recognition() -> None:
-    """Skip when the core's recognizer has not landed yet."""
-    import roomrec_core
-
-    model = roomrec_core.RoomModel.from_points(np.zeros((1, 2)))
-    try:
-        roomrec_core.match(model, np.zeros((1, 2)))
-        roomrec_core.decide({1: model}, np.zeros((1, 2)))
-    except NotImplementedError:
-        pytest.skip("roomrec_core.match / decide are not implemented yet")
-
-
-def requires_module(name: str) -> Any:
-    try:
-        return importlib.import_module(name)
-    except ImportError:
-        pytest.skip(f"{name} is not available yet")
 
 
 def separated_points(rng: np.random.Generator, n: int, *, min_gap_m: float = 1.0) -> np.ndarray:

@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 
 from roomrec_core import Pose2
 from tests.service.conftest import app_engine, dump, make_client
-from tests.service.helpers import body, requires_recognition, room_points, seen_from
+from tests.service.helpers import body, room_points, seen_from
 
 RNG_SEED = 7
 
@@ -123,7 +123,6 @@ def _stored_before_processed(client: TestClient, monkeypatch: pytest.MonkeyPatch
 
 
 def test_localize_recognizes_another_viewpoint_with_its_pose(tmp_path: Path) -> None:
-    requires_recognition()
     pts = _room()
     robot_pose = Pose2(1.5, 0.8, 0.6)
     with make_client(tmp_path) as c:
@@ -156,7 +155,6 @@ def test_localize_recognizes_another_viewpoint_with_its_pose(tmp_path: Path) -> 
 
 
 def test_query_recognizes_without_storing(tmp_path: Path) -> None:
-    requires_recognition()
     pts = _room()
     with make_client(tmp_path) as c:
         room_id = c.post("/v1/scans", json=body(pts, mode="new_room")).json()["room_id"]
@@ -174,7 +172,6 @@ def test_query_recognizes_without_storing(tmp_path: Path) -> None:
 
 
 def test_extend_room_aligns_to_the_hinted_room_and_merges(tmp_path: Path) -> None:
-    requires_recognition()
     pts = _room()
     pose = Pose2(-0.7, 1.1, 2.0)
     with make_client(tmp_path) as c:
@@ -194,7 +191,6 @@ def test_extend_room_aligns_to_the_hinted_room_and_merges(tmp_path: Path) -> Non
 def test_extend_room_that_cannot_be_aligned_is_refused_and_changes_nothing(
     tmp_path: Path,
 ) -> None:
-    requires_recognition()
     with make_client(tmp_path) as c:
         room_id = c.post("/v1/scans", json=body(_room(1), mode="new_room")).json()["room_id"]
         before = dump(app_engine(c))
@@ -209,7 +205,6 @@ def test_conflicting_update_is_retried_against_the_fresh_model(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Another writer updates the room between recognition and the write: no update is lost."""
-    requires_recognition()
     pts = _room()
     with make_client(tmp_path) as c:
         room_id = c.post("/v1/scans", json=body(pts, mode="new_room")).json()["room_id"]
@@ -240,7 +235,6 @@ def test_conflicting_update_is_retried_against_the_fresh_model(
 
 
 def test_recognition_runs_in_a_process_pool_when_configured(tmp_path: Path) -> None:
-    requires_recognition()
     pts = _room()
     pose = Pose2(0.4, -0.3, 1.0)
     with make_client(tmp_path, worker_kind="process", workers=1) as c:
