@@ -160,6 +160,26 @@ class ModelUpdate:
     model: RoomModel
 
 
+def _write_model(s: Session, model_update: ModelUpdate, *, now: datetime) -> None:
+    """The optimistic model write: ``VersionConflict`` (nothing written) when the room changed."""
+    res = s.execute(
+        update(t.Room)
+        .where(
+            t.Room.id == model_update.room_id,
+            t.Room.version == model_update.expected_version,
+            t.Room.merged_into.is_(None),
+        )
+        .values(
+            version=t.Room.version + 1,
+            updated_at=now,
+            **_model_columns(model_update.model),
+        )
+        .execution_options(synchronize_session=False)
+    )
+    if res.rowcount != 1:  # type: ignore[attr-defined]
+        raise VersionConflict(f"room {model_update.room_id} changed; retry")
+
+
 def _pose(x: float | None, y: float | None, theta: float | None) -> Pose2 | None:
     if x is None or y is None or theta is None:
         return None
@@ -477,22 +497,7 @@ class Store:
         now = self.clock()
         with self.writing() as s:
             if model_update is not None:
-                res = s.execute(
-                    update(t.Room)
-                    .where(
-                        t.Room.id == model_update.room_id,
-                        t.Room.version == model_update.expected_version,
-                        t.Room.merged_into.is_(None),
-                    )
-                    .values(
-                        version=t.Room.version + 1,
-                        updated_at=now,
-                        **_model_columns(model_update.model),
-                    )
-                    .execution_options(synchronize_session=False)
-                )
-                if res.rowcount != 1:  # type: ignore[attr-defined]
-                    raise VersionConflict(f"room {model_update.room_id} changed; retry")
+                _write_model(s, model_update, now=now)
             if new_room is not None:
                 row = t.Room(
                     version=1,
@@ -698,22 +703,7 @@ class Store:
     def replace_model(self, update_: ModelUpdate) -> None:
         """Write a maintained model (decay, pruning); ``VersionConflict`` when it changed."""
         with self.writing() as s:
-            res = s.execute(
-                update(t.Room)
-                .where(
-                    t.Room.id == update_.room_id,
-                    t.Room.version == update_.expected_version,
-                    t.Room.merged_into.is_(None),
-                )
-                .values(
-                    version=t.Room.version + 1,
-                    updated_at=self.clock(),
-                    **_model_columns(update_.model),
-                )
-                .execution_options(synchronize_session=False)
-            )
-            if res.rowcount != 1:  # type: ignore[attr-defined]
-                raise VersionConflict(f"room {update_.room_id} changed; retry")
+            _write_model(s, update_, now=self.clock())
 
     def apply_merge(
         self,
