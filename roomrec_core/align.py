@@ -16,12 +16,11 @@ Poses are arrays ``(x, y, theta)`` of the data frame in the model frame.
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
-from roomrec_core.fit import CONTENT_CACHE_SIZE, ContentCache, ModelLookup, transform_batch
+from roomrec_core.fit import DerivedCache, ModelLookup, transform_batch
 from roomrec_core.geometry import FloatArray, wrap_angle
 from roomrec_core.grid import CELL_SIZE_M
 from roomrec_core.model import RoomModel
@@ -273,8 +272,7 @@ def rotation_search_guesses(
     return poses, np.round(scores)
 
 
-_MODEL_LINES: weakref.WeakKeyDictionary[RoomModel, Lines] = weakref.WeakKeyDictionary()
-_LINES_BY_CONTENT: ContentCache[Lines] = ContentCache(CONTENT_CACHE_SIZE)
+_MODEL_LINES: DerivedCache[Lines] = DerivedCache()
 
 
 def model_lines(model: RoomModel) -> Lines:
@@ -282,15 +280,7 @@ def model_lines(model: RoomModel) -> Lines:
 
     An equal model (same points and weights) seen recently shares the lines already found.
     """
-    found = _MODEL_LINES.get(model)
-    if found is None:
-        key = ContentCache.key(model)
-        found = _LINES_BY_CONTENT.get(key)
-        if found is None:
-            found = hough_lines(np.asarray(model.points_xy))
-            _LINES_BY_CONTENT.put(key, found)
-        _MODEL_LINES[model] = found
-    return found
+    return _MODEL_LINES.get(model, lambda m: hough_lines(np.asarray(m.points_xy)))
 
 
 def rotation_candidates(

@@ -19,6 +19,7 @@ import math
 import threading
 import weakref
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
@@ -68,7 +69,6 @@ class ModelLookup:
     reach_m: float
 
 
-_LOOKUPS: weakref.WeakKeyDictionary[RoomModel, ModelLookup] = weakref.WeakKeyDictionary()
 LOOKUP_CELL_M = 0.1
 LOOKUP_REACH_M = 1.0
 CONTENT_CACHE_SIZE = 64
@@ -110,7 +110,27 @@ class ContentCache(Generic[T]):
                 self._items.popitem(last=False)
 
 
-_LOOKUPS_BY_CONTENT: ContentCache[ModelLookup] = ContentCache(CONTENT_CACHE_SIZE)
+class DerivedCache(Generic[T]):
+    """Structures derived from a model, built once: held per model object (dropped with the
+    model) and shared with equal models built later through a :class:`ContentCache`."""
+
+    def __init__(self, size: int = CONTENT_CACHE_SIZE) -> None:
+        self._by_model: weakref.WeakKeyDictionary[RoomModel, T] = weakref.WeakKeyDictionary()
+        self._by_content: ContentCache[T] = ContentCache(size)
+
+    def get(self, model: RoomModel, build: Callable[[RoomModel], T]) -> T:
+        found = self._by_model.get(model)
+        if found is None:
+            key = ContentCache.key(model)
+            found = self._by_content.get(key)
+            if found is None:
+                found = build(model)
+                self._by_content.put(key, found)
+            self._by_model[model] = found
+        return found
+
+
+_LOOKUPS: DerivedCache[ModelLookup] = DerivedCache()
 
 
 def model_lookup(model: RoomModel) -> ModelLookup:
@@ -118,15 +138,7 @@ def model_lookup(model: RoomModel) -> ModelLookup:
 
     An equal model (same points and weights) seen recently shares the lookup already built.
     """
-    found = _LOOKUPS.get(model)
-    if found is None:
-        key = ContentCache.key(model)
-        found = _LOOKUPS_BY_CONTENT.get(key)
-        if found is None:
-            found = build_lookup(model.points_xy, model.weights)
-            _LOOKUPS_BY_CONTENT.put(key, found)
-        _LOOKUPS[model] = found
-    return found
+    return _LOOKUPS.get(model, lambda m: build_lookup(m.points_xy, m.weights))
 
 
 def build_lookup(
