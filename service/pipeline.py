@@ -266,15 +266,7 @@ class Pipeline:
         assert scan_id is not None
         model = RoomModel.from_points(points, seen_at_s=self._now_s(scan))
         if len(model) < self.settings.min_scan_points:
-            self.store.record_outcome(
-                scan_id=scan_id,
-                robot_id=scan.robot_id,
-                outcome="unrecognized",
-                searched=searched,
-                room_id=None,
-                pose=None,
-                match=None,
-            )
+            self._record_roomless(scan_id, scan, "unrecognized", searched)
             return ScanResult(scan_id, "unrecognized", None, None, None, (), searched)
         pose = Pose2(0.0, 0.0, 0.0)
         room_id = self.store.record_outcome(
@@ -400,20 +392,26 @@ class Pipeline:
                 timings["update_ms"] = (time.perf_counter() - t) * 1000.0
             return self._answer(scan_id, decision, candidates, searched), None
         if decision.outcome == "ambiguous":
-            self.store.record_outcome(
-                scan_id=scan_id,
-                robot_id=scan.robot_id,
-                outcome="ambiguous",
-                searched=searched,
-                room_id=None,
-                pose=None,
-                match=None,
-            )
+            self._record_roomless(scan_id, scan, "ambiguous", searched)
             timings["update_ms"] = (time.perf_counter() - t) * 1000.0
             return self._answer(scan_id, decision, candidates, searched), None
         result = self._new_room(scan, scan_id, points, searched=searched)
         timings["update_ms"] = (time.perf_counter() - t) * 1000.0
         return dataclasses.replace(result, candidates=candidates), None
+
+    def _record_roomless(
+        self, scan_id: int, scan: ScanInput, outcome: str, searched: str | None
+    ) -> None:
+        """Record an outcome that changes no room and does not move the robot."""
+        self.store.record_outcome(
+            scan_id=scan_id,
+            robot_id=scan.robot_id,
+            outcome=outcome,
+            searched=searched,
+            room_id=None,
+            pose=None,
+            match=None,
+        )
 
     def _decide(self, models: dict[int, RoomState], points: FloatArray, n_cells: int) -> Decision:
         if not models or n_cells == 0:
