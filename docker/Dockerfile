@@ -6,7 +6,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     ROOMREC_HOST=0.0.0.0 \
-    ROOMREC_PORT=8080
+    ROOMREC_PORT=8080 \
+    NUMBA_CACHE_DIR=/app/.numba-cache
 
 WORKDIR /app
 COPY pyproject.toml README.md alembic.ini* ./
@@ -15,6 +16,9 @@ COPY service ./service
 COPY migrations ./migrations
 # Editable install: the daemon finds migrations/ beside service/ in /app.
 RUN pip install -e '.[postgres]'
+# Compile the recognition kernels into the image (the daemon would do it on start-up).
+RUN python -c "from roomrec_core import kernels; kernels.warm_up()" \
+    && chmod -R a+rX "$NUMBA_CACHE_DIR"
 
 RUN useradd --system --uid 10001 --home-dir /data --shell /usr/sbin/nologin roomrec \
     && mkdir -p /data && chown roomrec /data

@@ -20,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from roomrec_core import kernels
 from roomrec_core.fit import DerivedCache, ModelLookup, transform_batch
-from roomrec_core.geometry import FloatArray, wrap_angle
+from roomrec_core.geometry import FloatArray
 from roomrec_core.grid import CELL_SIZE_M
 from roomrec_core.model import RoomModel
 
@@ -72,48 +73,21 @@ def hough_lines(
         return Lines(np.empty(0), np.empty((0, 2)), np.empty(0))
     x = np.ascontiguousarray(points_xy[:, 0], dtype=np.float64)
     y = np.ascontiguousarray(points_xy[:, 1], dtype=np.float64)
-    # all pairs i < j (row-major, as np.triu_indices) at least min_pair_distance_m apart
-    dxm = x[None, :] - x[:, None]
-    dym = y[None, :] - y[:, None]
-    far = dxm * dxm + dym * dym >= min_pair_distance_m**2
-    far &= np.tri(n, n, 0, dtype=bool).T == 0
-    i, j = np.nonzero(far)
-    dx, dy = dxm[i, j], dym[i, j]
-    phi = np.mod(np.arctan2(dy, dx), math.pi)
-    # normal (-sin, cos) gives rho = -x sin(phi) + y cos(phi)
-    rho = -x[i] * np.sin(phi) + y[i] * np.cos(phi)
+    # every pair i < j at least min_pair_distance_m apart votes for its (angle, rho) bucket
     n_ang = int(round(math.pi / angle_bin_rad))
-    a_bin = np.minimum((phi / (math.pi / n_ang)).astype(np.int64), n_ang - 1)
-    r_bin = np.floor(rho / rho_bin_m).astype(np.int64)
-    r_off = r_bin.min(initial=0)
-    r_span = r_bin.max(initial=0) - r_off + 1
-    key = a_bin * r_span + (r_bin - r_off)
-    votes = np.bincount(key, minlength=n_ang * r_span)
+    votes, sum_phi, sum_rho = kernels.pair_line_votes(
+        x, y, float(min_pair_distance_m), n_ang, float(rho_bin_m)
+    )
     n_top = min(4 * n_lines, len(votes))
     top = np.argpartition(-votes, n_top - 1)[:n_top]
     top = top[np.lexsort((top, -votes[top]))]  # most votes first, ties by bucket: order-free
     top = top[votes[top] > 0]
 
-    # refit the best buckets' lines at once (total least squares on the band's points
-    # around each bucket's mean line: a bucket's edge may run right along a wall)
-    phi0 = np.bincount(key, weights=phi, minlength=len(votes))[top] / votes[top]
-    rho0 = np.bincount(key, weights=rho, minlength=len(votes))[top] / votes[top]
-    band = (
-        np.abs(
-            -points_xy[None, :, 0] * np.sin(phi0)[:, None]
-            + points_xy[None, :, 1] * np.cos(phi0)[:, None]
-            - rho0[:, None]
-        )
-        < inlier_m
-    ).astype(np.float64)
-    cnt = band.sum(axis=1)
-    cen = band @ points_xy / np.maximum(cnt, 1)[:, None]
-    dx = points_xy[None, :, 0] - cen[:, 0:1]
-    dy = points_xy[None, :, 1] - cen[:, 1:2]
-    sxx = np.einsum("bn,bn,bn->b", band, dx, dx)
-    syy = np.einsum("bn,bn,bn->b", band, dy, dy)
-    sxy = np.einsum("bn,bn,bn->b", band, dx, dy)
-    fit_phi = np.mod(0.5 * np.arctan2(2 * sxy, sxx - syy), math.pi)
+    # refit the best buckets' lines (total least squares on the band's points around each
+    # bucket's mean line: a bucket's edge may run right along a wall)
+    cnt, cen, fit_phi = kernels.band_line_fits(
+        x, y, sum_phi[top] / votes[top], sum_rho[top] / votes[top], float(inlier_m)
+    )
 
     # same[k, q]: bucket k's line is bucket q's found again (same direction, same place)
     dphi = 2 * (fit_phi[:, None] - fit_phi[None, :])
@@ -136,30 +110,6 @@ def hough_lines(
     return Lines(angles, anchors.reshape(-1, 2), line_votes)
 
 
-def _line_pairs(lines: Lines, min_angle_rad: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Pairs (a, b) of lines with a < b at more than ``min_angle_rad``.
-
-    Returns the pair indices (P, 2), the directed angle from a to b modulo pi (P,), and the
-    intersection points (P, 2).
-    """
-    if len(lines) < 2:
-        return np.empty((0, 2), dtype=np.int64), np.empty(0), np.empty((0, 2))
-    a, b = np.triu_indices(len(lines), k=1)
-    rel = np.mod(lines.angle_rad[b] - lines.angle_rad[a], math.pi)
-    between = np.minimum(rel, math.pi - rel)
-    keep = between > min_angle_rad
-    a, b, rel = a[keep], b[keep], rel[keep]
-    ua = np.column_stack((np.cos(lines.angle_rad[a]), np.sin(lines.angle_rad[a])))
-    ub = np.column_stack((np.cos(lines.angle_rad[b]), np.sin(lines.angle_rad[b])))
-    pa, pb = lines.anchor_xy[a], lines.anchor_xy[b]
-    # pa + s ua = pb + t ub  ->  s = cross(pb - pa, ub) / cross(ua, ub)
-    cross = ua[:, 0] * ub[:, 1] - ua[:, 1] * ub[:, 0]
-    diff = pb - pa
-    s = (diff[:, 0] * ub[:, 1] - diff[:, 1] * ub[:, 0]) / cross
-    corner = pa + s[:, None] * ua
-    return np.column_stack((a, b)), rel, corner
-
-
 def line_pair_guesses(
     model_lines: Lines,
     data_lines: Lines,
@@ -178,39 +128,15 @@ def line_pair_guesses(
     right_angle_error_rad : ndarray, shape (G,)
         How far each pair's angle is from 90 degrees (the memo ranks by it).
     """
-    mp, m_rel, m_corner = _line_pairs(model_lines, min_pair_angle_rad)
-    dp, d_rel, d_corner = _line_pairs(data_lines, min_pair_angle_rad)
-    if len(mp) == 0 or len(dp) == 0:
-        return np.empty((0, 3)), np.empty(0)
-    # data pair (a, b) onto model pair in order (a', b') or swapped (b', a')
-    out_poses, out_err = [], []
-    for swapped in (False, True):
-        m_dir = np.mod(math.pi - m_rel, math.pi) if swapped else m_rel
-        m_first = mp[:, 1] if swapped else mp[:, 0]
-        m_second = mp[:, 0] if swapped else mp[:, 1]
-        diff = np.abs(d_rel[:, None] - m_dir[None, :])
-        diff = np.minimum(diff, math.pi - diff)
-        di, mi = np.nonzero(diff <= angle_tolerance_rad)
-        if len(di) == 0:
-            continue
-        th1 = model_lines.angle_rad[m_first[mi]] - data_lines.angle_rad[dp[di, 0]]
-        th2 = model_lines.angle_rad[m_second[mi]] - data_lines.angle_rad[dp[di, 1]]
-        # average the two rotation estimates modulo pi
-        delta = np.mod(th2 - th1 + math.pi / 2, math.pi) - math.pi / 2
-        theta = th1 + delta / 2
-        for flip in (0.0, math.pi):
-            th = theta + flip
-            c, s = np.cos(th), np.sin(th)
-            dc = d_corner[di]
-            t = m_corner[mi] - np.column_stack(
-                (c * dc[:, 0] - s * dc[:, 1], s * dc[:, 0] + c * dc[:, 1])
-            )
-            out_poses.append(np.column_stack((t, np.mod(th + math.pi, 2 * math.pi) - math.pi)))
-            pair_angle = np.minimum(d_rel[di], math.pi - d_rel[di])
-            out_err.append(np.abs(pair_angle - math.pi / 2))
-    if not out_poses:
-        return np.empty((0, 3)), np.empty(0)
-    return np.concatenate(out_poses), np.concatenate(out_err)
+    poses, err = kernels.line_pair_alignments(
+        model_lines.angle_rad,
+        model_lines.anchor_xy,
+        data_lines.angle_rad,
+        data_lines.anchor_xy,
+        float(min_pair_angle_rad),
+        float(angle_tolerance_rad),
+    )
+    return poses, err
 
 
 def rotation_search_guesses(
@@ -296,26 +222,15 @@ def rotation_candidates(
     the product of the two lines' votes; the ``n_rotations`` highest peaks of the (circularly
     smoothed) histogram are returned, each refined to the weighted mean of its votes.
     """
-    if len(model_lines) == 0 or len(data_lines) == 0:
-        return np.empty(0)
-    diff = np.mod(model_lines.angle_rad[:, None] - data_lines.angle_rad[None, :], math.pi)
-    w = np.sqrt(model_lines.votes[:, None] * data_lines.votes[None, :])
-    n_bins = int(round(math.pi / bin_rad))
-    b = np.minimum((diff / (math.pi / n_bins)).astype(np.int64), n_bins - 1).ravel()
-    hist = np.bincount(b, weights=w.ravel(), minlength=n_bins)
-    smooth = hist + np.roll(hist, 1) + np.roll(hist, -1)
-    out: list[float] = []
-    for k in np.argsort(-smooth, kind="stable"):
-        if smooth[k] <= 0 or len(out) == n_rotations:
-            break
-        centre = (k + 0.5) * math.pi / n_bins
-        if any(abs(wrap_angle(2 * (centre - o))) / 2 < 3 * bin_rad for o in out):
-            continue
-        near = np.abs(np.mod(diff.ravel() - centre + math.pi / 2, math.pi) - math.pi / 2)
-        sel = near < 1.5 * bin_rad
-        off = np.mod(diff.ravel()[sel] - centre + math.pi / 2, math.pi) - math.pi / 2
-        out.append(centre + float(np.average(off, weights=w.ravel()[sel])))
-    return np.array(out)
+    peaks: FloatArray = kernels.rotation_peaks(
+        model_lines.angle_rad,
+        model_lines.votes,
+        data_lines.angle_rad,
+        data_lines.votes,
+        int(n_rotations),
+        float(bin_rad),
+    )
+    return peaks
 
 
 def translation_vote_guesses(
@@ -338,32 +253,14 @@ def translation_vote_guesses(
     if n_rot == 0 or len(model_xy) == 0 or len(data_xy) == 0:
         return np.empty((0, 3))
     model_xy = model_xy[:: max(1, len(model_xy) // max_model_points)]
-    c, s = np.cos(rotations_rad), np.sin(rotations_rad)
-    rdx = c[:, None] * data_xy[None, :, 0] - s[:, None] * data_xy[None, :, 1]
-    rdy = s[:, None] * data_xy[None, :, 0] + c[:, None] * data_xy[None, :, 1]
-    tx = (model_xy[None, :, None, 0] - rdx[:, None, :]).reshape(n_rot, -1)
-    ty = (model_xy[None, :, None, 1] - rdy[:, None, :]).reshape(n_rot, -1)
-    ix = np.floor(tx * (1.0 / bin_m)).astype(np.int64)
-    iy = np.floor(ty * (1.0 / bin_m)).astype(np.int64)
-    x0, y0 = ix.min() - 1, iy.min() - 1
-    w = int(ix.max() - x0) + 2
-    h = int(iy.max() - y0) + 2
-    ix -= x0
-    iy -= y0
-    key = (np.arange(n_rot)[:, None] * h + iy) * w + ix
-    flat = np.bincount(key.ravel(), minlength=n_rot * h * w).reshape(n_rot, -1)
-    k = min(peaks_per_rotation, flat.shape[1])
-    top = np.argpartition(-flat, k - 1, axis=1)[:, :k]
-    row, col = np.divmod(top, w)  # (n_rot, k)
-    # mean translation of the votes in the 3x3 window around each peak (|d| <= 1 as
-    # 0 <= d + 1 <= 2, unsigned)
-    near_y = (iy[:, None, :] - (row - 1)[:, :, None]).astype(np.uint64) <= 2
-    near_x = (ix[:, None, :] - (col - 1)[:, :, None]).astype(np.uint64) <= 2
-    sel = near_y & near_x
-    weight = sel.astype(np.float64)
-    n_sel = weight.sum(axis=2)
-    out = np.empty((n_rot, k, 3))
-    out[..., 0] = np.einsum("rkv,rv->rk", weight, tx) / n_sel
-    out[..., 1] = np.einsum("rkv,rv->rk", weight, ty) / n_sel
-    out[..., 2] = (np.asarray(rotations_rad)[:, None] + math.pi) % (2 * math.pi) - math.pi
-    return out.reshape(-1, 3)
+    k = min(peaks_per_rotation, len(model_xy) * len(data_xy))
+    poses: FloatArray = kernels.translation_votes(
+        np.ascontiguousarray(model_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(model_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(rotations_rad, dtype=np.float64),
+        float(bin_m),
+        k,
+    )
+    return poses

@@ -1,12 +1,13 @@
 """Correspondences, weighted least squares over (x, y, theta), and the memo's fit quality.
 
 Poses are handled in batches as arrays of shape (H, 3) holding ``(x, y, theta)`` of the data
-(scan) frame in the model (room) frame, so that many initial guesses are scored and refined
-with a few numpy operations instead of a Python loop per guess.
+(scan) frame in the model (room) frame; the loops over every data point of every guess run
+in the compiled kernels of :mod:`roomrec_core.kernels`.
 
 Nearest-model-point queries during the iterations go through a :class:`ModelLookup`: a fine
 grid over the model whose cells hold the index of the model point nearest to the cell centre
-(one array lookup per data point). The final quality uses the exact ``cKDTree``. A lookup is
+(one array lookup per data point). The final polish and quality use exact nearest points
+(:func:`roomrec_core.kernels.nearest_within`). A lookup is
 built once per model object and kept in a ``WeakKeyDictionary``, so it lives exactly as long as
 the model does; a small :class:`ContentCache` also shares it with equal models built later (a
 daemon reads its rooms afresh for every scan).
@@ -23,11 +24,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
-import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
-from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core import kernels
+from roomrec_core.geometry import FloatArray, Pose2, wrap_angle
 from roomrec_core.model import RoomModel
 
 IntArray = np.ndarray
@@ -44,8 +44,6 @@ class ModelLookup:
         Model points, metres.
     weights : ndarray, shape (M,)
         Model point weights (the weighted least squares uses them).
-    tree : cKDTree
-        Exact nearest-neighbour tree over ``points_xy``.
     origin_xy : ndarray, shape (2,)
         Model-frame position of the lower-left corner of grid cell (0, 0).
     cell_m : float
@@ -61,7 +59,6 @@ class ModelLookup:
 
     points_xy: FloatArray
     weights: FloatArray
-    tree: cKDTree
     origin_xy: FloatArray
     cell_m: float
     nearest: IntArray
@@ -152,36 +149,25 @@ def build_lookup(
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 0:
         raise ValueError("cannot build a lookup of an empty model; add points first")
-    tree = cKDTree(pts)
     # one extra cell all around answers "none": clipped indices of far points land there
     lo = pts.min(axis=0) - reach_m - cell_m
     hi = pts.max(axis=0) + reach_m + cell_m
-    shape = np.ceil((hi - lo) / cell_m).astype(int) + 1
-    xs = lo[0] + (np.arange(shape[0]) + 0.5) * cell_m
-    ys = lo[1] + (np.arange(shape[1]) + 0.5) * cell_m
-    # only cells that can have a point within reach are queried: a point lies somewhere in
-    # its own cell, so a cell centre (di, dj) cells away is at least
-    # hypot(max(|di| - 1/2, 0), max(|dj| - 1/2, 0)) cells from it
-    bound = reach_m + cell_m
-    r = int(math.ceil(bound / cell_m + 0.5))
-    off = np.maximum(np.abs(np.arange(-r, r + 1)) - 0.5, 0.0)
-    disk = (np.hypot(off[:, None], off[None, :]) <= bound / cell_m).astype(np.uint8)
-    occupied = np.zeros((shape[1], shape[0]), dtype=np.uint8)
-    ij = np.floor((pts - lo) / cell_m).astype(np.int64)
-    occupied[ij[:, 1], ij[:, 0]] = 1
-    rows, cols = np.nonzero(cv2.dilate(occupied, disk))
-    dist, idx = tree.query(np.column_stack((xs[cols], ys[rows])), distance_upper_bound=bound)
-    hit = np.isfinite(dist)
-    nearest = np.full((shape[1], shape[0]), -1, dtype=np.int32)
-    nearest[rows[hit], cols[hit]] = idx[hit]
-    cell_dist = np.full(nearest.shape, np.inf, dtype=np.float32)
-    cell_dist[rows[hit], cols[hit]] = dist[hit]
+    width, height = (np.ceil((hi - lo) / cell_m).astype(int) + 1).tolist()
+    nearest, cell_dist = kernels.nearest_grid(
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        float(lo[0]),
+        float(lo[1]),
+        float(cell_m),
+        int(width),
+        int(height),
+        float(reach_m + cell_m),
+    )
     nearest[0, :] = nearest[-1, :] = nearest[:, 0] = nearest[:, -1] = -1
     cell_dist[nearest < 0] = np.inf
     return ModelLookup(
         points_xy=pts,
         weights=np.asarray(weights, dtype=np.float64).reshape(-1),
-        tree=tree,
         origin_xy=lo,
         cell_m=cell_m,
         nearest=nearest,
@@ -210,53 +196,6 @@ def _flat_cells(lookup: ModelLookup, pts: FloatArray) -> IntArray:
     return flat
 
 
-def _moved_xy(poses: FloatArray, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Components of :func:`transform_batch` (same arithmetic): two arrays (H, N)."""
-    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    return c * x - s * y + poses[:, 0:1], s * x + c * y + poses[:, 1:2]
-
-
-def _cells_xy(lookup: ModelLookup, mx: FloatArray, my: FloatArray) -> IntArray:
-    """Flat lookup-grid cells of points given by components (same as :func:`_flat_cells`)."""
-    h, w = lookup.nearest.shape
-    col = ((mx - lookup.origin_xy[0]) * (1.0 / lookup.cell_m)).astype(np.int64)
-    row = ((my - lookup.origin_xy[1]) * (1.0 / lookup.cell_m)).astype(np.int64)
-    np.minimum(np.maximum(col, 0, out=col), w - 1, out=col)
-    np.minimum(np.maximum(row, 0, out=row), h - 1, out=row)
-    row *= w
-    row += col
-    return row
-
-
-def _procrustes_xy(
-    x: FloatArray, y: FloatArray, qx: FloatArray, qy: FloatArray, w: FloatArray
-) -> FloatArray:
-    """:func:`weighted_procrustes` from the data points ``(x, y)`` (N,) onto ``(qx, qy)``
-    (H, N) with weights ``w`` (H, N), in components: (H, 3)."""
-    wsum = w.sum(axis=1)
-    safe = np.where(wsum > 0, wsum, 1.0)
-    csx = (w @ x) / safe
-    csy = (w @ y) / safe
-    cdx = np.einsum("hn,hn->h", w, qx) / safe
-    cdy = np.einsum("hn,hn->h", w, qy) / safe
-    wax = w * (x - csx[:, None])
-    way = w * (y - csy[:, None])
-    bx = qx - cdx[:, None]
-    by = qy - cdy[:, None]
-    sxx = np.einsum("hn,hn->h", wax, bx)
-    syy = np.einsum("hn,hn->h", way, by)
-    sxy = np.einsum("hn,hn->h", wax, by)
-    syx = np.einsum("hn,hn->h", way, bx)
-    theta = np.arctan2(sxy - syx, sxx + syy)
-    c, s = np.cos(theta), np.sin(theta)
-    out = np.empty((len(w), 3))
-    out[:, 0] = cdx - (c * csx - s * csy)
-    out[:, 1] = cdy - (s * csx + c * csy)
-    out[:, 2] = theta
-    out[wsum <= 0] = 0.0
-    return out
-
-
 def nearest_batch(lookup: ModelLookup, pts: FloatArray) -> tuple[IntArray, FloatArray]:
     """Nearest model point of each point of ``pts`` (..., 2) through the grid.
 
@@ -270,6 +209,18 @@ def nearest_batch(lookup: ModelLookup, pts: FloatArray) -> tuple[IntArray, Float
     return idx, dist
 
 
+def grid_args(lookup: ModelLookup) -> tuple[float, float, float, int, int]:
+    """The lookup grid's geometry as the kernels take it: origin, 1 / cell, width, height."""
+    h, w = lookup.nearest.shape
+    return (
+        float(lookup.origin_xy[0]),
+        float(lookup.origin_xy[1]),
+        1.0 / lookup.cell_m,
+        int(w),
+        int(h),
+    )
+
+
 def count_inliers(
     lookup: ModelLookup, data_xy: FloatArray, poses: FloatArray, *, radius_m: float
 ) -> IntArray:
@@ -278,29 +229,16 @@ def count_inliers(
     Uses the grid's cell-centre distances (accurate to half a grid cell): a fast score for
     ranking guesses, not the final quality.
     """
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    mx, my = _moved_xy(poses, data_xy[:, 0], data_xy[:, 1])
-    cells = _cells_xy(lookup, mx, my)
-    counts: IntArray = np.count_nonzero(lookup.cell_dist_m.ravel()[cells] < radius_m, axis=1)
+    poses = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
+    counts: IntArray = kernels.count_inliers(
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        lookup.cell_dist_m.ravel(),
+        *grid_args(lookup),
+        poses,
+        float(radius_m),
+    )
     return counts
-
-
-def _procrustes_one(
-    x: FloatArray, y: FloatArray, qx: FloatArray, qy: FloatArray, w: FloatArray
-) -> FloatArray:
-    """One weighted rigid fit of ``(x, y)`` onto ``(qx, qy)``, all (N,): (1, 3)."""
-    wsum = float(w.sum())
-    if wsum <= 0:
-        return np.zeros((1, 3))
-    csx, csy = float(w @ x) / wsum, float(w @ y) / wsum
-    cdx, cdy = float(w @ qx) / wsum, float(w @ qy) / wsum
-    wax = w * (x - csx)
-    way = w * (y - csy)
-    bx = qx - cdx
-    by = qy - cdy
-    theta = math.atan2(float(wax @ by) - float(way @ bx), float(wax @ bx) + float(way @ by))
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[cdx - (c * csx - s * csy), cdy - (s * csx + c * csy), theta]])
 
 
 def weighted_procrustes(src: FloatArray, dst: FloatArray, w: FloatArray) -> FloatArray:
@@ -360,30 +298,21 @@ def refine_poses(
     ndarray, shape (H, 3)
         Refined poses of the data frame in the model frame.
     """
-    poses = np.array(poses, dtype=np.float64).reshape(-1, 3)
     schedule = list(radii_m) + [final_radius_m] * max(max_iterations - len(radii_m), 1)
-    x = np.ascontiguousarray(data_xy[:, 0])
-    y = np.ascontiguousarray(data_xy[:, 1])
-    px = np.ascontiguousarray(lookup.points_xy[:, 0])
-    py = np.ascontiguousarray(lookup.points_xy[:, 1])
-    nearest = lookup.nearest.ravel()
-    for k, radius in enumerate(schedule):
-        mx, my = _moved_xy(poses, x, y)
-        idx = nearest[_cells_xy(lookup, mx, my)]
-        qx, qy = px[idx], py[idx]  # idx -1 picks the last point: weight 0 below
-        ex, ey = qx - mx, qy - my
-        ok = ex * ex + ey * ey < radius * radius
-        ok &= idx >= 0
-        w = np.where(ok, lookup.weights[idx], 0.0)
-        new = _procrustes_xy(x, y, qx, qy, w)
-        keep = w.sum(axis=1) < 3  # too few matches to fit: leave the guess as it is
-        new[keep] = poses[keep]
-        step = np.abs(new - poses).max(initial=0.0)
-        poses = new
-        if k >= len(radii_m) and step < tol_m:
-            break
-    poses[:, 2] = (poses[:, 2] + math.pi) % (2 * math.pi) - math.pi
-    return poses
+    refined: FloatArray = kernels.refine_poses(
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(lookup.points_xy[:, 0]),
+        np.ascontiguousarray(lookup.points_xy[:, 1]),
+        lookup.weights,
+        lookup.nearest.ravel(),
+        *grid_args(lookup),
+        np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3),
+        np.asarray(schedule, dtype=np.float64),
+        len(radii_m),
+        float(tol_m),
+    )
+    return refined
 
 
 def polish_pose(
@@ -394,28 +323,18 @@ def polish_pose(
     radius_m: float = 0.3,
     iterations: int = 5,
 ) -> Pose2:
-    """A few exact (``cKDTree``) correspondence + weighted least-squares iterations."""
-    p = np.array([[pose.x, pose.y, pose.theta]])
-    x = np.ascontiguousarray(data_xy[:, 0])
-    y = np.ascontiguousarray(data_xy[:, 1])
-    last = len(lookup.weights) - 1
-    for _ in range(iterations):
-        mx, my = _moved_xy(p, x, y)
-        dist, idx = lookup.tree.query(
-            np.column_stack((mx[0], my[0])), distance_upper_bound=radius_m
-        )
-        ok = np.isfinite(dist)
-        if np.count_nonzero(ok) < 3:
-            break
-        idx = np.minimum(idx, last)
-        w = np.where(ok, lookup.weights[idx], 0.0)
-        q = lookup.points_xy[idx]
-        new = _procrustes_one(x, y, q[:, 0], q[:, 1], w)
-        done = np.abs(new - p).max() < 1e-7
-        p = new
-        if done:
-            break
-    return Pose2(float(p[0, 0]), float(p[0, 1]), float(np.angle(np.exp(1j * p[0, 2]))))
+    """A few exact correspondence + weighted least-squares iterations."""
+    p = kernels.polish_pose(
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(lookup.points_xy[:, 0]),
+        np.ascontiguousarray(lookup.points_xy[:, 1]),
+        lookup.weights,
+        np.array([pose.x, pose.y, pose.theta]),
+        float(radius_m),
+        int(iterations),
+    )
+    return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
 
 
 @dataclass(frozen=True)
@@ -448,16 +367,20 @@ class FitQuality:
 def fit_quality(
     lookup: ModelLookup, data_xy: FloatArray, pose: Pose2, *, radius_m: float = 0.3
 ) -> FitQuality:
-    """Exact quality of ``pose`` (data frame in model frame) with ``cKDTree`` queries."""
-    moved = pose.apply(data_xy)
-    d_data, _ = lookup.tree.query(moved, distance_upper_bound=radius_m)
-    d_model, _ = cKDTree(moved).query(lookup.points_xy, distance_upper_bound=radius_m)
-    ok = np.isfinite(d_model)
-    n = int(np.count_nonzero(ok))
-    var = float(np.sum(d_model[ok] ** 2) / (n - 1)) if n > 1 else math.inf
+    """Exact quality of ``pose`` (data frame in model frame)."""
+    matched_data, n, sq = kernels.fit_quality(
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(lookup.points_xy[:, 0]),
+        np.ascontiguousarray(lookup.points_xy[:, 1]),
+        pose.x,
+        pose.y,
+        pose.theta,
+        float(radius_m),
+    )
     return FitQuality(
-        matched_model_points=n,
-        variance_m2=var,
-        matched_data_points=int(np.count_nonzero(np.isfinite(d_data))),
+        matched_model_points=int(n),
+        variance_m2=float(sq / (n - 1)) if n > 1 else math.inf,
+        matched_data_points=int(matched_data),
         data_points=len(data_xy),
     )

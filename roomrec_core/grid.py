@@ -46,9 +46,14 @@ def occupied_cells(
     if len(pts) == 0:
         return pts
     idx = np.floor(pts / cell_size_m).astype(np.int64)
-    cells, inverse, counts = np.unique(idx, axis=0, return_inverse=True, return_counts=True)
+    # one integer key per cell, ordered as the (ix, iy) pairs are (np.unique on rows is slow)
+    lo = idx.min(axis=0)
+    span_y = int(idx[:, 1].max() - lo[1]) + 1
+    key = (idx[:, 0] - lo[0]) * span_y + (idx[:, 1] - lo[1])
+    cells, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
     if use_cell_centres:
-        return (cells.astype(np.float64) + 0.5) * cell_size_m
-    sums = np.zeros((len(cells), 2), dtype=np.float64)
-    np.add.at(sums, inverse.reshape(-1), pts)
-    return sums / counts[:, None]
+        ix, iy = np.divmod(cells, span_y)
+        return (np.column_stack((ix + lo[0], iy + lo[1])).astype(np.float64) + 0.5) * cell_size_m
+    sx = np.bincount(inverse, weights=pts[:, 0], minlength=len(cells))
+    sy = np.bincount(inverse, weights=pts[:, 1], minlength=len(cells))
+    return np.column_stack((sx, sy)) / counts[:, None]

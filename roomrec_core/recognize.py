@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from roomrec_core import align, fit
+from roomrec_core import align, fit, kernels
 from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
 from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
@@ -407,17 +407,17 @@ def _slide_rival(
     gx, gy = np.meshgrid(g, g)
     sx, sy = gx.ravel(), gy.ravel()
     poses = np.column_stack((pose.x + sx, pose.y + sy, np.full(len(sx), pose.theta)))
-    # count_inliers of every slid pose at once: a slide moves every point's grid column
-    # (row) with the x (y) offset alone, so the cells are an outer sum of (N, G) indices
-    c, s = float(np.cos(pose.theta)), float(np.sin(pose.theta))
-    h, w = lookup.nearest.shape
-    inv = 1.0 / lookup.cell_m
-    mx = (c * data[:, 0] - s * data[:, 1])[:, None] + (pose.x + g)[None, :]
-    my = (s * data[:, 0] + c * data[:, 1])[:, None] + (pose.y + g)[None, :]
-    col = np.clip(((mx - lookup.origin_xy[0]) * inv).astype(np.int64), 0, w - 1)
-    row = np.clip(((my - lookup.origin_xy[1]) * inv).astype(np.int64), 0, h - 1)
-    inlier = lookup.cell_dist_m < radius_m
-    counts = np.count_nonzero(inlier[row[:, :, None], col[:, None, :]], axis=0).ravel()
+    counts = kernels.slide_counts(
+        np.ascontiguousarray(data[:, 0]),
+        np.ascontiguousarray(data[:, 1]),
+        lookup.cell_dist_m.ravel(),
+        *fit.grid_args(lookup),
+        pose.x,
+        pose.y,
+        pose.theta,
+        g,
+        float(radius_m),
+    )
     far = np.flatnonzero(np.hypot(sx, sy) > exclude_m)
     # the best few slid poses, then let them settle into their own optimum
     seeds = far[np.argsort(-counts[far], kind="stable")[:n_seeds]]

@@ -10,7 +10,7 @@ from typing import Literal
 import numpy as np
 
 import roomrec_core
-from roomrec_core import Decision, Match, RoomModel
+from roomrec_core import Decision, Match, RoomModel, kernels
 from roomrec_core.stereo import Camera, StereoView
 
 
@@ -29,10 +29,16 @@ class Workers:
     def __init__(self, *, count: int, kind: Literal["thread", "process"] = "thread") -> None:
         self._pool: Executor = (
             # spawn, not fork: the daemon is multi-threaded when the pool starts
-            ProcessPoolExecutor(max_workers=count, mp_context=multiprocessing.get_context("spawn"))
+            ProcessPoolExecutor(
+                max_workers=count,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=kernels.warm_up,
+            )
             if kind == "process"
             else ThreadPoolExecutor(max_workers=count, thread_name_prefix="roomrec-recognize")
         )
+        # load the compiled kernels now (seconds on a new machine), not on the first scan
+        self._pool.submit(kernels.warm_up)
 
     def decide(
         self, models: Mapping[int, RoomModel], points_xy: np.ndarray, threshold: float

@@ -16,10 +16,6 @@ from roomrec_core.datasets.carmen import (
 from service.eval_carmen import evaluate
 
 LOGS = ("intel", "aces", "csail", "freiburg-101")
-# The full lost-mode evaluation fits every query against every model: 15 s (freiburg-101) to
-# 2.5 min (intel) on this 2-core machine. The test runs the smallest building and the
-# corridor-heavy one (aces, ~1 min); `roomrec eval carmen LOG` runs intel and csail.
-EVAL_LOGS = ("freiburg-101", "aces")
 
 
 def _log(carmen_dir: Path, name: str) -> Path:
@@ -53,7 +49,7 @@ def test_station_views_are_frames_of_the_true_poses(carmen_dir: Path, name: str)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", EVAL_LOGS)
+@pytest.mark.parametrize("name", LOGS)  # 4 s (freiburg-101) to 25 s (intel) each
 def test_lost_mode_makes_no_false_recognition_and_finds_half(carmen_dir: Path, name: str) -> None:
     report = evaluate(_log(carmen_dir, name))
     assert report.false_recognitions == 0
