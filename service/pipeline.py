@@ -44,9 +44,9 @@ from service.store import (
     Invalid,
     MatchRecord,
     ModelUpdate,
-    RoomState,
     Store,
     VersionConflict,
+    VersionedModel,
 )
 from service.workers import Workers
 
@@ -197,26 +197,40 @@ class Pipeline:
                 assert hint_room is not None
                 result, attempts = self._extend(scan, scan_id, points, hint_room, timings)
             else:
-                result, attempts = self._localize(scan, scan_id, points, hint_room, timings)
+                result, attempts = self._localize(
+                    scan, scan_id, points, hint_room, n_cells, timings
+                )
         except (Invalid, VersionConflict):
             if scan_id is not None:
                 self.store.discard_scan(scan_id)
             raise
 
         if result.room_id is not None and result.pose is not None:
-            frame = result.pose.inverse()
-            annotations = []
-            for a in self.store.annotations(result.room_id):
-                x, y = frame.apply([[a.x, a.y]])[0]
-                annotations.append(
+            stored = self.store.annotations(result.room_id)
+            if stored:
+                xy = result.pose.inverse().apply([[a.x, a.y] for a in stored])
+                annotations = tuple(
                     AnnotationRecord(a.id, a.room_id, a.kind, a.label, float(x), float(y))
+                    for a, (x, y) in zip(stored, xy.tolist(), strict=True)
                 )
-            result = dataclasses.replace(result, annotations=tuple(annotations))
+                result = dataclasses.replace(result, annotations=annotations)
 
         total_s = time.perf_counter() - t0
         timings["total_ms"] = total_s * 1000.0
         self.metrics.scans.labels(mode=scan.mode, outcome=result.outcome).inc()
         self.metrics.scan_seconds.observe(total_s)
+        if log.isEnabledFor(logging.INFO):
+            self._log_scan(scan, result, len(points), attempts, timings)
+        return result
+
+    def _log_scan(
+        self,
+        scan: ScanInput,
+        result: ScanResult,
+        n_points: int,
+        attempts: int,
+        timings: dict[str, float],
+    ) -> None:
         log.info(
             json.dumps(
                 {
@@ -228,7 +242,7 @@ class Pipeline:
                     "searched": result.searched,
                     "outcome": result.outcome,
                     "room_id": result.room_id,
-                    "points": int(len(points)),
+                    "points": n_points,
                     "candidates": len(result.candidates),
                     "attempts": attempts,
                     **{k: round(v, 2) for k, v in timings.items()},
@@ -236,7 +250,6 @@ class Pipeline:
                 sort_keys=True,
             )
         )
-        return result
 
     def _conflict(self, scan: ScanInput, room_id: int, version: int, attempt: int) -> None:
         """Another writer updated the room first: count it; the caller recognizes again."""
@@ -282,7 +295,7 @@ class Pipeline:
         )
         return ScanResult(scan_id, "new_room", room_id, pose, None, (), searched)
 
-    def _recognize(self, models: dict[int, RoomState], points: FloatArray) -> Decision:
+    def _recognize(self, models: dict[int, VersionedModel], points: FloatArray) -> Decision:
         t = time.perf_counter()
         decision = self.workers.decide(
             {rid: st.model for rid, st in models.items()},
@@ -298,9 +311,9 @@ class Pipeline:
         scan_id: int | None,
         points: FloatArray,
         hint_room: int | None,
+        n_cells: int,
         timings: dict[str, float],
     ) -> tuple[ScanResult, int]:
-        n_cells = len(occupied_cells(points))
         retry_room: int | None = None
         for attempt in range(1, self.settings.update_retries + 1):
             # A retry holds the room's lock throughout: no other writer in this process
@@ -335,7 +348,7 @@ class Pipeline:
         ids, searched = world.rooms_to_search(
             hint_room_id=hint_room, all_room_ids=ctx.room_ids, edges=ctx.edges
         )
-        models = self.store.load_models(ids)
+        models = self.store.models_at(ctx.keys_of(ids))
 
         # 3. Recognize, outside any transaction.
         t = time.perf_counter()
@@ -346,7 +359,7 @@ class Pipeline:
             and self.settings.search_all_when_unrecognized
             and len(ctx.room_ids) > len(ids)
         ):
-            models = self.store.load_models(ctx.room_ids)
+            models = self.store.models_at(ctx.keys)
             decision = self._decide(models, points, n_cells)
             searched = "all"
         timings["recognize_ms"] = (
@@ -382,11 +395,11 @@ class Pipeline:
                         room_id=decision.room_id,
                         pose=decision.match.pose,
                         match=match_record(decision.match),
-                        model_update=ModelUpdate(decision.room_id, state.record.version, merged),
+                        model_update=ModelUpdate(decision.room_id, state.version, merged),
                         move_robot=True,
                     )
             except VersionConflict:
-                self._conflict(scan, decision.room_id, state.record.version, attempt)
+                self._conflict(scan, decision.room_id, state.version, attempt)
                 return None, decision.room_id
             finally:
                 timings["update_ms"] = (time.perf_counter() - t) * 1000.0
@@ -413,7 +426,9 @@ class Pipeline:
             match=None,
         )
 
-    def _decide(self, models: dict[int, RoomState], points: FloatArray, n_cells: int) -> Decision:
+    def _decide(
+        self, models: dict[int, VersionedModel], points: FloatArray, n_cells: int
+    ) -> Decision:
         if not models or n_cells == 0:
             return Decision(outcome="unrecognized", room_id=None, match=None)
         return self._recognize(models, points)

@@ -3,19 +3,40 @@
 Every public method is one transaction. Writes that depend on what recognition saw
 (model updates) are optimistic: they check the room's ``version`` and raise
 ``VersionConflict`` when another writer got there first; the caller re-runs recognition.
+
+The per-scan path (storing a scan, the search context, the models, the outcome) runs on
+SQLAlchemy Core connections, not ORM sessions: a few statements in few transactions, with
+the room models kept in a :class:`ModelCache` by version, so an unchanged model is neither
+read nor decoded again.
 """
 
 from __future__ import annotations
 
 import json
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
-from sqlalchemy import Engine, delete, func, insert, or_, select, text, update
+from sqlalchemy import (
+    Connection,
+    CursorResult,
+    Dialect,
+    Engine,
+    Executable,
+    bindparam,
+    delete,
+    func,
+    insert,
+    or_,
+    select,
+    text,
+    update,
+)
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -142,13 +163,80 @@ class MergeRecord:
     at: datetime
 
 
+class ModelKey(NamedTuple):
+    """Names one stored state of a room's model: every model write raises ``version``, and
+    ``origin_scan_id`` tells a new room from a deleted one whose id the database reused."""
+
+    room_id: int
+    version: int
+    origin_scan_id: int | None
+
+
+@dataclass(frozen=True, eq=False)
+class VersionedModel:
+    """A room's model as stored at ``key.version``."""
+
+    key: ModelKey
+    model: RoomModel
+
+    @property
+    def version(self) -> int:
+        return self.key.version
+
+
 @dataclass(frozen=True)
 class SearchContext:
-    """What the recognition loop needs to pick the rooms to search."""
+    """What the recognition loop needs to pick the rooms to search, and the model state
+    (``keys``) of every active room at the time it was read."""
 
     robot_room_id: int | None
     room_ids: tuple[int, ...]
     edges: tuple[tuple[int, int], ...]
+    keys: tuple[ModelKey, ...] = ()
+
+    def keys_of(self, room_ids: Sequence[int]) -> list[ModelKey]:
+        """The keys of those of ``room_ids`` that were active, in room id order."""
+        wanted = set(room_ids)
+        return [k for k in self.keys if k.room_id in wanted]
+
+
+# Models kept decoded by the store: the hinted search reads a handful of rooms per scan;
+# lost mode over more rooms than this reads the rest from the database, as without a cache.
+MODEL_CACHE_ROOMS = 256
+
+
+class ModelCache:
+    """Decoded room models by :class:`ModelKey`, least recently used dropped first.
+
+    A key names one immutable stored state (a write raises the version), so a hit is the
+    model the database holds at that version; models are read-only arrays. Thread-safe.
+    """
+
+    def __init__(self, size: int = MODEL_CACHE_ROOMS) -> None:
+        self.size = size
+        self._lock = threading.Lock()
+        self._models: OrderedDict[ModelKey, RoomModel] = OrderedDict()
+
+    def get(self, key: ModelKey) -> RoomModel | None:
+        with self._lock:
+            model = self._models.get(key)
+            if model is not None:
+                self._models.move_to_end(key)
+            return model
+
+    def put(self, key: ModelKey, model: RoomModel) -> None:
+        with self._lock:
+            self._models[key] = model
+            self._models.move_to_end(key)
+            while len(self._models) > self.size:
+                self._models.popitem(last=False)
+
+    def drop(self, room_ids: Sequence[int]) -> None:
+        """Forget every state of these rooms (deleted rooms)."""
+        gone = set(room_ids)
+        with self._lock:
+            for key in [k for k in self._models if k.room_id in gone]:
+                del self._models[key]
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,24 +248,10 @@ class ModelUpdate:
     model: RoomModel
 
 
-def _write_model(s: Session, model_update: ModelUpdate, *, now: datetime) -> None:
-    """The optimistic model write: ``VersionConflict`` (nothing written) when the room changed."""
-    res = s.execute(
-        update(t.Room)
-        .where(
-            t.Room.id == model_update.room_id,
-            t.Room.version == model_update.expected_version,
-            t.Room.merged_into.is_(None),
-        )
-        .values(
-            version=t.Room.version + 1,
-            updated_at=now,
-            **_model_columns(model_update.model),
-        )
-        .execution_options(synchronize_session=False)
-    )
-    if res.rowcount != 1:  # type: ignore[attr-defined]
-        raise VersionConflict(f"room {model_update.room_id} changed; retry")
+def _inserted_id(res: CursorResult[Any]) -> int:
+    key = res.inserted_primary_key
+    assert key is not None
+    return int(key[0])
 
 
 def _pose(x: float | None, y: float | None, theta: float | None) -> Pose2 | None:
@@ -200,13 +274,26 @@ def _room_record(row: t.Room) -> RoomRecord:
 
 
 def _room_model(row: t.Room) -> RoomModel:
+    return _decode_model(
+        row.points_xy, row.weights, row.last_seen_s, row.sightings, row.uses, row.cell_size_m
+    )
+
+
+def _decode_model(
+    points_xy: bytes,
+    weights: bytes,
+    last_seen_s: bytes,
+    sightings: bytes,
+    uses: int,
+    cell_size_m: float,
+) -> RoomModel:
     return RoomModel(
-        points_xy=unpack(row.points_xy, 2),
-        weights=unpack(row.weights),
-        last_seen_s=unpack(row.last_seen_s),
-        sightings=unpack(row.sightings),
-        uses=row.uses,
-        cell_size_m=row.cell_size_m,
+        points_xy=unpack(points_xy, 2),
+        weights=unpack(weights),
+        last_seen_s=unpack(last_seen_s),
+        sightings=unpack(sightings),
+        uses=uses,
+        cell_size_m=cell_size_m,
     )
 
 
@@ -257,41 +344,138 @@ def _edge_record(row: t.Edge) -> EdgeRecord:
     return EdgeRecord(row.id, row.a, row.b, row.kind, row.traversals)
 
 
-def _upsert(
-    s: Session,
-    table: type[t.Base],
-    values: dict[str, Any],
-    keys: list[str],
-    on_conflict: dict[str, Any],
-) -> None:
-    """INSERT ``values``, or apply ``on_conflict`` to the row with the same ``keys``."""
-    name = s.get_bind().dialect.name
-    if name == "postgresql":
-        from sqlalchemy.dialects.postgresql import insert as pg_insert
+class _Upsert:
+    """INSERT a row or, when one with the same ``keys`` exists, set its ``columns`` to the new
+    row's and apply ``extra`` (expressions of the existing row). One prebuilt statement on
+    SQLite and PostgreSQL (so concurrent first inserts cannot collide there); an update and
+    an insert on other databases."""
 
-        s.execute(
-            pg_insert(table)
-            .values(**values)
-            .on_conflict_do_update(index_elements=keys, set_=on_conflict)
-        )
-    elif name == "sqlite":
-        from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+    def __init__(
+        self,
+        dialect: str,
+        table: type[t.Base],
+        keys: list[str],
+        columns: list[str],
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        self.table, self.keys, self.columns, self.extra = table, keys, columns, extra or {}
+        self.stmt: Executable | None = None
+        if dialect == "postgresql":
+            from sqlalchemy.dialects.postgresql import insert as pg_insert
 
-        s.execute(
-            sqlite_insert(table)
-            .values(**values)
-            .on_conflict_do_update(index_elements=keys, set_=on_conflict)
+            pg = pg_insert(table)
+            self.stmt = pg.on_conflict_do_update(
+                index_elements=keys, set_={**{c: pg.excluded[c] for c in columns}, **self.extra}
+            )
+        elif dialect == "sqlite":
+            from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+
+            lite = sqlite_insert(table)
+            self.stmt = lite.on_conflict_do_update(
+                index_elements=keys, set_={**{c: lite.excluded[c] for c in columns}, **self.extra}
+            )
+
+    def __call__(self, conn: Connection, values: dict[str, Any]) -> None:
+        if self.stmt is not None:
+            conn.execute(self.stmt, values)
+            return
+        cols = self.table.__table__.c
+        res = conn.execute(
+            update(self.table)
+            .where(*(cols[k] == values[k] for k in self.keys))
+            .values(**{c: values[c] for c in self.columns}, **self.extra)
         )
-    else:  # other databases: update, then insert when nothing was there
-        cols = table.__table__.c
-        res = s.execute(
-            update(table)
-            .where(*(cols[k] == values[k] for k in keys))
-            .values(**on_conflict)
-            .execution_options(synchronize_session=False)
+        if res.rowcount == 0:
+            conn.execute(insert(self.table).values(**values))
+
+
+class _ScanStatements:
+    """The statements of the per-scan path, built once per store.
+
+    Executing the same statement object again reuses its compiled form and result layout;
+    a new, even identical, statement is keyed and adapted again (about 0.1 ms each).
+    Values go in as execution parameters.
+    """
+
+    def __init__(self, dialect: Dialect) -> None:
+        room, ann = t.Room, t.Annotation
+        self.robot_room = select(t.Robot.room_id).where(t.Robot.robot_id == bindparam("robot_id"))
+        self.active_keys = (
+            select(room.id, room.version, room.origin_scan_id)
+            .where(room.merged_into.is_(None))
+            .order_by(room.id)
         )
-        if res.rowcount == 0:  # type: ignore[attr-defined]
-            s.execute(insert(table).values(**values))
+        self.edges = select(t.Edge.a, t.Edge.b)
+        self.merged_into = select(room.merged_into).where(room.id == bindparam("room_id"))
+        self.models = select(
+            room.id,
+            room.version,
+            room.origin_scan_id,
+            room.points_xy,
+            room.weights,
+            room.last_seen_s,
+            room.sightings,
+            room.uses,
+            room.cell_size_m,
+        ).where(room.id.in_(bindparam("room_ids", expanding=True)), room.merged_into.is_(None))
+        self.annotations = (
+            select(ann.id, ann.room_id, ann.kind, ann.label, ann.x, ann.y)
+            .where(ann.room_id == bindparam("room_id"))
+            .order_by(ann.id)
+        )
+        self.insert_scan = insert(t.Scan)
+        self.insert_image = insert(t.ScanImage)
+        self.delete_scan = delete(t.Scan).where(t.Scan.id == bindparam("scan_id"))
+        self.insert_room = insert(t.Room)
+        self.scan_outcome = update(t.Scan).where(t.Scan.id == bindparam("b_scan_id"))
+        write_model = (
+            update(room)
+            .where(
+                room.id == bindparam("b_room_id"),
+                room.version == bindparam("b_version"),
+                room.merged_into.is_(None),
+            )
+            .values(version=room.version + 1)
+        )
+        # the origin scan of the room written, to key the model written
+        self.returning = bool(dialect.update_returning)
+        self.write_model = (
+            write_model.returning(room.origin_scan_id) if self.returning else write_model
+        )
+        self.origin_scan = select(room.origin_scan_id).where(room.id == bindparam("room_id"))
+        robot_keys, seen = ["robot_id"], ["last_scan_id", "updated_at"]
+        self.robot_seen = _Upsert(dialect.name, t.Robot, robot_keys, seen)
+        self.robot_moved = _Upsert(
+            dialect.name, t.Robot, robot_keys, [*seen, "room_id", "pose_x", "pose_y", "pose_theta"]
+        )
+        self.edge_crossed = _Upsert(
+            dialect.name,
+            t.Edge,
+            ["a", "b", "kind"],
+            ["updated_at"],
+            {"traversals": t.Edge.traversals + 1},
+        )
+
+    def write_model_at(self, conn: Connection, update_: ModelUpdate, *, now: datetime) -> ModelKey:
+        """The optimistic model write: ``VersionConflict`` (nothing written) when the room
+        changed; the key of the state written."""
+        params = {
+            "b_room_id": update_.room_id,
+            "b_version": update_.expected_version,
+            "updated_at": now,
+            **_model_columns(update_.model),
+        }
+        res = conn.execute(self.write_model, params)
+        if self.returning:
+            row = res.first()
+            if row is None:
+                raise VersionConflict(f"room {update_.room_id} changed; retry")
+            origin_scan_id = row[0]
+        else:
+            if res.rowcount != 1:
+                raise VersionConflict(f"room {update_.room_id} changed; retry")
+            origin_scan_id = conn.scalar(self.origin_scan, {"room_id": update_.room_id})
+        return ModelKey(update_.room_id, update_.expected_version + 1, origin_scan_id)
 
 
 class Store:
@@ -308,10 +492,11 @@ class Store:
     def __init__(self, engine: Engine, *, clock: Clock = utc_now) -> None:
         self.engine = engine
         self.clock = clock
+        self.models = ModelCache()
+        self._write_engine = engine.execution_options(**{WRITE_OPTION: True})
         self._read = sessionmaker(engine, expire_on_commit=False)
-        self._write = sessionmaker(
-            engine.execution_options(**{WRITE_OPTION: True}), expire_on_commit=False
-        )
+        self._write = sessionmaker(self._write_engine, expire_on_commit=False)
+        self._sql = _ScanStatements(engine.dialect)
 
     @contextmanager
     def reading(self) -> Iterator[Session]:
@@ -322,6 +507,18 @@ class Store:
     def writing(self) -> Iterator[Session]:
         with self._write() as session, session.begin():
             yield session
+
+    @contextmanager
+    def _reading_core(self) -> Iterator[Connection]:
+        """A read transaction on a Core connection (the per-scan path)."""
+        with self.engine.begin() as conn:
+            yield conn
+
+    @contextmanager
+    def _writing_core(self) -> Iterator[Connection]:
+        """A write transaction on a Core connection (``BEGIN IMMEDIATE`` on SQLite)."""
+        with self._write_engine.begin() as conn:
+            yield conn
 
     # ---- health and statistics -------------------------------------------------------
 
@@ -395,27 +592,29 @@ class Store:
         images: Sequence[tuple[str, bytes]] = (),
     ) -> int:
         """Store a scan as uploaded (committed before it is processed); its id."""
-        with self.writing() as s:
-            row = t.Scan(
-                robot_id=robot_id,
-                taken_at=taken_at,
-                received_at=self.clock(),
-                mode=mode,
-                hint=hint,
-                feature_kind=feature_kind,
-                n_features=len(features),
-                features=pack(features),
-            )
-            s.add(row)
-            s.flush()
-            for part, data in images:
-                s.add(t.ScanImage(scan_id=row.id, part=part, data=data))
-            return row.id
+        row = {
+            "robot_id": robot_id,
+            "taken_at": taken_at,
+            "received_at": self.clock(),
+            "mode": mode,
+            "hint": hint,
+            "feature_kind": feature_kind,
+            "n_features": len(features),
+            "features": pack(features),
+        }
+        with self._writing_core() as conn:
+            scan_id = _inserted_id(conn.execute(self._sql.insert_scan, row))
+            if images:
+                conn.execute(
+                    self._sql.insert_image,
+                    [{"scan_id": scan_id, "part": part, "data": data} for part, data in images],
+                )
+            return scan_id
 
     def discard_scan(self, scan_id: int) -> None:
         """Remove a scan that was refused after it was stored (no other row refers to it)."""
-        with self.writing() as s:
-            s.execute(delete(t.Scan).where(t.Scan.id == scan_id))
+        with self._writing_core() as conn:
+            conn.execute(self._sql.delete_scan, {"scan_id": scan_id})
 
     def get_scan(self, scan_id: int) -> ScanRecord:
         with self.reading() as s:
@@ -430,35 +629,36 @@ class Store:
             return [_scan_record(r) for r in rows]
 
     def search_context(self, robot_id: str) -> SearchContext:
-        """The robot's current room, every active room and the map's connections."""
-        with self.reading() as s:
-            robot = s.get(t.Robot, robot_id)
-            ids = s.scalars(
-                select(t.Room.id).where(t.Room.merged_into.is_(None)).order_by(t.Room.id)
-            ).all()
-            edges = s.execute(select(t.Edge.a, t.Edge.b)).all()
-            return SearchContext(
-                robot_room_id=robot.room_id if robot is not None else None,
-                room_ids=tuple(ids),
-                edges=tuple((int(a), int(b)) for a, b in edges),
-            )
+        """The robot's current room, every active room (with its model's key) and the map's
+        connections, in one read."""
+        with self._reading_core() as conn:
+            robot_room = conn.scalar(self._sql.robot_room, {"robot_id": robot_id})
+            keys = tuple(ModelKey(*row) for row in conn.execute(self._sql.active_keys))
+            edges = conn.execute(self._sql.edges).all()
+        return SearchContext(
+            robot_room_id=robot_room,
+            room_ids=tuple(k.room_id for k in keys),
+            edges=tuple((int(a), int(b)) for a, b in edges),
+            keys=keys,
+        )
 
     def resolve_room_id(self, room_id: int) -> int:
         """The active room that ``room_id`` is (following merges); Invalid when unknown."""
-        with self.reading() as s:
+        with self._reading_core() as conn:
             seen: set[int] = set()
             current = room_id
             while True:
-                row = s.get(t.Room, current)
+                row = conn.execute(self._sql.merged_into, {"room_id": current}).first()
                 if row is None:
                     raise Invalid(
                         f"room {room_id} does not exist; GET /v1/rooms lists the rooms, "
                         "or send hint null when the robot is lost"
                     )
-                if row.merged_into is None or row.merged_into in seen:
-                    return row.id
+                merged_into = row[0]
+                if merged_into is None or merged_into in seen:
+                    return current
                 seen.add(current)
-                current = row.merged_into
+                current = merged_into
 
     def load_models(self, room_ids: Sequence[int]) -> dict[int, RoomState]:
         """The active rooms among ``room_ids`` with their models (one consistent read)."""
@@ -469,6 +669,32 @@ class Store:
                 select(t.Room).where(t.Room.id.in_(list(room_ids)), t.Room.merged_into.is_(None))
             ).all()
             return {r.id: RoomState(_room_record(r), _room_model(r)) for r in rows}
+
+    def models_at(self, keys: Sequence[ModelKey]) -> dict[int, VersionedModel]:
+        """The models of the rooms ``keys`` name (from :meth:`search_context`).
+
+        Models at those versions come from the cache; the others are read (one query) at
+        their current version, which may be newer than the key's. Rooms merged or deleted
+        since are left out. The answer is in the order of ``keys``.
+        """
+        found: dict[int, VersionedModel] = {}
+        missing: list[int] = []
+        for key in keys:
+            model = self.models.get(key)
+            if model is None:
+                missing.append(key.room_id)
+            else:
+                found[key.room_id] = VersionedModel(key, model)
+        if not missing:
+            return found
+        with self._reading_core() as conn:
+            rows = conn.execute(self._sql.models, {"room_ids": missing}).all()
+        for row in rows:
+            key = ModelKey(row[0], row[1], row[2])
+            model = _decode_model(*row[3:])
+            self.models.put(key, model)
+            found[key.room_id] = VersionedModel(key, model)
+        return {k.room_id: found[k.room_id] for k in keys if k.room_id in found}
 
     def record_outcome(
         self,
@@ -495,59 +721,67 @@ class Store:
         from roomrec_core import world
 
         now = self.clock()
-        with self.writing() as s:
+        sql = self._sql
+        written: tuple[ModelKey, RoomModel] | None = None
+        with self._writing_core() as conn:
             if model_update is not None:
-                _write_model(s, model_update, now=now)
+                written = (sql.write_model_at(conn, model_update, now=now), model_update.model)
             if new_room is not None:
-                row = t.Room(
-                    version=1,
-                    origin_scan_id=scan_id,
-                    created_at=now,
-                    updated_at=now,
+                room = {
+                    "version": 1,
+                    "origin_scan_id": scan_id,
+                    "created_at": now,
+                    "updated_at": now,
                     **_model_columns(new_room),
-                )
-                s.add(row)
-                s.flush()
-                room_id = row.id
-            s.execute(
-                update(t.Scan)
-                .where(t.Scan.id == scan_id)
-                .values(
-                    outcome=outcome,
-                    searched=searched,
-                    room_id=room_id,
-                    pose_x=pose.x if pose else None,
-                    pose_y=pose.y if pose else None,
-                    pose_theta=pose.theta if pose else None,
-                    matched_fraction=match.matched_fraction if match else None,
-                    matched_points=match.matched_points if match else None,
-                    data_points=match.data_points if match else None,
-                    variance=match.variance if match else None,
-                    processed_at=now,
-                )
-                .execution_options(synchronize_session=False)
+                }
+                room_id = _inserted_id(conn.execute(sql.insert_room, room))
+                written = (ModelKey(room_id, 1, scan_id), new_room)
+            conn.execute(
+                sql.scan_outcome,
+                {
+                    "b_scan_id": scan_id,
+                    "outcome": outcome,
+                    "searched": searched,
+                    "room_id": room_id,
+                    "pose_x": pose.x if pose else None,
+                    "pose_y": pose.y if pose else None,
+                    "pose_theta": pose.theta if pose else None,
+                    "matched_fraction": match.matched_fraction if match else None,
+                    "matched_points": match.matched_points if match else None,
+                    "data_points": match.data_points if match else None,
+                    "variance": match.variance if match else None,
+                    "processed_at": now,
+                },
             )
             # The robot and the edge it crossed: upserts, so concurrent first scans of one
             # robot (or two robots crossing one door) cannot collide on PostgreSQL.
-            previous_room = s.scalar(select(t.Robot.room_id).where(t.Robot.robot_id == robot_id))
-            values: dict[str, Any] = {"last_scan_id": scan_id, "updated_at": now}
+            robot: dict[str, Any] = {
+                "robot_id": robot_id,
+                "last_scan_id": scan_id,
+                "updated_at": now,
+            }
             if move_robot and room_id is not None and pose is not None:
-                values.update(room_id=room_id, pose_x=pose.x, pose_y=pose.y, pose_theta=pose.theta)
+                previous_room = conn.scalar(sql.robot_room, {"robot_id": robot_id})
                 edge = world.transition_edge(previous_room, room_id)
                 if edge is not None:
-                    self._strengthen_edge(s, edge[0], edge[1], edge_kind, now)
-            _upsert(s, t.Robot, {"robot_id": robot_id, **values}, ["robot_id"], values)
-            return room_id
-
-    @staticmethod
-    def _strengthen_edge(s: Session, a: int, b: int, kind: str, now: datetime) -> None:
-        _upsert(
-            s,
-            t.Edge,
-            {"a": a, "b": b, "kind": kind, "traversals": 1, "created_at": now, "updated_at": now},
-            ["a", "b", "kind"],
-            {"traversals": t.Edge.traversals + 1, "updated_at": now},
-        )
+                    sql.edge_crossed(
+                        conn,
+                        {
+                            "a": edge[0],
+                            "b": edge[1],
+                            "kind": edge_kind,
+                            "traversals": 1,
+                            "created_at": now,
+                            "updated_at": now,
+                        },
+                    )
+                robot.update(room_id=room_id, pose_x=pose.x, pose_y=pose.y, pose_theta=pose.theta)
+                sql.robot_moved(conn, robot)
+            else:
+                sql.robot_seen(conn, robot)
+        if written is not None:  # committed: the model at this key is the stored one
+            self.models.put(*written)
+        return room_id
 
     # ---- rooms ---------------------------------------------------------------------
 
@@ -581,17 +815,15 @@ class Store:
             row = s.get(t.Room, room_id)
             if row is None:
                 raise NotFound(f"room {room_id} does not exist; GET /v1/rooms lists the rooms")
+            absorbed = s.scalars(select(t.Room.id).where(t.Room.merged_into == room_id)).all()
             s.execute(delete(t.Room).where(t.Room.merged_into == room_id))
             s.delete(row)
+        self.models.drop([room_id, *absorbed])
 
     def annotations(self, room_id: int) -> list[AnnotationRecord]:
-        with self.reading() as s:
-            rows = s.scalars(
-                select(t.Annotation)
-                .where(t.Annotation.room_id == room_id)
-                .order_by(t.Annotation.id)
-            ).all()
-            return [_annotation_record(r) for r in rows]
+        with self._reading_core() as conn:
+            rows = conn.execute(self._sql.annotations, {"room_id": room_id}).all()
+        return [AnnotationRecord(*row) for row in rows]
 
     def add_annotation(
         self, room_id: int, *, kind: str, label: str, x: float, y: float
@@ -702,8 +934,9 @@ class Store:
 
     def replace_model(self, update_: ModelUpdate) -> None:
         """Write a maintained model (decay, pruning); ``VersionConflict`` when it changed."""
-        with self.writing() as s:
-            _write_model(s, update_, now=self.clock())
+        with self._writing_core() as conn:
+            key = self._sql.write_model_at(conn, update_, now=self.clock())
+        self.models.put(key, update_.model)
 
     def apply_merge(
         self,
