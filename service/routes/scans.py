@@ -13,7 +13,7 @@ from starlette.datastructures import UploadFile
 
 from service import schemas as s
 from service import shapes
-from service.deps import PipelineDep, SettingsDep, StoreDep
+from service.deps import PipelineDep, SettingsDep, StoreDep, get_state
 from service.errors import validation_detail
 from service.inputs import Limits, parse_features, parse_stereo
 from service.pipeline import Pipeline, ScanInput, ScanResult
@@ -108,10 +108,16 @@ def answer(result: ScanResult, response: Response) -> s.ScanOut:
     status_code=201,
     responses={200: {"model": s.ScanOut, "description": "mode query: nothing stored"}},
 )
-def create_scan(
-    body: s.ScanIn, response: Response, pipeline: PipelineDep, settings: SettingsDep
-) -> s.ScanOut:
+async def create_scan(body: s.ScanIn, request: Request, response: Response) -> s.ScanOut:
     """Upload a scan of groundplane points or 3-D segments (see the modes in docs/api.md)."""
+    # One hop to a worker thread for all the blocking work; the state is taken here rather
+    # than through (sync) dependencies, each of which would cost a hop of its own.
+    state = get_state(request)
+    result = await run_in_threadpool(_scan, state.pipeline, state.settings, body)
+    return answer(result, response)
+
+
+def _scan(pipeline: Pipeline, settings: Settings, body: s.ScanIn) -> ScanResult:
     kind, features = parse_features(body.points, body.segments, limits=limits(settings))
     scan = scan_input(
         body,
@@ -120,7 +126,7 @@ def create_scan(
         feature_kind=kind,
         features=features,
     )
-    return answer(pipeline.handle(scan), response)
+    return pipeline.handle(scan)
 
 
 @router.post(
