@@ -2,7 +2,7 @@
 
 Run with ``python -m bench core_lost``. Environment: ``ROOMREC_BENCH_QUERIES`` (queries
 per block, default 40), ``ROOMREC_BENCH_FULL`` (queries that also run the full loop over
-every room: default 6 at 1k, 1 at 10k), ``ROOMREC_BENCH_SIM=0`` to skip the block built
+every room: default 20 at 1k, 4 at 10k), ``ROOMREC_BENCH_SIM=0`` to skip the block built
 with ``roomrec_core.sim``.
 
 Rooms
@@ -268,11 +268,11 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
 def main() -> None:
     rng = np.random.default_rng(20261213)
     n_queries = int(os.environ.get("ROOMREC_BENCH_QUERIES", "40"))
-    n_full = int(os.environ.get("ROOMREC_BENCH_FULL", "6"))
+    n_full = int(os.environ.get("ROOMREC_BENCH_FULL", "20"))
     if os.environ.get("ROOMREC_BENCH_SIM", "1") != "0":
         run(SIM, 1_000, n_queries, n_full, rng)
     run(FAST, 1_000, n_queries, n_full, rng)
-    run(FAST, 10_000, n_queries, max(1, n_full // 6), rng)
+    run(FAST, 10_000, n_queries, max(1, n_full // 5), rng)
 
 
 if __name__ == "__main__":

@@ -207,8 +207,13 @@ def pair_line_votes(
             dx, dy = x[j] - x[i], y[j] - y[i]
             if dx * dx + dy * dy < d2_min:
                 continue
-            phi = math.atan2(dy, dx) % math.pi
-            rho = -x[i] * math.sin(phi) + y[i] * math.cos(phi)
+            phi = math.atan2(dy, dx)
+            d = math.sqrt(dx * dx + dy * dy)
+            if phi < 0.0 or phi >= math.pi:  # the same line, direction turned into [0, pi)
+                phi = phi + math.pi if phi < 0.0 else phi - math.pi
+                dx, dy = -dx, -dy
+            # the unit normal (-sin(phi), cos(phi)) is (-dy, dx) / d
+            rho = (-x[i] * dy + y[i] * dx) / d
             a = min(int(phi / width), n_angles - 1)
             r = int(math.floor(rho / rho_bin_m))
             r_lo, r_hi = min(r_lo, r), max(r_hi, r)
