@@ -112,22 +112,33 @@ def match_record(m: Match | None) -> MatchRecord | None:
 
 
 class RoomLocks:
-    """One re-entrant lock per room, for the writers of this process."""
+    """One re-entrant lock per room, for the writers of this process.
+
+    A thread holds at most one room's lock: asked for another room while it holds one, it
+    goes on without (the version-checked write still guards that room), so two threads
+    can never wait for each other's room.
+    """
 
     def __init__(self) -> None:
         self._guard = threading.Lock()
         self._locks: dict[int, threading.RLock] = {}
+        self._held = threading.local()
 
     @contextmanager
     def hold(self, room_id: int | None) -> Iterator[None]:
-        """Hold room ``room_id``'s lock (nothing when ``None``)."""
-        if room_id is None:
+        """Hold room ``room_id``'s lock (nothing when ``None`` or another room's is held)."""
+        held: int | None = getattr(self._held, "room_id", None)
+        if room_id is None or (held is not None and held != room_id):
             yield
             return
         with self._guard:
             lock = self._locks.setdefault(room_id, threading.RLock())
         with lock:
-            yield
+            self._held.room_id = room_id
+            try:
+                yield
+            finally:
+                self._held.room_id = held
 
 
 class Pipeline:
@@ -314,17 +325,19 @@ class Pipeline:
         n_cells: int,
         timings: dict[str, float],
     ) -> tuple[ScanResult, int]:
-        retry_room: int | None = None
+        # Each attempt holds the lock of the room it expects to update from its read to its
+        # commit, so no other writer in this process slips in between (only other daemons
+        # can): first the hinted room (scans of one room queue rather than recognize in
+        # parallel and redo all but one), on a retry the room that changed.
+        lock_room = hint_room
         for attempt in range(1, self.settings.update_retries + 1):
-            # A retry holds the room's lock throughout: no other writer in this process
-            # can slip in between its fresh read and its commit (only other daemons can).
-            with self._locks.hold(retry_room):
+            with self._locks.hold(lock_room):
                 result, conflicted = self._localize_once(
                     scan, scan_id, points, hint_room, n_cells, timings, attempt
                 )
             if result is not None:
                 return result, attempt
-            retry_room = conflicted
+            lock_room = conflicted
         raise VersionConflict(
             f"the model kept changing during {self.settings.update_retries} attempts; "
             "send the scan again"
@@ -515,7 +528,7 @@ class Pipeline:
     ) -> tuple[ScanResult, int]:
         assert scan_id is not None
         for attempt in range(1, self.settings.update_retries + 1):
-            with self._locks.hold(room_id if attempt > 1 else None):
+            with self._locks.hold(room_id):
                 result = self._extend_once(scan, scan_id, points, room_id, timings, attempt)
             if result is not None:
                 return result, attempt
