@@ -44,6 +44,7 @@ from service.store import (
     Invalid,
     MatchRecord,
     ModelUpdate,
+    SearchContext,
     Store,
     VersionConflict,
     VersionedModel,
@@ -160,23 +161,34 @@ class Pipeline:
             return project_segments(scan.features)
         return scan.features
 
-    def resolve_hint(self, scan: ScanInput) -> int | None:
-        """The active room the hint names (after merges); ``Invalid`` when unknown."""
-        if scan.hint_kind != "room" or scan.hint_room_id is None:
-            if scan.mode == "extend_room":
-                raise Invalid(
-                    'extend_room needs hint {"room_id": <the room the robot is in>}; '
-                    "use mode localize when the robot does not know its room"
-                )
-            return None
-        return self.store.resolve_room_id(scan.hint_room_id)
+    def store_scan(self, scan: ScanInput) -> tuple[int | None, int | None]:
+        """Store the scan unless it is a query, checking the room its hint names: the scan's
+        id (``None`` for a query) and the active room the hint names (after merges, ``None``
+        without one); ``Invalid``, with nothing stored, when that room is unknown."""
+        hinted = scan.hint_room_id if scan.hint_kind == "room" else None
+        if hinted is None and scan.mode == "extend_room":
+            raise Invalid(
+                'extend_room needs hint {"room_id": <the room the robot is in>}; '
+                "use mode localize when the robot does not know its room"
+            )
+        if scan.mode == "query":
+            return None, (None if hinted is None else self.store.resolve_room_id(hinted))
+        return self.store.receive_scan(
+            hint_room_id=hinted,
+            robot_id=scan.robot_id,
+            taken_at=scan.taken_at,
+            mode=scan.mode,
+            hint=scan.hint_text,
+            feature_kind=scan.feature_kind,
+            features=scan.features,
+            images=scan.images,
+        )
 
     def handle(self, scan: ScanInput) -> ScanResult:
         """Process one scan (the steps in the module docstring); raises ``Invalid`` when
         the scan cannot be used (nothing stored then)."""
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
-        hint_room = self.resolve_hint(scan)
         points = self.ground_points(scan)
         n_cells = len(occupied_cells(points))
         if n_cells > self.settings.max_scan_cells:
@@ -187,17 +199,7 @@ class Pipeline:
             )
 
         # 1. Store the scan before anything else happens to it.
-        scan_id: int | None = None
-        if scan.mode != "query":
-            scan_id = self.store.add_scan(
-                robot_id=scan.robot_id,
-                taken_at=scan.taken_at,
-                mode=scan.mode,
-                hint=scan.hint_text,
-                feature_kind=scan.feature_kind,
-                features=scan.features,
-                images=scan.images,
-            )
+        scan_id, hint_room = self.store_scan(scan)
         timings["store_ms"] = (time.perf_counter() - t0) * 1000.0
 
         attempts = 0
@@ -215,16 +217,6 @@ class Pipeline:
             if scan_id is not None:
                 self.store.discard_scan(scan_id)
             raise
-
-        if result.room_id is not None and result.pose is not None:
-            stored = self.store.annotations(result.room_id)
-            if stored:
-                xy = result.pose.inverse().apply([[a.x, a.y] for a in stored])
-                annotations = tuple(
-                    AnnotationRecord(a.id, a.room_id, a.kind, a.label, float(x), float(y))
-                    for a, (x, y) in zip(stored, xy.tolist(), strict=True)
-                )
-                result = dataclasses.replace(result, annotations=annotations)
 
         total_s = time.perf_counter() - t0
         timings["total_ms"] = total_s * 1000.0
@@ -261,6 +253,20 @@ class Pipeline:
                 sort_keys=True,
             )
         )
+
+    def _annotated(self, result: ScanResult) -> ScanResult:
+        """The result with its room's annotations, in the scan frame."""
+        if result.room_id is None or result.pose is None:
+            return result
+        stored = self.store.annotations(result.room_id)
+        if not stored:
+            return result
+        xy = result.pose.inverse().apply([[a.x, a.y] for a in stored])
+        annotations = tuple(
+            AnnotationRecord(a.id, a.room_id, a.kind, a.label, float(x), float(y))
+            for a, (x, y) in zip(stored, xy.tolist(), strict=True)
+        )
+        return dataclasses.replace(result, annotations=annotations)
 
     def _conflict(self, scan: ScanInput, room_id: int, version: int, attempt: int) -> None:
         """Another writer updated the room first: count it; the caller recognizes again."""
@@ -383,7 +389,7 @@ class Pipeline:
             for c in decision.candidates
         )
         if scan.mode == "query":
-            return self._answer(None, decision, candidates, searched), None
+            return self._answer(None, decision, candidates, searched, ctx), None
 
         # 4. Apply the outcome in one transaction.
         assert scan_id is not None
@@ -416,11 +422,11 @@ class Pipeline:
                 return None, decision.room_id
             finally:
                 timings["update_ms"] = (time.perf_counter() - t) * 1000.0
-            return self._answer(scan_id, decision, candidates, searched), None
+            return self._answer(scan_id, decision, candidates, searched, ctx), None
         if decision.outcome == "ambiguous":
             self._record_roomless(scan_id, scan, "ambiguous", searched)
             timings["update_ms"] = (time.perf_counter() - t) * 1000.0
-            return self._answer(scan_id, decision, candidates, searched), None
+            return self._answer(scan_id, decision, candidates, searched, ctx), None
         result = self._new_room(scan, scan_id, points, searched=searched)
         timings["update_ms"] = (time.perf_counter() - t) * 1000.0
         return dataclasses.replace(result, candidates=candidates), None
@@ -452,9 +458,10 @@ class Pipeline:
         decision: Decision,
         candidates: tuple[CandidateOut, ...],
         searched: str,
+        ctx: SearchContext,
     ) -> ScanResult:
         recognized = decision.outcome == "recognized"
-        return ScanResult(
+        result = ScanResult(
             scan_id=scan_id,
             outcome=decision.outcome,
             room_id=decision.room_id if recognized else None,
@@ -468,6 +475,10 @@ class Pipeline:
                 else np.empty((0, 2))
             ),
         )
+        # only rooms that had annotations when the search context was read are asked
+        if result.room_id in ctx.annotated_room_ids:
+            return self._annotated(result)
+        return result
 
     def _extend_once(
         self,
@@ -514,8 +525,10 @@ class Pipeline:
             self._conflict(scan, room_id, state.record.version, attempt)
             return None
         candidate = CandidateOut(room_id, float(m.matched_fraction), m.pose)
-        return ScanResult(
-            scan_id, "recognized", room_id, m.pose, match_record(m), (candidate,), "hint"
+        return self._annotated(
+            ScanResult(
+                scan_id, "recognized", room_id, m.pose, match_record(m), (candidate,), "hint"
+            )
         )
 
     def _extend(

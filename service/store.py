@@ -186,13 +186,14 @@ class VersionedModel:
 
 @dataclass(frozen=True)
 class SearchContext:
-    """What the recognition loop needs to pick the rooms to search, and the model state
-    (``keys``) of every active room at the time it was read."""
+    """What the recognition loop needs to pick the rooms to search, the model state
+    (``keys``) of every active room and the rooms that have annotations, as read at once."""
 
     robot_room_id: int | None
     room_ids: tuple[int, ...]
     edges: tuple[tuple[int, int], ...]
     keys: tuple[ModelKey, ...] = ()
+    annotated_room_ids: frozenset[int] = frozenset()
 
     def keys_of(self, room_ids: Sequence[int]) -> list[ModelKey]:
         """The keys of those of ``room_ids`` that were active, in room id order."""
@@ -406,6 +407,7 @@ class _ScanStatements:
             .order_by(room.id)
         )
         self.edges = select(t.Edge.a, t.Edge.b)
+        self.annotated = select(ann.room_id).distinct()
         self.merged_into = select(room.merged_into).where(room.id == bindparam("room_id"))
         self.models = select(
             room.id,
@@ -592,6 +594,51 @@ class Store:
         images: Sequence[tuple[str, bytes]] = (),
     ) -> int:
         """Store a scan as uploaded (committed before it is processed); its id."""
+        scan_id, _ = self.receive_scan(
+            hint_room_id=None,
+            robot_id=robot_id,
+            taken_at=taken_at,
+            mode=mode,
+            hint=hint,
+            feature_kind=feature_kind,
+            features=features,
+            images=images,
+        )
+        return scan_id
+
+    def receive_scan(
+        self,
+        *,
+        hint_room_id: int | None,
+        robot_id: str,
+        taken_at: datetime,
+        mode: str,
+        hint: str,
+        feature_kind: str,
+        features: np.ndarray,
+        images: Sequence[tuple[str, bytes]] = (),
+    ) -> tuple[int, int | None]:
+        """Check the hinted room (when given) and store the scan, in one transaction: the
+        scan's id and the active room the hint names (see :meth:`resolve_room_id`).
+        ``Invalid``, with nothing stored, when that room does not exist."""
+        with self._writing_core() as conn:
+            room_id = None if hint_room_id is None else self._resolve(conn, hint_room_id)
+            scan_id = self._insert_scan(
+                conn, robot_id, taken_at, mode, hint, feature_kind, features, images
+            )
+            return scan_id, room_id
+
+    def _insert_scan(
+        self,
+        conn: Connection,
+        robot_id: str,
+        taken_at: datetime,
+        mode: str,
+        hint: str,
+        feature_kind: str,
+        features: np.ndarray,
+        images: Sequence[tuple[str, bytes]],
+    ) -> int:
         row = {
             "robot_id": robot_id,
             "taken_at": taken_at,
@@ -602,14 +649,13 @@ class Store:
             "n_features": len(features),
             "features": pack(features),
         }
-        with self._writing_core() as conn:
-            scan_id = _inserted_id(conn.execute(self._sql.insert_scan, row))
-            if images:
-                conn.execute(
-                    self._sql.insert_image,
-                    [{"scan_id": scan_id, "part": part, "data": data} for part, data in images],
-                )
-            return scan_id
+        scan_id = _inserted_id(conn.execute(self._sql.insert_scan, row))
+        if images:
+            conn.execute(
+                self._sql.insert_image,
+                [{"scan_id": scan_id, "part": part, "data": data} for part, data in images],
+            )
+        return scan_id
 
     def discard_scan(self, scan_id: int) -> None:
         """Remove a scan that was refused after it was stored (no other row refers to it)."""
@@ -629,36 +675,41 @@ class Store:
             return [_scan_record(r) for r in rows]
 
     def search_context(self, robot_id: str) -> SearchContext:
-        """The robot's current room, every active room (with its model's key) and the map's
-        connections, in one read."""
+        """The robot's current room, every active room (with its model's key), the map's
+        connections and the rooms with annotations, in one read."""
         with self._reading_core() as conn:
             robot_room = conn.scalar(self._sql.robot_room, {"robot_id": robot_id})
             keys = tuple(ModelKey(*row) for row in conn.execute(self._sql.active_keys))
             edges = conn.execute(self._sql.edges).all()
+            annotated = conn.scalars(self._sql.annotated).all()
         return SearchContext(
             robot_room_id=robot_room,
             room_ids=tuple(k.room_id for k in keys),
             edges=tuple((int(a), int(b)) for a, b in edges),
             keys=keys,
+            annotated_room_ids=frozenset(annotated),
         )
 
     def resolve_room_id(self, room_id: int) -> int:
         """The active room that ``room_id`` is (following merges); Invalid when unknown."""
         with self._reading_core() as conn:
-            seen: set[int] = set()
-            current = room_id
-            while True:
-                row = conn.execute(self._sql.merged_into, {"room_id": current}).first()
-                if row is None:
-                    raise Invalid(
-                        f"room {room_id} does not exist; GET /v1/rooms lists the rooms, "
-                        "or send hint null when the robot is lost"
-                    )
-                merged_into = row[0]
-                if merged_into is None or merged_into in seen:
-                    return current
-                seen.add(current)
-                current = merged_into
+            return self._resolve(conn, room_id)
+
+    def _resolve(self, conn: Connection, room_id: int) -> int:
+        seen: set[int] = set()
+        current = room_id
+        while True:
+            row = conn.execute(self._sql.merged_into, {"room_id": current}).first()
+            if row is None:
+                raise Invalid(
+                    f"room {room_id} does not exist; GET /v1/rooms lists the rooms, "
+                    "or send hint null when the robot is lost"
+                )
+            merged_into = row[0]
+            if merged_into is None or merged_into in seen:
+                return current
+            seen.add(current)
+            current = merged_into
 
     def load_models(self, room_ids: Sequence[int]) -> dict[int, RoomState]:
         """The active rooms among ``room_ids`` with their models (one consistent read)."""
