@@ -220,7 +220,16 @@ def match_hypotheses(
         if k < 2:  # the two best by inliers get the exact (cKDTree) finish
             pose = fit.polish_pose(lookup, data, pose, radius_m=radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=radius_m), pose))
-    return tuple(sorted(out, key=_memo_order))
+    # the exact finish can bring two refined poses to the same optimum: keep the better one
+    distinct: list[Match] = []
+    for m in sorted(out, key=_memo_order):
+        if not any(
+            math.hypot(m.pose.x - d.pose.x, m.pose.y - d.pose.y) < distinct_m
+            and abs(wrap_angle(m.pose.theta - d.pose.theta)) < distinct_rad
+            for d in distinct
+        ):
+            distinct.append(m)
+    return tuple(distinct)
 
 
 def match(model: RoomModel, data_points_xy: ArrayLike, *, radius_m: float = 0.3) -> Match | None:

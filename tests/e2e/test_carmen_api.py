@@ -165,13 +165,6 @@ def test_every_merge_brings_the_absorbed_frame_in_with_the_true_transform(replay
         assert replay.merged_into[absorbed] == survivor
 
 
-@pytest.mark.xfail(
-    reason="finding for the core (2026-12-13 06:45): the merge job does not merge the forced "
-    "duplicate D (view 1, the first explored view recognized in room R, sent again as "
-    "new_room): decide({R}, D) recognizes it (100% matched) but duplicates._pinned_fit(R, D) "
-    "rejects the fit. Remove this mark when it merges",
-    strict=False,
-)
 def test_merge_job_absorbs_the_forced_duplicate(replay: Replay) -> None:
     assert replay.merge_job is not None
     assert replay.duplicate is not None
