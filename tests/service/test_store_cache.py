@@ -142,3 +142,45 @@ def test_model_cache_drops_the_least_recently_used() -> None:
     cache.put(c, model)
     assert cache.get(b) is None
     assert cache.get(a) is model and cache.get(c) is model
+
+
+def test_the_model_write_without_returning_keys_the_same_state(db_url: str) -> None:
+    """Databases without UPDATE ... RETURNING: the write reads the origin scan instead."""
+    engine = db.make_engine(db_url)
+    db.upgrade(engine)
+    engine.dialect.update_returning = False
+    try:
+        store = _store(engine)
+        pts = _pts()
+        room_id = _found_room(store, pts)
+        key, model = _current(store, room_id)
+        merged = merge_scan(model, pts, Pose2(), now_s=1.0)
+        store.replace_model(ModelUpdate(room_id, key.version, merged))
+        assert store.models.get(ModelKey(room_id, key.version + 1, key.origin_scan_id)) is merged
+        with pytest.raises(VersionConflict):
+            store.replace_model(ModelUpdate(room_id, key.version, merged))
+    finally:
+        engine.dispose()
+
+
+def test_the_generic_upsert_inserts_then_updates(engine: object) -> None:
+    """The update-then-insert upsert used on databases other than SQLite and PostgreSQL."""
+    from datetime import timedelta
+
+    from sqlalchemy import select
+
+    from service import tables
+    from service.store import _Upsert
+
+    upsert = _Upsert("other", tables.Robot, ["robot_id"], ["updated_at"])
+    assert upsert.stmt is None
+    store = _store(engine)
+    first, later = store.clock(), store.clock() + timedelta(seconds=5)
+    with store._writing_core() as conn:
+        upsert(conn, {"robot_id": "r9", "updated_at": first})
+        upsert(conn, {"robot_id": "r9", "updated_at": later})
+    with store._reading_core() as conn:
+        rows = conn.execute(
+            select(tables.Robot.updated_at).where(tables.Robot.robot_id == "r9")
+        ).all()
+    assert [r[0] for r in rows] == [later]
