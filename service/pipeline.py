@@ -334,8 +334,9 @@ class Pipeline:
         # Each attempt holds the lock of the room it expects to update from its read to its
         # commit, so no other writer in this process slips in between (only other daemons
         # can): first the hinted room (scans of one room queue rather than recognize in
-        # parallel and redo all but one), on a retry the room that changed.
-        lock_room = hint_room
+        # parallel and redo all but one), on a retry the room that changed. A query writes
+        # nothing and takes no lock.
+        lock_room = hint_room if scan.mode != "query" else None
         for attempt in range(1, self.settings.update_retries + 1):
             with self._locks.hold(lock_room):
                 result, conflicted = self._localize_once(
