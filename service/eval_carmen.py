@@ -5,6 +5,11 @@ models (one per view, each in its own station frame), the second half are lost-m
 decided against all of them. The corrected poses give the truth: the true pose of a query in
 a model's frame is ``world_from_model^-1 @ world_from_query``.
 
+With ``protocol="leave-out"`` instead, every other view is a query and every view is a model
+except the query's own neighbours along the trajectory (``neighbour_views`` on each side: at
+2 m spacing and 3 m of travel a view shares raw scans with them). This also asks about places
+visited only once and puts far more look-alike views among the candidates: a harsher test.
+
 A query *has a true match* when some model covers at least 70% of its cells under the true
 poses. A recognition is *true* when the recognized model covers the query's place (at least
 half of its cells under the truth) and the pose is within 0.5 m / 5 degrees of the truth;
@@ -21,7 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -116,6 +121,8 @@ def evaluate(
     max_queries: int | None = None,
     progress: Callable[[str], None] | None = None,
     decide_options: dict[str, Any] | None = None,
+    protocol: Literal["split", "leave-out"] = "split",
+    neighbour_views: int = 2,
 ) -> CarmenReport:
     """Run the lost-mode evaluation on one log (see the module docstring).
 
@@ -131,15 +138,22 @@ def evaluate(
     prerank_keep : int, optional
         Rooms kept by the pre-ranking index; ``None`` fits every model (the full loop).
     max_queries : int, optional
-        Evaluate only this many queries, evenly spread over the second half.
+        Evaluate only this many queries, evenly spread over the queries.
+    protocol : {"split", "leave-out"}
+        First half models and second half queries, or every other view a query against
+        all views but its ``neighbour_views`` neighbours on either side.
     progress : callable, optional
         Receives a progress line now and then.
     """
     views = load_station_views(
         log, spacing_m=spacing_m, window_m=window_m, view_range_m=view_range_m
     )
-    half = len(views) // 2
-    model_views, query_views = views[:half], views[half:]
+    if protocol == "split":
+        model_views, query_views = views[: len(views) // 2], views[len(views) // 2 :]
+    elif protocol == "leave-out":
+        model_views, query_views = views, views[::2]
+    else:
+        raise ValueError(f"protocol must be 'split' or 'leave-out', got {protocol!r}")
     if max_queries is not None and max_queries < len(query_views):
         pick = np.linspace(0, len(query_views) - 1, max_queries).round().astype(int)
         query_views = [query_views[i] for i in np.unique(pick)]
@@ -151,9 +165,12 @@ def evaluate(
     results = []
     t0 = time.perf_counter()
     for n, q in enumerate(query_views):
-        cov = {i: coverage(mv, q) for i, mv in by_id.items()}
+        candidates = models
+        if protocol == "leave-out":
+            candidates = {i: m for i, m in models.items() if abs(i - q.index) > neighbour_views}
+        cov = {i: coverage(by_id[i], q) for i in candidates}
         has_true = max(cov.values(), default=0.0) >= TRUE_MATCH_COVERAGE
-        d = decide(models, q.points_xy, threshold, prerank_keep=keep, **options)
+        d = decide(candidates, q.points_xy, threshold, prerank_keep=keep, **options)
         correct: bool | None = None
         err_m = err_rad = math.nan
         if d.outcome == "recognized" and d.room_id is not None and d.match is not None:
@@ -231,6 +248,13 @@ def add_parser(sub: Any) -> None:
         help="rooms the lost-mode index keeps (default: fit every model)",
     )
     p.add_argument("--max-queries", type=int, default=None, help="evaluate fewer queries")
+    p.add_argument(
+        "--protocol",
+        choices=("split", "leave-out"),
+        default="split",
+        help="split: first half models, second half queries; leave-out: every other view "
+        "against all views but its trajectory neighbours",
+    )
     p.set_defaults(func=run)
 
 
@@ -243,6 +267,7 @@ def run(args: argparse.Namespace) -> int:
         threshold=args.threshold,
         prerank_keep=args.prerank_keep,
         max_queries=args.max_queries,
+        protocol=args.protocol,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(format_report(report))
