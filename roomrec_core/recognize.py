@@ -217,19 +217,20 @@ def match_hypotheses(
     out = []
     for k, p in enumerate(kept):
         pose = Pose2(*map(float, p))
-        if k < 2:  # the two best by inliers get the exact (cKDTree) finish
+        if k < 2:  # the two best by inliers get the exact finish
             pose = fit.polish_pose(lookup, data, pose, radius_m=radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=radius_m), pose))
-    # the exact finish can bring two refined poses to the same optimum: keep the better one
+    # the exact finish can bring two refined poses to the same optimum: keep the one that
+    # matches more of the data (what decide ranks by)
     distinct: list[Match] = []
-    for m in sorted(out, key=_memo_order):
+    for m in sorted(out, key=lambda m: (-m.matched_fraction, *_memo_order(m))):
         if not any(
             math.hypot(m.pose.x - d.pose.x, m.pose.y - d.pose.y) < distinct_m
             and abs(wrap_angle(m.pose.theta - d.pose.theta)) < distinct_rad
             for d in distinct
         ):
             distinct.append(m)
-    return tuple(distinct)
+    return tuple(sorted(distinct, key=_memo_order))
 
 
 def match(model: RoomModel, data_points_xy: ArrayLike, *, radius_m: float = 0.3) -> Match | None:
