@@ -582,30 +582,6 @@ class Store:
 
     # ---- scans ---------------------------------------------------------------------
 
-    def add_scan(
-        self,
-        *,
-        robot_id: str,
-        taken_at: datetime,
-        mode: str,
-        hint: str,
-        feature_kind: str,
-        features: np.ndarray,
-        images: Sequence[tuple[str, bytes]] = (),
-    ) -> int:
-        """Store a scan as uploaded (committed before it is processed); its id."""
-        scan_id, _ = self.receive_scan(
-            hint_room_id=None,
-            robot_id=robot_id,
-            taken_at=taken_at,
-            mode=mode,
-            hint=hint,
-            feature_kind=feature_kind,
-            features=features,
-            images=images,
-        )
-        return scan_id
-
     def receive_scan(
         self,
         *,

@@ -14,7 +14,7 @@ from roomrec_core.model import merge_scan
 from service import db
 from service.store import ModelCache, ModelKey, ModelUpdate, Store, VersionConflict
 from tests.service.conftest import FakeClock
-from tests.service.helpers import room_points
+from tests.service.helpers import found_room, room_points
 
 pytestmark = pytest.mark.postgres
 
@@ -35,30 +35,6 @@ def _store(engine: object) -> Store:
     return Store(engine, clock=FakeClock())  # type: ignore[arg-type]
 
 
-def _found_room(store: Store, points: np.ndarray, robot: str = "r1") -> int:
-    scan_id = store.add_scan(
-        robot_id=robot,
-        taken_at=store.clock(),
-        mode="new_room",
-        hint="absent",
-        feature_kind="points",
-        features=points,
-    )
-    room_id = store.record_outcome(
-        scan_id=scan_id,
-        robot_id=robot,
-        outcome="new_room",
-        searched=None,
-        room_id=None,
-        pose=Pose2(),
-        match=None,
-        new_room=RoomModel.from_points(points),
-        move_robot=True,
-    )
-    assert room_id is not None
-    return room_id
-
-
 def _assert_same_model(a: RoomModel, b: RoomModel) -> None:
     for name in ("points_xy", "weights", "last_seen_s", "sightings"):
         assert_array_equal(getattr(a, name), getattr(b, name))
@@ -75,7 +51,7 @@ def _current(store: Store, room_id: int) -> tuple[ModelKey, RoomModel]:
 def test_models_at_equals_the_stored_model_after_writes(engine: object) -> None:
     store = _store(engine)
     pts = _pts()
-    room_id = _found_room(store, pts)
+    room_id = found_room(store, pts)
     key, model = _current(store, room_id)
     assert key.version == 1
     _assert_same_model(model, store.get_room(room_id).model)
@@ -92,7 +68,7 @@ def test_a_write_by_another_daemon_is_read_not_served_stale(engine: object) -> N
     """Two stores on one database (two daemons): each sees the other's model writes."""
     mine, theirs = _store(engine), _store(engine)
     pts = _pts()
-    room_id = _found_room(mine, pts)
+    room_id = found_room(mine, pts)
     key, model = _current(mine, room_id)  # now cached in mine
 
     _, their_model = _current(theirs, room_id)
@@ -109,11 +85,11 @@ def test_a_write_by_another_daemon_is_read_not_served_stale(engine: object) -> N
 def test_a_room_deleted_elsewhere_is_not_served_under_a_reused_id(engine: object) -> None:
     """Another daemon deletes a room and founds a new one, which SQLite gives the same id."""
     mine, theirs = _store(engine), _store(engine)
-    first = _found_room(mine, _pts())
+    first = found_room(mine, _pts())
     _current(mine, first)  # cached in mine
     theirs.delete_room(first)
     other = _pts(1) * 0.5 + 7.0
-    second = _found_room(theirs, other)
+    second = found_room(theirs, other)
     _, model = _current(mine, second)
     _assert_same_model(model, RoomModel.from_points(other))
 
@@ -121,7 +97,7 @@ def test_a_room_deleted_elsewhere_is_not_served_under_a_reused_id(engine: object
 def test_a_stale_key_reads_the_room_at_its_current_version(engine: object) -> None:
     store = _store(engine)
     pts = _pts()
-    room_id = _found_room(store, pts)
+    room_id = found_room(store, pts)
     old_key, model = _current(store, room_id)
     merged = merge_scan(model, pts, Pose2(), now_s=5.0)
     store.replace_model(ModelUpdate(room_id, old_key.version, merged))
@@ -152,7 +128,7 @@ def test_the_model_write_without_returning_keys_the_same_state(db_url: str) -> N
     try:
         store = _store(engine)
         pts = _pts()
-        room_id = _found_room(store, pts)
+        room_id = found_room(store, pts)
         key, model = _current(store, room_id)
         merged = merge_scan(model, pts, Pose2(), now_s=1.0)
         store.replace_model(ModelUpdate(room_id, key.version, merged))

@@ -20,7 +20,7 @@ from service.metrics import Metrics
 from service.settings import Settings
 from service.store import Invalid, ModelUpdate, Store, VersionConflict
 from tests.service.conftest import FakeClock, make_client
-from tests.service.helpers import room_points, separated_points
+from tests.service.helpers import found_room, room_points, separated_points
 
 pytestmark = pytest.mark.postgres
 
@@ -43,30 +43,6 @@ def _jobs(store: Store, **settings: object) -> Jobs:
     return Jobs(store=store, settings=s, metrics=Metrics(count_rooms=lambda: 0), holder="me")
 
 
-def _found_room(store: Store, points: np.ndarray, *, robot: str = "r1", seen_s: float = 0.0) -> int:
-    scan_id = store.add_scan(
-        robot_id=robot,
-        taken_at=store.clock(),
-        mode="new_room",
-        hint="absent",
-        feature_kind="points",
-        features=points,
-    )
-    room_id = store.record_outcome(
-        scan_id=scan_id,
-        robot_id=robot,
-        outcome="new_room",
-        searched=None,
-        room_id=None,
-        pose=Pose2(),
-        match=None,
-        new_room=RoomModel.from_points(points, seen_at_s=seen_s),
-        move_robot=True,
-    )
-    assert room_id is not None
-    return room_id
-
-
 def test_migrations_run_from_empty(db_url: str) -> None:
     engine = db.make_engine(db_url)
     db.upgrade(engine)
@@ -86,7 +62,7 @@ def test_migrations_run_from_empty(db_url: str) -> None:
 
 def test_model_round_trips_bit_exact(store: Store) -> None:
     pts = room_points(np.random.default_rng(3))
-    room_id = _found_room(store, pts, seen_s=1234.5)
+    room_id = found_room(store, pts, seen_s=1234.5)
     state = store.get_room(room_id)
     expected = RoomModel.from_points(pts, seen_at_s=1234.5)
     assert_allclose(state.model.points_xy, expected.points_xy, rtol=0, atol=0)
@@ -96,7 +72,7 @@ def test_model_round_trips_bit_exact(store: Store) -> None:
 
 def test_stale_model_update_is_refused(store: Store) -> None:
     pts = room_points(np.random.default_rng(3))
-    room_id = _found_room(store, pts)
+    room_id = found_room(store, pts)
     state = store.get_room(room_id)
     merged = merge_scan(state.model, pts, Pose2(), now_s=1.0)
     store.replace_model(ModelUpdate(room_id, state.record.version, merged))
@@ -145,7 +121,7 @@ def test_failing_job_is_recorded_and_runs_again_next_time(
 def test_decay_prunes_points_not_seen_for_many_half_lives(store: Store, clock: FakeClock) -> None:
     pts = room_points(np.random.default_rng(5))
     now_s = clock().timestamp()
-    room_id = _found_room(store, pts, seen_s=now_s)
+    room_id = found_room(store, pts, seen_s=now_s)
     state = store.get_room(room_id)
     # Seen again an hour (one half-life) later, except the first point: an object that
     # vanished. Its weight is then 0.5, above the 0.3 threshold, so the merge keeps it.
@@ -175,9 +151,9 @@ def test_merge_moves_everything_into_the_survivor_frame(store: Store) -> None:
     rng = np.random.default_rng(11)
     pts = room_points(rng)
     tf = Pose2(2.0, -1.0, math.pi / 2)  # survivor_from_absorbed
-    survivor_id = _found_room(store, pts, robot="r1")
-    absorbed_id = _found_room(store, tf.inverse().apply(pts), robot="r2")
-    third = _found_room(store, room_points(rng) + 50.0, robot="r2")  # r2: absorbed -> third
+    survivor_id = found_room(store, pts, robot="r1")
+    absorbed_id = found_room(store, tf.inverse().apply(pts), robot="r2")
+    third = found_room(store, room_points(rng) + 50.0, robot="r2")  # r2: absorbed -> third
     ann = store.add_annotation(absorbed_id, kind="door", label="d", x=1.0, y=0.0)
     store.add_edge(survivor_id, absorbed_id, "door")
     survivor, absorbed = store.get_room(survivor_id), store.get_room(absorbed_id)
@@ -224,8 +200,8 @@ def test_merge_job_merges_a_duplicate_room(store: Store, clock: FakeClock) -> No
     rng = np.random.default_rng(21)
     pts = room_points(rng, n=70)
     tf = Pose2(1.0, 0.5, 0.7)
-    a = _found_room(store, pts)
-    b = _found_room(store, tf.inverse().apply(pts[5:]), robot="r2")
+    a = found_room(store, pts)
+    b = found_room(store, tf.inverse().apply(pts[5:]), robot="r2")
     clock.advance(10)
     out = _jobs(store).merge_duplicates()
     assert out == {"ran": True, "merged": 1, "compared": 1}
@@ -242,7 +218,7 @@ def test_merge_job_merges_a_duplicate_room(store: Store, clock: FakeClock) -> No
 def test_deleting_a_survivor_deletes_the_rooms_merged_into_it(store: Store) -> None:
     rng = np.random.default_rng(2)
     pts = room_points(rng)
-    a, b = _found_room(store, pts), _found_room(store, pts, robot="r2")
+    a, b = found_room(store, pts), found_room(store, pts, robot="r2")
     sa, sb = store.get_room(a), store.get_room(b)
     store.apply_merge(survivor=sa, absorbed=sb, survivor_from_absorbed=Pose2(), merged=sa.model)
     store.delete_room(a)
@@ -261,9 +237,9 @@ def test_merge_job_merges_the_pairs_it_is_given_once_each(store: Store) -> None:
     rng = np.random.default_rng(8)
     pts = separated_points(rng, 40)
     tf = Pose2(0.5, 2.0, -0.8)
-    a = _found_room(store, pts)
-    b = _found_room(store, tf.inverse().apply(pts), robot="r2")
-    c = _found_room(store, room_points(rng) + 40.0, robot="r3")
+    a = found_room(store, pts)
+    b = found_room(store, tf.inverse().apply(pts), robot="r2")
+    c = found_room(store, room_points(rng) + 40.0, robot="r3")
     found: list[object] = []
 
     def finder(models: dict[int, RoomModel], *, threshold: float) -> list[Pair]:
