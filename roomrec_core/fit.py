@@ -186,29 +186,6 @@ def transform_batch(poses: FloatArray, points_xy: FloatArray) -> FloatArray:
     return out
 
 
-def _flat_cells(lookup: ModelLookup, pts: FloatArray) -> IntArray:
-    h, w = lookup.nearest.shape
-    col = ((pts[..., 0] - lookup.origin_xy[0]) * (1.0 / lookup.cell_m)).astype(np.int64)
-    row = ((pts[..., 1] - lookup.origin_xy[1]) * (1.0 / lookup.cell_m)).astype(np.int64)
-    np.minimum(np.maximum(col, 0, out=col), w - 1, out=col)
-    np.minimum(np.maximum(row, 0, out=row), h - 1, out=row)
-    flat: IntArray = row * w + col
-    return flat
-
-
-def nearest_batch(lookup: ModelLookup, pts: FloatArray) -> tuple[IntArray, FloatArray]:
-    """Nearest model point of each point of ``pts`` (..., 2) through the grid.
-
-    Returns the index (-1 when none within reach) and the exact distance to that point
-    (``inf`` when none).
-    """
-    idx = lookup.nearest.ravel()[_flat_cells(lookup, pts)]
-    near = lookup.points_xy[idx]  # idx -1 picks the last point; masked below
-    dist = np.hypot(near[..., 0] - pts[..., 0], near[..., 1] - pts[..., 1])
-    dist[idx < 0] = np.inf
-    return idx, dist
-
-
 def grid_args(lookup: ModelLookup) -> tuple[float, float, float, int, int]:
     """The lookup grid's geometry as the kernels take it: origin, 1 / cell, width, height."""
     h, w = lookup.nearest.shape
@@ -239,41 +216,6 @@ def count_inliers(
         float(radius_m),
     )
     return counts
-
-
-def weighted_procrustes(src: FloatArray, dst: FloatArray, w: FloatArray) -> FloatArray:
-    """Closed-form weighted least-squares rigid fits, batched.
-
-    Parameters
-    ----------
-    src, dst : ndarray, shape (H, N, 2)
-        Corresponding points; the fit maps ``src`` onto ``dst``.
-    w : ndarray, shape (H, N)
-        Non-negative weights (0 drops a pair).
-
-    Returns
-    -------
-    ndarray, shape (H, 3)
-        ``(x, y, theta)`` minimizing ``sum w |R src + t - dst|^2``; identity where the
-        weights sum to zero.
-    """
-    wsum = w.sum(axis=1)
-    safe = np.where(wsum > 0, wsum, 1.0)
-    cs = np.einsum("hn,hnk->hk", w, src) / safe[:, None]
-    cd = np.einsum("hn,hnk->hk", w, dst) / safe[:, None]
-    a = src - cs[:, None, :]
-    b = dst - cd[:, None, :]
-    sxx = np.einsum("hn,hn,hn->h", w, a[..., 0], b[..., 0])
-    syy = np.einsum("hn,hn,hn->h", w, a[..., 1], b[..., 1])
-    sxy = np.einsum("hn,hn,hn->h", w, a[..., 0], b[..., 1])
-    syx = np.einsum("hn,hn,hn->h", w, a[..., 1], b[..., 0])
-    theta = np.arctan2(sxy - syx, sxx + syy)
-    c, s = np.cos(theta), np.sin(theta)
-    tx = cd[:, 0] - (c * cs[:, 0] - s * cs[:, 1])
-    ty = cd[:, 1] - (s * cs[:, 0] + c * cs[:, 1])
-    out = np.column_stack((tx, ty, theta))
-    out[wsum <= 0] = 0.0
-    return out
 
 
 def refine_poses(
