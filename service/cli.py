@@ -18,11 +18,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("eval", help="evaluate recognition on real logs or the memo's experiment")
     ev_sub = ev.add_subparsers(dest="eval_command", required=True)
-    from service import eval_carmen, eval_duplicates, eval_paper
+    from service import eval_carmen, eval_duplicates, eval_paper, eval_replay
 
     eval_carmen.add_parser(ev_sub)
     eval_duplicates.add_parser(ev_sub)
     eval_paper.add_parser(ev_sub)
+    eval_replay.add_parser(ev_sub)
     return parser
 
 

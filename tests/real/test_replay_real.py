@@ -1,0 +1,34 @@
+"""A robot living in a real building: every view of a log through the daemon's API (slow)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from service.eval_replay import replay
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name",
+    [
+        "csail",
+        "freiburg-101",
+        pytest.param(
+            "aces",
+            marks=pytest.mark.xfail(
+                reason="known limit (README, Results): ACES is a cross of corridors round a "
+                "hall that looks the same turned 180 degrees; the replay recognizes 8 of 79 "
+                "views in the mirrored arm. One view cannot tell the two apart; motion "
+                "between scans (odometry) could",
+                strict=False,
+            ),
+        ),
+    ],
+)  # intel: tests/e2e/test_carmen_api.py
+def test_no_recognition_of_a_whole_log_is_off_the_truth(carmen_dir: Path, name: str) -> None:
+    report = replay(carmen_dir / f"{name}-corrected.log.gz")
+    assert report.recognitions > 0.5 * sum(report.outcomes.values())
+    assert not report.wrong, [str(w) for w in report.wrong]
+    assert report.false_merges == 0
