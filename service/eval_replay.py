@@ -7,6 +7,12 @@ neighbours, merges what it recognizes, founds a room where nothing fits. The dup
 job runs every ``merge_every`` views. Each recognition is checked against the corrected
 poses: a room's frame is the frame of the view that founded it (a merge keeps the survivor's),
 and a recognition more than 0.5 m / 5 degrees off is *wrong*.
+
+With ``odometry=True`` each scan also carries the robot's motion since its previous scan,
+*simulated* from the corrected poses with noise (``odometry_noise`` of the distance as a
+translation error per axis, ``odometry_noise_rad_per_m`` of heading error per metre, drawn
+from a seeded generator): the logs' own ``ODOM`` lines do not line up in time with their
+laser scans.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from fastapi.testclient import TestClient
 
 from roomrec_core.datasets.carmen import load_station_views
@@ -72,11 +79,16 @@ def replay(
     log: str | Path,
     *,
     merge_every: int = 20,
+    odometry: bool = False,
+    odometry_noise: float = 0.05,
+    odometry_noise_rad_per_m: float = math.radians(1.0),
+    seed: int = 0,
     progress: Callable[[str], None] | None = None,
     settings: dict[str, Any] | None = None,
 ) -> ReplayReport:
     """Replay ``log`` through a fresh in-process daemon (see the module docstring)."""
     views = load_station_views(log)
+    rng = np.random.default_rng(seed)
     world_from_room: dict[int, Pose2] = {}
     outcomes: Counter[str] = Counter()
     wrong: list[Wrong] = []
@@ -90,9 +102,15 @@ def replay(
         }
         with TestClient(create_app(Settings(**options))) as client:
             for k, view in enumerate(views, start=1):
-                r = client.post(
-                    "/v1/scans", json={"robot_id": "replay", "points": view.points_xy.tolist()}
-                )
+                body: dict[str, Any] = {"robot_id": "replay", "points": view.points_xy.tolist()}
+                if odometry and k > 1:
+                    step = views[k - 2].world_from_scan.inverse() @ view.world_from_scan
+                    dist = math.hypot(step.x, step.y)
+                    dx, dy = rng.normal(0.0, odometry_noise * dist, 2)
+                    dth = rng.normal(0.0, odometry_noise_rad_per_m * dist)
+                    noisy = (step.x + dx, step.y + dy, step.theta + dth)
+                    body["odometry"] = dict(zip(("x", "y", "theta"), noisy, strict=True))
+                r = client.post("/v1/scans", json=body)
                 r.raise_for_status()
                 ans = r.json()
                 outcomes[ans["outcome"]] += 1
@@ -152,6 +170,12 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("log", help="path to a *-corrected.log(.gz)")
     p.add_argument("--merge-every", type=int, default=20, help="views between merge-job runs")
+    p.add_argument(
+        "--odometry",
+        action="store_true",
+        help="send the motion between scans, simulated from the corrected poses with noise",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise")
     p.set_defaults(func=run)
 
 
@@ -159,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
     report = replay(
         args.log,
         merge_every=args.merge_every,
+        odometry=args.odometry,
+        seed=args.seed,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(format_report(report))

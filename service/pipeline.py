@@ -37,6 +37,7 @@ from roomrec_core import (
 )
 from roomrec_core import model as core_model
 from roomrec_core.geometry import FloatArray
+from roomrec_core.odometry import OdometryPrior, check_with_odometry
 from service.metrics import Metrics
 from service.settings import Settings
 from service.store import (
@@ -72,6 +73,7 @@ class ScanInput:
     feature_kind: Literal["points", "segments"]
     features: FloatArray
     images: tuple[tuple[str, bytes], ...] = ()
+    odometry: Pose2 | None = None  # this scan's frame in the robot's previous scan's frame
 
     @property
     def hint_text(self) -> str:
@@ -382,6 +384,16 @@ class Pipeline:
             models = self.store.models_at(ctx.keys)
             decision = self._decide(models, points, n_cells)
             searched = "all"
+        # The robot's odometry may refuse a recognition in its room that lands elsewhere.
+        prior = self._odometry_prior(scan, ctx)
+        if prior is not None and prior.room_id in models:
+            decision = check_with_odometry(
+                decision,
+                prior,
+                models[prior.room_id].model,
+                tolerance=self.settings.odometry_tolerance(),
+                radius_m=self.settings.match_radius_m,
+            )
         timings["recognize_ms"] = (
             timings.get("recognize_ms", 0.0) + (time.perf_counter() - t) * 1000.0
         )
@@ -425,7 +437,7 @@ class Pipeline:
                 timings["update_ms"] = (time.perf_counter() - t) * 1000.0
             return self._answer(scan_id, decision, candidates, searched, ctx), None
         if decision.outcome == "ambiguous":
-            self._record_roomless(scan_id, scan, "ambiguous", searched)
+            self._record_roomless(scan_id, scan, "ambiguous", searched, dead_reckoned=prior)
             timings["update_ms"] = (time.perf_counter() - t) * 1000.0
             return self._answer(scan_id, decision, candidates, searched, ctx), None
         result = self._new_room(scan, scan_id, points, searched=searched)
@@ -433,9 +445,16 @@ class Pipeline:
         return dataclasses.replace(result, candidates=candidates), None
 
     def _record_roomless(
-        self, scan_id: int, scan: ScanInput, outcome: str, searched: str | None
+        self,
+        scan_id: int,
+        scan: ScanInput,
+        outcome: str,
+        searched: str | None,
+        *,
+        dead_reckoned: OdometryPrior | None = None,
     ) -> None:
-        """Record an outcome that changes no room and does not move the robot."""
+        """Record an outcome that changes no room; the robot stays, or moves where its
+        odometry puts it (``dead_reckoned``)."""
         self.store.record_outcome(
             scan_id=scan_id,
             robot_id=scan.robot_id,
@@ -444,6 +463,21 @@ class Pipeline:
             room_id=None,
             pose=None,
             match=None,
+            dead_reckoned=(
+                None
+                if dead_reckoned is None
+                else (dead_reckoned.room_id, dead_reckoned.pose, dead_reckoned.travel_m)
+            ),
+        )
+
+    @staticmethod
+    def _odometry_prior(scan: ScanInput, ctx: SearchContext) -> OdometryPrior | None:
+        """Where the scan's odometry puts the robot in its room, if it sent odometry and the
+        daemon knows the robot's pose."""
+        if scan.odometry is None or ctx.robot_room_id is None or ctx.robot_pose is None:
+            return None
+        return OdometryPrior.after(
+            ctx.robot_room_id, ctx.robot_pose, ctx.robot_travel_m, scan.odometry
         )
 
     def _decide(

@@ -29,6 +29,15 @@ class RoomHint(BaseModel):
     room_id: int = Field(description="The room the robot believes it is in.")
 
 
+class OdometryIn(BaseModel):
+    """The robot's own motion since its previous scan: this scan's frame in the previous
+    scan's frame (REP-103), from wheel odometry or dead reckoning."""
+
+    x: Finite = Field(description="metres, forward")
+    y: Finite = Field(description="metres, left")
+    theta: Finite = Field(description="radians, counter-clockwise")
+
+
 class ScanMeta(BaseModel):
     """The fields of a scan other than its features."""
 
@@ -41,6 +50,13 @@ class ScanMeta(BaseModel):
         None,
         description="Absent: the robot's last room and its neighbours; null: the robot is "
         "lost, every room is searched; {room_id}: that room and its neighbours.",
+    )
+    odometry: OdometryIn | None = Field(
+        None,
+        description="Optional: the robot's motion since its previous scan. A recognition "
+        "in the robot's room that disagrees with where this motion puts it (beyond a drift "
+        "that grows with the distance travelled) is answered ambiguous, and an ambiguous "
+        "scan moves the robot's pose by it (dead reckoning).",
     )
 
 

@@ -12,6 +12,7 @@ from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from roomrec_core.model import MaintenanceConfig
+from roomrec_core.odometry import OdometryTolerance
 
 WeightingScheme = Literal["increment", "recency", "time_decay", "use_decay"]
 
@@ -68,6 +69,25 @@ class Settings(BaseSettings):
         8,
         ge=1,
         description="Attempts at an optimistic model update (recognition re-run on conflict).",
+    )
+
+    # The odometry check (the core's OdometryTolerance), for scans that carry odometry.
+    odometry_base_m: float = Field(
+        0.5,
+        ge=0,
+        description="A recognition in the robot's room may lie this far from where its "
+        "odometry puts it right after a recognition, m.",
+    )
+    odometry_base_rad: float = Field(
+        0.1745, ge=0, description="The same for the heading (10 degrees), radians."
+    )
+    odometry_drift_per_m: float = Field(
+        0.1, ge=0, description="Odometry translation drift, metres per metre travelled."
+    )
+    odometry_drift_rad_per_m: float = Field(
+        0.0349,
+        ge=0,
+        description="Odometry heading drift (2 degrees a metre), radians per metre travelled.",
     )
 
     # Model maintenance (the core's MaintenanceConfig).
@@ -138,6 +158,15 @@ class Settings(BaseSettings):
         description="Bearer token required by the admin endpoints and room deletion "
         "(unset: no authentication).",
     )
+
+    def odometry_tolerance(self) -> OdometryTolerance:
+        """The core's odometry check tolerance."""
+        return OdometryTolerance(
+            base_m=self.odometry_base_m,
+            base_rad=self.odometry_base_rad,
+            drift_per_m=self.odometry_drift_per_m,
+            drift_rad_per_m=self.odometry_drift_rad_per_m,
+        )
 
     def maintenance_config(self) -> MaintenanceConfig:
         """The core's model-maintenance configuration."""

@@ -194,6 +194,8 @@ class SearchContext:
     edges: tuple[tuple[int, int], ...]
     keys: tuple[ModelKey, ...] = ()
     annotated_room_ids: frozenset[int] = frozenset()
+    robot_pose: Pose2 | None = None
+    robot_travel_m: float = 0.0
 
     def keys_of(self, room_ids: Sequence[int]) -> list[ModelKey]:
         """The keys of those of ``room_ids`` that were active, in room id order."""
@@ -401,6 +403,13 @@ class _ScanStatements:
     def __init__(self, dialect: Dialect) -> None:
         room, ann = t.Room, t.Annotation
         self.robot_room = select(t.Robot.room_id).where(t.Robot.robot_id == bindparam("robot_id"))
+        self.robot_state = select(
+            t.Robot.room_id,
+            t.Robot.pose_x,
+            t.Robot.pose_y,
+            t.Robot.pose_theta,
+            t.Robot.pose_travel_m,
+        ).where(t.Robot.robot_id == bindparam("robot_id"))
         self.active_keys = (
             select(room.id, room.version, room.origin_scan_id)
             .where(room.merged_into.is_(None))
@@ -448,7 +457,10 @@ class _ScanStatements:
         robot_keys, seen = ["robot_id"], ["last_scan_id", "updated_at"]
         self.robot_seen = _Upsert(dialect.name, t.Robot, robot_keys, seen)
         self.robot_moved = _Upsert(
-            dialect.name, t.Robot, robot_keys, [*seen, "room_id", "pose_x", "pose_y", "pose_theta"]
+            dialect.name,
+            t.Robot,
+            robot_keys,
+            [*seen, "room_id", "pose_x", "pose_y", "pose_theta", "pose_travel_m"],
         )
         self.edge_crossed = _Upsert(
             dialect.name,
@@ -654,16 +666,18 @@ class Store:
         """The robot's current room, every active room (with its model's key), the map's
         connections and the rooms with annotations, in one read."""
         with self._reading_core() as conn:
-            robot_room = conn.scalar(self._sql.robot_room, {"robot_id": robot_id})
+            robot = conn.execute(self._sql.robot_state, {"robot_id": robot_id}).first()
             keys = tuple(ModelKey(*row) for row in conn.execute(self._sql.active_keys))
             edges = conn.execute(self._sql.edges).all()
             annotated = conn.scalars(self._sql.annotated).all()
         return SearchContext(
-            robot_room_id=robot_room,
+            robot_room_id=robot.room_id if robot is not None else None,
             room_ids=tuple(k.room_id for k in keys),
             edges=tuple((int(a), int(b)) for a, b in edges),
             keys=keys,
             annotated_room_ids=frozenset(annotated),
+            robot_pose=_pose(robot.pose_x, robot.pose_y, robot.pose_theta) if robot else None,
+            robot_travel_m=float(robot.pose_travel_m) if robot is not None else 0.0,
         )
 
     def resolve_room_id(self, room_id: int) -> int:
@@ -737,13 +751,16 @@ class Store:
         new_room: RoomModel | None = None,
         move_robot: bool = False,
         edge_kind: str = "transition",
+        dead_reckoned: tuple[int, Pose2, float] | None = None,
     ) -> int | None:
         """Apply a processed scan in one transaction; the room it ended in.
 
         The model update (when given) is checked against the room's version and raises
         ``VersionConflict`` when the room changed (nothing is written then). A new room
         (``new_room``) is created with the scan as its origin. When ``move_robot``, the
-        robot moves to the room and a change of room becomes (or strengthens) a map edge.
+        robot moves to the room and a change of room becomes (or strengthens) a map edge;
+        its pose is then fixed (odometry travel 0). ``dead_reckoned`` ``(room, pose,
+        travel_m)`` instead sets the pose the robot's odometry predicts in its room.
         """
         from roomrec_core import world
 
@@ -802,7 +819,23 @@ class Store:
                             "updated_at": now,
                         },
                     )
-                robot.update(room_id=room_id, pose_x=pose.x, pose_y=pose.y, pose_theta=pose.theta)
+                robot.update(
+                    room_id=room_id,
+                    pose_x=pose.x,
+                    pose_y=pose.y,
+                    pose_theta=pose.theta,
+                    pose_travel_m=0.0,
+                )
+                sql.robot_moved(conn, robot)
+            elif dead_reckoned is not None:
+                at_room, at, travel_m = dead_reckoned
+                robot.update(
+                    room_id=at_room,
+                    pose_x=at.x,
+                    pose_y=at.y,
+                    pose_theta=at.theta,
+                    pose_travel_m=travel_m,
+                )
                 sql.robot_moved(conn, robot)
             else:
                 sql.robot_seen(conn, robot)

@@ -112,6 +112,8 @@ class Robot(Base):
     pose_x: Mapped[float | None] = mapped_column(Double)
     pose_y: Mapped[float | None] = mapped_column(Double)
     pose_theta: Mapped[float | None] = mapped_column(Double)
+    # odometry travel since the pose was last fixed by a recognition (0: just fixed)
+    pose_travel_m: Mapped[float] = mapped_column(Double, default=0.0, server_default="0")
     last_scan_id: Mapped[int | None] = mapped_column(ForeignKey("scans.id", ondelete="SET NULL"))
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime)
 

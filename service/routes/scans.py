@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
+from roomrec_core import Pose2
 from service import schemas as s
 from service import shapes
 from service.deps import PipelineDep, SettingsDep, StoreDep, get_state
@@ -80,6 +81,11 @@ def scan_input(
         feature_kind=feature_kind,  # type: ignore[arg-type]
         features=features,
         images=images,
+        odometry=(
+            None
+            if meta.odometry is None
+            else Pose2(meta.odometry.x, meta.odometry.y, meta.odometry.theta)
+        ),
     )
 
 

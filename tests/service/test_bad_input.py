@@ -94,6 +94,16 @@ BAD_SCANS: list[tuple[str, dict[str, Any], int, str]] = [
     ("empty robot id", _json(body(GOOD, robot_id="")), 422, "robot_id"),
     ("naive timestamp", _json(body(GOOD, taken_at="2026-01-05T08:00:00")), 422, "taken_at"),
     ("bad hint shape", _json(body(GOOD, hint={"room": 1})), 422, "hint"),
+    (
+        "nan odometry",
+        _raw(
+            '{"robot_id": "r1", "points": [[1, 2], [3, 4], [5, 1]], '
+            '"odometry": {"x": NaN, "y": 0, "theta": 0}}'
+        ),
+        422,
+        "odometry.x",
+    ),
+    ("odometry without theta", _json(body(GOOD, odometry={"x": 1.0, "y": 0.0})), 422, "theta"),
     ("not json", _raw("{robot_id: r1"), 422, "JSON"),
     ("body over the limit", _json(body([[0.123456789, 0.123456789]] * 9000)), 413, "limit"),
 ]

@@ -129,3 +129,14 @@ def test_every_path_of_the_contract_is_served() -> None:
         wanted.add((method, re.sub(r"\{[^}]+\}", "{}", path)))
     assert wanted, "no endpoints found in api.md"
     assert wanted <= served, sorted(wanted - served)
+
+
+def test_the_migrations_build_exactly_the_orm_tables(tmp_path: Path) -> None:
+    from alembic.autogenerate import compare_metadata
+    from alembic.migration import MigrationContext
+
+    engine = db.make_engine(f"sqlite:///{tmp_path / 'schema.db'}")
+    db.upgrade(engine)
+    with engine.connect() as conn:
+        diff = compare_metadata(MigrationContext.configure(conn), tables.Base.metadata)
+    assert diff == [], "add a migration for: " + repr(diff)

@@ -242,3 +242,42 @@ def test_recognition_runs_in_a_process_pool_when_configured(tmp_path: Path) -> N
         out = c.post("/v1/scans", json=body(seen_from(pts, pose))).json()
         assert out["outcome"] == "recognized" and out["room_id"] == room_id
         assert_allclose([out["pose"]["x"], out["pose"]["y"]], [pose.x, pose.y], atol=0.05)
+
+
+def _odometry(motion: Pose2) -> dict[str, float]:
+    return {"x": motion.x, "y": motion.y, "theta": motion.theta}
+
+
+def test_odometry_that_agrees_lets_the_recognition_stand(tmp_path: Path) -> None:
+    pts = _room()
+    first_pose, second_pose = Pose2(1.5, 0.8, 0.6), Pose2(2.5, 1.4, 0.7)
+    with make_client(tmp_path) as c:
+        c.post("/v1/scans", json=body(pts, mode="new_room"))
+        c.post("/v1/scans", json=body(seen_from(pts, first_pose)))
+        motion = first_pose.inverse() @ second_pose  # what the wheels measured
+        r = c.post("/v1/scans", json=body(seen_from(pts, second_pose), odometry=_odometry(motion)))
+        out = r.json()
+        assert out["outcome"] == "recognized"
+        assert out["pose"]["x"] == pytest.approx(second_pose.x, abs=0.05)
+
+
+def test_odometry_that_disagrees_makes_it_ambiguous_and_dead_reckons(tmp_path: Path) -> None:
+    pts = _room()
+    first_pose, second_pose = Pose2(1.5, 0.8, 0.6), Pose2(2.5, 1.4, 0.7)
+    with make_client(tmp_path) as c:
+        room_id = c.post("/v1/scans", json=body(pts, mode="new_room")).json()["room_id"]
+        c.post("/v1/scans", json=body(seen_from(pts, first_pose)))
+        version = c.get(f"/v1/rooms/{room_id}").json()["version"]
+        # the scan is taken at second_pose, but the wheels say the robot went 3 m back
+        motion = Pose2(-3.0, 0.0, math.pi)
+        r = c.post("/v1/scans", json=body(seen_from(pts, second_pose), odometry=_odometry(motion)))
+        assert r.status_code == 201
+        out = r.json()
+        assert out["outcome"] == "ambiguous" and out["pose"] is None
+        assert len(out["discriminating"]) > 0
+        assert c.get(f"/v1/rooms/{room_id}").json()["version"] == version  # nothing merged
+        robot = c.get("/v1/robots/r1").json()
+        predicted = first_pose @ motion
+        assert robot["room_id"] == room_id
+        assert robot["pose"]["x"] == pytest.approx(predicted.x, abs=0.06)
+        assert robot["pose"]["y"] == pytest.approx(predicted.y, abs=0.06)
