@@ -37,22 +37,28 @@ def get_state(request: Request) -> AppState:
     return state
 
 
-StateDep = Annotated[AppState, Depends(get_state)]
+# The dependencies are async (they never block): FastAPI runs a sync dependency in a worker
+# thread, a hop per dependency per request.
+async def _state(request: Request) -> AppState:
+    return get_state(request)
 
 
-def get_store(state: StateDep) -> Store:
+StateDep = Annotated[AppState, Depends(_state)]
+
+
+async def get_store(state: StateDep) -> Store:
     return state.store
 
 
-def get_settings(state: StateDep) -> Settings:
+async def get_settings(state: StateDep) -> Settings:
     return state.settings
 
 
-def get_pipeline(state: StateDep) -> Pipeline:
+async def get_pipeline(state: StateDep) -> Pipeline:
     return state.pipeline
 
 
-def get_jobs(state: StateDep) -> Jobs:
+async def get_jobs(state: StateDep) -> Jobs:
     return state.jobs
 
 
@@ -62,7 +68,7 @@ PipelineDep = Annotated[Pipeline, Depends(get_pipeline)]
 JobsDep = Annotated[Jobs, Depends(get_jobs)]
 
 
-def require_admin(request: Request, settings: SettingsDep) -> None:
+async def require_admin(request: Request, settings: SettingsDep) -> None:
     """When ``admin_token`` is set, require ``Authorization: Bearer <token>``."""
     if settings.admin_token is None:
         return
