@@ -1,7 +1,8 @@
 """``roomrec eval replay LOG``: a robot living in a real building, through the HTTP API.
 
 Every station view of a Carmen log (every 2 m of travel), in the order the robot drove, is
-sent to a fresh daemon (in-process, SQLite in a temporary directory) as the robot's
+sent to a fresh daemon (``roomrec serve`` on loopback, SQLite in a temporary directory, as
+the demo starts it) as the robot's
 ``localize`` scan with no hint: the daemon searches the robot's last room and its
 neighbours, merges what it recognizes, founds a room where nothing fits. The duplicate-merge
 job runs every ``merge_every`` views. Each recognition is checked against the corrected
@@ -27,14 +28,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import httpx
 import numpy as np
-from fastapi.testclient import TestClient
 
 from roomrec_core.datasets.carmen import load_station_views
 from roomrec_core.geometry import Pose2
-from service.app import create_app
 from service.eval_carmen import MAX_ERROR_M, MAX_ERROR_RAD
-from service.settings import Settings
+from service.launch import daemon_process
 
 
 @dataclass(frozen=True)
@@ -84,57 +84,58 @@ def replay(
     odometry_noise_rad_per_m: float = math.radians(1.0),
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
-    settings: dict[str, Any] | None = None,
 ) -> ReplayReport:
-    """Replay ``log`` through a fresh in-process daemon (see the module docstring)."""
+    """Replay ``log`` through a fresh daemon (see the module docstring)."""
     views = load_station_views(log)
     rng = np.random.default_rng(seed)
     world_from_room: dict[int, Pose2] = {}
     outcomes: Counter[str] = Counter()
     wrong: list[Wrong] = []
     recognitions = 0
-    with tempfile.TemporaryDirectory(prefix="roomrec-replay-") as work:
-        options: dict[str, Any] = {
-            "db_url": f"sqlite:///{Path(work) / 'roomrec.db'}",
-            "merge_interval_s": 0,
-            "decay_interval_s": 0,
-            **(settings or {}),
-        }
-        with TestClient(create_app(Settings(**options))) as client:
-            for k, view in enumerate(views, start=1):
-                body: dict[str, Any] = {"robot_id": "replay", "points": view.points_xy.tolist()}
-                if odometry and k > 1:
-                    step = views[k - 2].world_from_scan.inverse() @ view.world_from_scan
-                    dist = math.hypot(step.x, step.y)
-                    dx, dy = rng.normal(0.0, odometry_noise * dist, 2)
-                    dth = rng.normal(0.0, odometry_noise_rad_per_m * dist)
-                    noisy = (step.x + dx, step.y + dy, step.theta + dth)
-                    body["odometry"] = dict(zip(("x", "y", "theta"), noisy, strict=True))
-                r = client.post("/v1/scans", json=body)
-                r.raise_for_status()
-                ans = r.json()
-                outcomes[ans["outcome"]] += 1
-                if ans["outcome"] == "new_room":
-                    world_from_room[ans["room_id"]] = view.world_from_scan
-                elif ans["outcome"] == "recognized":
-                    recognitions += 1
-                    truth = world_from_room[ans["room_id"]].inverse() @ view.world_from_scan
-                    p = ans["pose"]
-                    err_m, err_rad = Pose2(p["x"], p["y"], p["theta"]).distance_to(truth)
-                    if err_m > MAX_ERROR_M or err_rad > MAX_ERROR_RAD:
-                        wrong.append(Wrong(view.index, ans["room_id"], err_m, err_rad))
-                if k % merge_every == 0:
-                    client.post("/v1/admin/jobs/merge-duplicates").raise_for_status()
-                if progress is not None and k % 20 == 0:
-                    progress(f"{Path(log).name}: {k}/{len(views)} views, {len(wrong)} wrong")
-            false_merges = 0
-            merges = client.get("/v1/admin/merges").json()
-            for m in merges:
-                t = m["transform"]
-                truth = world_from_room[m["survivor"]].inverse() @ world_from_room[m["absorbed"]]
-                err_m, err_rad = Pose2(t["x"], t["y"], t["theta"]).distance_to(truth)
-                false_merges += err_m > MAX_ERROR_M or err_rad > MAX_ERROR_RAD
-            rooms = client.get("/v1/rooms").json()["count"]
+    jobs_off = {"ROOMREC_MERGE_INTERVAL_S": "0", "ROOMREC_DECAY_INTERVAL_S": "0"}
+    with (
+        tempfile.TemporaryDirectory(prefix="roomrec-replay-") as work,
+        daemon_process(
+            db_path=Path(work) / "roomrec.db",
+            log_path=Path(work) / "daemon.log",
+            settings_env={**jobs_off, "ROOMREC_LOG_LEVEL": "warning"},
+        ) as daemon,
+        httpx.Client(base_url=daemon.base_url, timeout=120.0) as client,
+    ):
+        for k, view in enumerate(views, start=1):
+            body: dict[str, Any] = {"robot_id": "replay", "points": view.points_xy.tolist()}
+            if odometry and k > 1:
+                step = views[k - 2].world_from_scan.inverse() @ view.world_from_scan
+                dist = math.hypot(step.x, step.y)
+                dx, dy = rng.normal(0.0, odometry_noise * dist, 2)
+                dth = rng.normal(0.0, odometry_noise_rad_per_m * dist)
+                noisy = (step.x + dx, step.y + dy, step.theta + dth)
+                body["odometry"] = dict(zip(("x", "y", "theta"), noisy, strict=True))
+            r = client.post("/v1/scans", json=body)
+            r.raise_for_status()
+            ans = r.json()
+            outcomes[ans["outcome"]] += 1
+            if ans["outcome"] == "new_room":
+                world_from_room[ans["room_id"]] = view.world_from_scan
+            elif ans["outcome"] == "recognized":
+                recognitions += 1
+                truth = world_from_room[ans["room_id"]].inverse() @ view.world_from_scan
+                p = ans["pose"]
+                err_m, err_rad = Pose2(p["x"], p["y"], p["theta"]).distance_to(truth)
+                if err_m > MAX_ERROR_M or err_rad > MAX_ERROR_RAD:
+                    wrong.append(Wrong(view.index, ans["room_id"], err_m, err_rad))
+            if k % merge_every == 0:
+                client.post("/v1/admin/jobs/merge-duplicates").raise_for_status()
+            if progress is not None and k % 20 == 0:
+                progress(f"{Path(log).name}: {k}/{len(views)} views, {len(wrong)} wrong")
+        false_merges = 0
+        merges = client.get("/v1/admin/merges").json()
+        for m in merges:
+            t = m["transform"]
+            truth = world_from_room[m["survivor"]].inverse() @ world_from_room[m["absorbed"]]
+            err_m, err_rad = Pose2(t["x"], t["y"], t["theta"]).distance_to(truth)
+            false_merges += err_m > MAX_ERROR_M or err_rad > MAX_ERROR_RAD
+        rooms = client.get("/v1/rooms").json()["count"]
     return ReplayReport(
         log=Path(log).name,
         outcomes=dict(outcomes),
