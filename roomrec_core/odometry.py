@@ -18,11 +18,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from roomrec_core.geometry import Pose2
 from roomrec_core.model import RoomModel
-from roomrec_core.recognize import Decision, _differences
+from roomrec_core.recognize import Decision, differences
 
 
 @dataclass(frozen=True)
@@ -114,5 +112,5 @@ def check_with_odometry(
         return decision
     from_fit = decision.match.pose.inverse().apply(model.points_xy)
     from_prior = prior.pose.inverse().apply(model.points_xy)
-    places = np.asarray(_differences(from_fit, from_prior, radius_m), dtype=np.float64)
+    places = differences(from_fit, from_prior, radius_m)
     return dataclasses.replace(decision, outcome="ambiguous", discriminating=places)

@@ -19,6 +19,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
 
 from roomrec_core import align, fit, kernels
 from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
@@ -273,17 +274,14 @@ def _agreement(a_xy: FloatArray, b_xy: FloatArray, radius_m: float) -> float:
     """Smallest share of either point set with a point of the other within ``radius_m``."""
     if len(a_xy) == 0 or len(b_xy) == 0:
         return 0.0
-    from scipy.spatial import cKDTree
-
     da, _ = cKDTree(b_xy).query(a_xy, distance_upper_bound=radius_m)
     db, _ = cKDTree(a_xy).query(b_xy, distance_upper_bound=radius_m)
     return min(float(np.mean(np.isfinite(da))), float(np.mean(np.isfinite(db))))
 
 
-def _differences(a_xy: FloatArray, b_xy: FloatArray, radius_m: float) -> FloatArray:
-    """Points of either set with no point of the other within ``radius_m``."""
-    from scipy.spatial import cKDTree
-
+def differences(a_xy: FloatArray, b_xy: FloatArray, radius_m: float) -> FloatArray:
+    """Points of either set with no point of the other within ``radius_m``: where two
+    hypotheses predict different features (a ``Decision``'s ``discriminating`` places)."""
     out = []
     for p, q in ((a_xy, b_xy), (b_xy, a_xy)):
         if len(p) == 0:
@@ -560,7 +558,7 @@ def _judge(
         mine = best.match.pose.inverse().apply(models[best.room_id].points_xy)
         places = np.concatenate(
             [
-                _differences(
+                differences(
                     mine, r.match.pose.inverse().apply(models[r.room_id].points_xy), radius_m
                 )
                 for r in rivals
