@@ -49,11 +49,10 @@ from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import Decision, decide, match
+from service.eval_carmen import MAX_ERROR_M, MAX_ERROR_RAD
 
 THRESHOLD = 0.7
 KEEP = 8  # decide()'s default prerank_keep
-RIGHT_M = 0.5
-RIGHT_RAD = math.radians(5.0)
 
 
 @dataclass(frozen=True)
@@ -150,7 +149,7 @@ def _right(dec: Decision, room_id: int, truth: Pose2) -> bool:
     if dec.outcome != "recognized" or dec.room_id != room_id or dec.match is None:
         return False
     dist, ang = dec.match.pose.distance_to(truth)
-    return dist <= RIGHT_M and ang <= RIGHT_RAD
+    return dist <= MAX_ERROR_M and ang <= MAX_ERROR_RAD
 
 
 @dataclass(frozen=True)
@@ -228,8 +227,8 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         if (
             m is not None
             and m.matched_fraction >= THRESHOLD
-            and m.pose.distance_to(model_from_data)[0] <= RIGHT_M
-            and m.pose.distance_to(model_from_data)[1] <= RIGHT_RAD
+            and m.pose.distance_to(model_from_data)[0] <= MAX_ERROR_M
+            and m.pose.distance_to(model_from_data)[1] <= MAX_ERROR_RAD
         ):
             truth_rank.append(kept.index(rid) if rid in kept else 2 * KEEP)
         if q < n_full:

@@ -37,8 +37,9 @@ class Workers:
             if kind == "process"
             else ThreadPoolExecutor(max_workers=count, thread_name_prefix="roomrec-recognize")
         )
-        # load the compiled kernels now (seconds on a new machine), not on the first scan
-        self._pool.submit(kernels.warm_up)
+        if kind == "thread":  # a process loads them in its initializer
+            # load the compiled kernels now (seconds on a new machine), not on the first scan
+            self._pool.submit(kernels.warm_up)
 
     def decide(
         self, models: Mapping[int, RoomModel], points_xy: np.ndarray, threshold: float

@@ -24,6 +24,7 @@ from fastapi.testclient import TestClient
 
 from roomrec_core import Pose2
 from roomrec_core.datasets import StationView, load_station_views
+from service.eval_carmen import MAX_ERROR_M, MAX_ERROR_RAD
 from tests.service.conftest import make_client
 
 pytestmark = pytest.mark.slow
@@ -33,8 +34,6 @@ EXPLORE_VIEWS = 90
 LOST_STEP = 3
 LOST_VIEWS = 36
 TRACK_VIEWS = 24
-MAX_ERROR_M = 0.5
-MAX_ERROR_RAD = math.radians(5.0)
 
 
 @dataclass(frozen=True)
