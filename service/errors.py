@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -38,6 +39,15 @@ def validation_detail(errors: list[dict[str, Any]]) -> str:
     return "; ".join(msgs) + more
 
 
+def _detail_handler(status: int) -> Callable[[Request, Exception], Awaitable[JSONResponse]]:
+    """An exception handler answering ``status`` with the exception's text as the detail."""
+
+    async def handle(_: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse(status_code=status, content={"detail": str(exc)})
+
+    return handle
+
+
 def install(app: FastAPI) -> None:
     """Register the handlers that turn exceptions into JSON answers."""
 
@@ -51,21 +61,9 @@ def install(app: FastAPI) -> None:
             status_code=422, content={"detail": validation_detail(errors), "errors": errors}
         )
 
-    @app.exception_handler(Invalid)
-    async def _invalid(_: Request, exc: Invalid) -> JSONResponse:
-        return JSONResponse(status_code=422, content={"detail": str(exc)})
-
-    @app.exception_handler(NotFound)
-    async def _not_found(_: Request, exc: NotFound) -> JSONResponse:
-        return JSONResponse(status_code=404, content={"detail": str(exc)})
-
-    @app.exception_handler(Conflict)
-    async def _conflict(_: Request, exc: Conflict) -> JSONResponse:
-        return JSONResponse(status_code=409, content={"detail": str(exc)})
-
-    @app.exception_handler(VersionConflict)
-    async def _version(_: Request, exc: VersionConflict) -> JSONResponse:
-        return JSONResponse(status_code=409, content={"detail": str(exc)})
+    # the store's errors carry their own detail
+    for error, status in ((Invalid, 422), (NotFound, 404), (Conflict, 409), (VersionConflict, 409)):
+        app.add_exception_handler(error, _detail_handler(status))
 
     @app.exception_handler(JobFailed)
     async def _job(_: Request, exc: JobFailed) -> JSONResponse:

@@ -14,7 +14,7 @@ from starlette.datastructures import UploadFile
 from roomrec_core import Pose2
 from service import schemas as s
 from service import shapes
-from service.deps import PipelineDep, SettingsDep, StoreDep, get_state
+from service.deps import PipelineDep, SettingsDep, StoreDep
 from service.errors import validation_detail
 from service.inputs import Limits, parse_features, parse_stereo
 from service.pipeline import Pipeline, ScanInput, ScanResult
@@ -114,12 +114,13 @@ def answer(result: ScanResult, response: Response) -> s.ScanOut:
     status_code=201,
     responses={200: {"model": s.ScanOut, "description": "mode query: nothing stored"}},
 )
-async def create_scan(body: s.ScanIn, request: Request, response: Response) -> s.ScanOut:
+async def create_scan(
+    body: s.ScanIn, response: Response, pipeline: PipelineDep, settings: SettingsDep
+) -> s.ScanOut:
     """Upload a scan of groundplane points or 3-D segments (see the modes in docs/api.md)."""
-    # One hop to a worker thread for all the blocking work; the state is taken here rather
-    # than through (sync) dependencies, each of which would cost a hop of its own.
-    state = get_state(request)
-    result = await run_in_threadpool(_scan, state.pipeline, state.settings, body)
+    # async, with one hop to a worker thread for all the blocking work (the response check
+    # of a sync endpoint would be a second)
+    result = await run_in_threadpool(_scan, pipeline, settings, body)
     return answer(result, response)
 
 
