@@ -13,7 +13,7 @@ from typing import Any
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from service.app import create_app
+    from service.api.app import create_app
     from service.settings import Settings
 
     overrides: dict[str, Any] = {}
@@ -59,7 +59,7 @@ def add_serve(sub: Any) -> None:
 
 def openapi_document() -> str:
     """The OpenAPI document of the app, deterministic (sorted keys, indent 2)."""
-    from service.app import create_app
+    from service.api.app import create_app
     from service.settings import Settings
 
     app = create_app(Settings(db_url="sqlite://", merge_interval_s=0, decay_interval_s=0))

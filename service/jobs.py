@@ -62,7 +62,7 @@ class Jobs:
         find_duplicates: Callable[..., list[Any]] | None = None,
     ) -> None:
         self.store = store
-        self._find_duplicates = find_duplicates or duplicates.find_duplicates
+        self.find_duplicates = find_duplicates or duplicates.find_duplicates
         self.settings = settings
         self.metrics = metrics
         self.holder = holder or default_holder()
@@ -72,11 +72,11 @@ class Jobs:
 
     def merge_duplicates(self, *, trigger: str = "admin") -> dict[str, Any]:
         """Run the duplicate merge now: ``{ran, merged, compared}``."""
-        return self._run(MERGE, trigger, self._merge_duplicates, {"merged": 0, "compared": 0})
+        return self._run(MERGE, trigger, self.find_and_merge, {"merged": 0, "compared": 0})
 
     def decay(self, *, trigger: str = "admin") -> dict[str, Any]:
         """Run decay and pruning now: ``{ran, rooms, pruned_points}``."""
-        return self._run(DECAY, trigger, self._decay, {"rooms": 0, "pruned_points": 0})
+        return self._run(DECAY, trigger, self.decay_and_prune, {"rooms": 0, "pruned_points": 0})
 
     # ---- on a schedule -----------------------------------------------------------------
 
@@ -129,11 +129,12 @@ class Jobs:
                 trigger,
             )
 
-    def _merge_duplicates(self) -> dict[str, Any]:
+    def find_and_merge(self) -> dict[str, Any]:
+        """The merge job's work (no lease, not recorded): ``{merged, compared}``."""
         # 1. Every active model, and the pairs the core says are one place.
         states = self.store.active_models()
         n = len(states)
-        pairs = self._find_duplicates(
+        pairs = self.find_duplicates(
             {rid: st.model for rid, st in states.items()},
             threshold=self.settings.duplicate_threshold,
         )
@@ -163,7 +164,7 @@ class Jobs:
                 continue
             gone.add(pair.absorbed_id)
             merged += 1
-            fresh = self.store.load_models([pair.survivor_id])
+            fresh = self.store.models_of([pair.survivor_id])
             if pair.survivor_id in fresh:
                 states[pair.survivor_id] = fresh[pair.survivor_id]
             log.info(
@@ -173,7 +174,8 @@ class Jobs:
             )
         return {"merged": merged, "compared": n * (n - 1) // 2}
 
-    def _decay(self) -> dict[str, Any]:
+    def decay_and_prune(self) -> dict[str, Any]:
+        """The decay job's work (no lease, not recorded): ``{rooms, pruned_points}``."""
         now_s = self.store.clock().timestamp()
         rooms = pruned = 0
         for rid, state in self.store.active_models().items():
@@ -181,7 +183,7 @@ class Jobs:
             if len(model) == len(state.model):
                 continue
             try:
-                self.store.replace_model(ModelUpdate(rid, state.record.version, model))
+                self.store.replace_model(ModelUpdate(rid, state.version, model))
             except VersionConflict:
                 continue  # a scan updated it meanwhile; the next run decays it
             rooms += 1

@@ -19,10 +19,9 @@ import pytest
 import uvicorn
 
 from roomrec_core import Pose2
-from service.app import create_app
+from service.api.app import create_app
 from service.settings import Settings
-from tests.service.conftest import PG_URL_ENV, postgres_schema
-from tests.service.helpers import separated_points
+from tests.support import PG_URL_ENV, postgres_schema, separated_points
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]

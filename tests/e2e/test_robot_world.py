@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 
 from roomrec_core import Pose2
 from roomrec_core.sim import SimRoom, make_room, random_pose_in, remove_objects, scan
-from tests.service.conftest import FakeClock, make_client
+from tests.support import FakeClock, make_client
 
 pytestmark = pytest.mark.slow
 

@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 from fastapi.testclient import TestClient
 
-from tests.service.conftest import make_client
-from tests.service.helpers import body, room_points
+from tests.support import body, make_client, room_points
 
 
 def test_admin_endpoints_are_open_by_default(client: TestClient) -> None:
@@ -101,7 +100,7 @@ def test_scheduled_jobs_run_and_a_failing_one_does_not_kill_the_daemon(tmp_path:
         def broken() -> dict[str, int]:
             raise RuntimeError("disk full")
 
-        state.jobs._decay = broken
+        state.jobs.decay_and_prune = broken
         _wait_for(
             lambda: c.get("/v1/admin/stats").json()["last_job_runs"]["decay"]["status"] == "failed"
         )
@@ -109,7 +108,7 @@ def test_scheduled_jobs_run_and_a_failing_one_does_not_kill_the_daemon(tmp_path:
         assert "disk full" in runs["detail"]["error"]
         assert c.get("/healthz").status_code == 200
         assert 'roomrec_job_runs_total{job="decay",status="failed"}' in c.get("/metrics").text
-        del state.jobs._decay  # back to the real job: the next run succeeds again
+        del state.jobs.decay_and_prune  # back to the real job: the next run succeeds again
         _wait_for(
             lambda: c.get("/v1/admin/stats").json()["last_job_runs"]["decay"]["status"] == "ok"
         )

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from tests.service.conftest import app_engine, dump, make_client
-from tests.service.helpers import body, room_points
+from tests.support import app_engine, body, dump, make_client, room_points
 
 GOOD = [[1.0, 2.0], [3.0, 0.5], [4.0, 4.0], [0.5, 3.0]]
 

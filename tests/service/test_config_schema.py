@@ -13,9 +13,10 @@ import pytest
 from pydantic import ValidationError
 from sqlalchemy import inspect
 
-from service import db, tables
+from service import db
 from service.commands import openapi_document
 from service.settings import Settings
+from service.store import tables
 
 REPO = Path(__file__).resolve().parents[2]
 API_MD = REPO.parent / "shared" / "docs" / "api.md"

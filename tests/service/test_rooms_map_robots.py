@@ -10,8 +10,7 @@ import numpy as np
 from fastapi.testclient import TestClient
 from PIL import Image
 
-from tests.service.conftest import make_client
-from tests.service.helpers import body, room_points
+from tests.support import body, make_client, room_points
 
 
 def _new_room(c: TestClient, seed: int, robot: str = "r1") -> int:
@@ -88,7 +87,7 @@ def test_room_pictures_are_darker_where_heavier(client: TestClient) -> None:
 
 
 def test_image_greys_follow_the_weights() -> None:
-    from service.images import room_png
+    from service.api.images import room_png
 
     pts = np.array([[0.0, 0.0], [3.0, 0.0]])
     png = room_png(pts, np.array([4.0, 1.0]), cell_size_m=0.3048, px_per_m=20)

@@ -11,8 +11,7 @@ from fastapi.testclient import TestClient
 from numpy.testing import assert_allclose
 
 from roomrec_core import Pose2
-from tests.service.conftest import app_engine, dump, make_client
-from tests.service.helpers import body, room_points, seen_from
+from tests.support import app_engine, body, dump, make_client, room_points, seen_from
 
 RNG_SEED = 7
 
@@ -220,7 +219,7 @@ def test_conflicting_update_is_retried_against_the_fresh_model(
                 from roomrec_core.model import merge_scan
                 from service.store import ModelUpdate
 
-                current = store.load_models([room_id])[room_id]
+                current = store.get_room(room_id)
                 merged = merge_scan(current.model, pts, Pose2(), now_s=0.0, config=pipeline.config)
                 store.replace_model(ModelUpdate(room_id, current.record.version, merged))
             return decision

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from tests.service.conftest import app_engine, dump, make_client
+from tests.support import app_engine, dump, make_client
 
 CAMERA = {"fx": 200.0, "fy": 200.0, "cx": 160.0, "cy": 120.0, "baseline_m": 0.15, "height_m": 1.2}
 

@@ -13,8 +13,7 @@ from roomrec_core import Pose2, RoomModel
 from roomrec_core.model import merge_scan
 from service import db
 from service.store import ModelCache, ModelKey, ModelUpdate, Store, VersionConflict
-from tests.service.conftest import FakeClock
-from tests.service.helpers import found_room, room_points
+from tests.support import FakeClock, found_room, room_points
 
 pytestmark = pytest.mark.postgres
 
@@ -145,17 +144,17 @@ def test_the_generic_upsert_inserts_then_updates(engine: object) -> None:
 
     from sqlalchemy import select
 
-    from service import tables
-    from service.store import _Upsert
+    from service.store import tables
+    from service.store.upsert import Upsert
 
-    upsert = _Upsert("other", tables.Robot, ["robot_id"], ["updated_at"])
+    upsert = Upsert("other", tables.Robot, ["robot_id"], ["updated_at"])
     assert upsert.stmt is None
-    store = _store(engine)
-    first, later = store.clock(), store.clock() + timedelta(seconds=5)
-    with store._writing_core() as conn:
+    first = FakeClock()()
+    later = first + timedelta(seconds=5)
+    with engine.begin() as conn:  # type: ignore[attr-defined]
         upsert(conn, {"robot_id": "r9", "updated_at": first})
         upsert(conn, {"robot_id": "r9", "updated_at": later})
-    with store._reading_core() as conn:
+    with engine.connect() as conn:  # type: ignore[attr-defined]
         rows = conn.execute(
             select(tables.Robot.updated_at).where(tables.Robot.robot_id == "r9")
         ).all()

@@ -19,8 +19,7 @@ from service.jobs import Jobs
 from service.metrics import Metrics
 from service.settings import Settings
 from service.store import Invalid, ModelUpdate, Store, VersionConflict
-from tests.service.conftest import FakeClock, make_client
-from tests.service.helpers import found_room, room_points, separated_points
+from tests.support import FakeClock, found_room, make_client, room_points, separated_points
 
 pytestmark = pytest.mark.postgres
 
@@ -110,7 +109,7 @@ def test_failing_job_is_recorded_and_runs_again_next_time(
             raise RuntimeError("database hiccup")
         return {"rooms": 0, "pruned_points": 0}
 
-    monkeypatch.setattr(jobs, "_decay", flaky)
+    monkeypatch.setattr(jobs, "decay_and_prune", flaky)
     with pytest.raises(Exception, match="hiccup"):
         jobs.decay(trigger="schedule")
     assert jobs.decay(trigger="schedule")["ran"] is True  # the lease was released
@@ -274,7 +273,7 @@ def test_merge_job_failure_is_answered_with_detail(tmp_path: Path) -> None:
         def broken(models: object, *, threshold: float) -> list[Pair]:
             raise RuntimeError("finder exploded")
 
-        jobs._find_duplicates = broken
+        jobs.find_duplicates = broken
         r = c.post("/v1/admin/jobs/merge-duplicates")
         assert r.status_code == 500
         assert "finder exploded" in r.json()["detail"]
@@ -295,7 +294,7 @@ def test_two_daemons_starting_a_job_at_once_run_it_once(store: Store) -> None:
             time.sleep(1.0)  # long enough that the other daemon tries while this one runs
             return {"rooms": 0, "pruned_points": 0}
 
-        jobs._decay = slow  # type: ignore[method-assign]
+        jobs.decay_and_prune = slow  # type: ignore[method-assign]
     start = threading.Barrier(2)
     results: list[dict[str, object]] = []
 
@@ -310,3 +309,24 @@ def test_two_daemons_starting_a_job_at_once_run_it_once(store: Store) -> None:
         t.join()
     assert len(runs) == 1
     assert sorted(bool(r["ran"]) for r in results) == [False, True]
+
+
+def test_migration_0003_stores_a_lost_robots_hint_as_null(db_url: str) -> None:
+    from sqlalchemy import text
+
+    engine = db.make_engine(db_url)
+    db.upgrade(engine, "0002")
+    row = (
+        "INSERT INTO scans (robot_id, taken_at, received_at, mode, hint, feature_kind, "
+        "n_features, features) VALUES ('r1', :t, :t, 'localize', 'lost', 'points', 0, :f)"
+    )
+    hint = text("SELECT hint FROM scans")
+    with engine.begin() as conn:
+        conn.execute(text(row), {"t": FakeClock()().replace(tzinfo=None), "f": b""})
+    db.upgrade(engine)
+    with engine.connect() as conn:
+        assert conn.scalar(hint) == "null"
+    db.downgrade(engine, "0002")
+    with engine.connect() as conn:
+        assert conn.scalar(hint) == "lost"
+    engine.dispose()

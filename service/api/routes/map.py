@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response
 
-from service import schemas as s
-from service import shapes
-from service.deps import StoreDep
-from service.routes.errors import ERRORS
+from service.api import convert
+from service.api import schemas as s
+from service.api.deps import StoreDep
+from service.api.errors import ERRORS
 
 router = APIRouter(prefix="/v1/map", tags=["map"], responses=ERRORS)
 
@@ -18,14 +18,14 @@ def get_map(store: StoreDep) -> s.MapOut:
     rooms, edges = store.world_map()
     return s.MapOut(
         rooms=[s.MapRoom(id=r.id, name=r.name) for r in rooms],
-        edges=[shapes.edge(e) for e in edges],
+        edges=[convert.edge(e) for e in edges],
     )
 
 
 @router.post("/edges", status_code=201)
 def create_edge(body: s.EdgeIn, store: StoreDep) -> s.EdgeOut:
     """Connect two rooms (stored as ``a < b``)."""
-    return shapes.edge(store.add_edge(body.a, body.b, body.kind))
+    return convert.edge(store.add_edge(body.a, body.b, body.kind))
 
 
 @router.delete("/edges/{edge_id}", status_code=204)

@@ -6,8 +6,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
 
+from service.domain import Mode
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-Mode = Literal["localize", "query", "new_room", "extend_room"]
 
 
 class ErrorOut(BaseModel):

@@ -2,7 +2,7 @@
 
 from fastapi import APIRouter
 
-from service.routes import admin, dashboard, map, robots, rooms, scans, system
+from service.api.routes import admin, dashboard, map, robots, rooms, scans, system
 
 ROUTERS: tuple[APIRouter, ...] = (
     scans.router,

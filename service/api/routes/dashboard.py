@@ -7,7 +7,7 @@ from html import escape
 from fastapi import APIRouter
 from fastapi.responses import HTMLResponse
 
-from service.deps import StoreDep
+from service.api.deps import StoreDep
 
 router = APIRouter(tags=["dashboard"])
 

@@ -1,11 +1,11 @@
-"""Records of the store -> response models."""
+"""Records of the store and the core -> response models."""
 
 from __future__ import annotations
 
 import math
 
-from roomrec_core import Pose2
-from service import schemas as s
+from roomrec_core import Candidate, Pose2
+from service.api import schemas as s
 from service.store import AnnotationRecord, EdgeRecord, MatchRecord, RoomRecord
 
 
@@ -43,3 +43,9 @@ def room(r: RoomRecord) -> s.RoomOut:
 
 def edge(e: EdgeRecord) -> s.EdgeOut:
     return s.EdgeOut(id=e.id, a=e.a, b=e.b, kind=e.kind, traversals=e.traversals)
+
+
+def candidate(c: Candidate) -> s.CandidateOut:
+    return s.CandidateOut(
+        room_id=c.room_id, matched_fraction=float(c.match.matched_fraction), pose=pose(c.match.pose)
+    )

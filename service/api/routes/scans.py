@@ -12,13 +12,13 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from roomrec_core import Pose2
-from service import schemas as s
-from service import shapes
-from service.deps import PipelineDep, SettingsDep, StoreDep
-from service.errors import validation_detail
-from service.inputs import Limits, parse_features, parse_stereo
+from service.api import convert
+from service.api import schemas as s
+from service.api.deps import PipelineDep, SettingsDep, StoreDep
+from service.api.errors import ERRORS, validation_detail
+from service.api.inputs import ScanLimits, parse_features, parse_stereo
+from service.domain import ABSENT, LOST, FeatureKind, Hint
 from service.pipeline import Pipeline, ScanInput, ScanResult
-from service.routes.errors import ERRORS
 from service.settings import Settings
 from service.store import Invalid
 
@@ -53,8 +53,8 @@ STEREO_BODY: dict[str, Any] = {
 }
 
 
-def limits(settings: Settings) -> Limits:
-    return Limits(
+def limits(settings: Settings) -> ScanLimits:
+    return ScanLimits(
         max_points=settings.max_points,
         max_coordinate_m=settings.max_coordinate_m,
         max_stereo_views=settings.max_stereo_views,
@@ -62,23 +62,27 @@ def limits(settings: Settings) -> Limits:
     )
 
 
+def hint_of(meta: s.ScanMeta) -> Hint:
+    """The hint as uploaded: absent (the field not sent), ``null`` (lost) or a room."""
+    if "hint" not in meta.model_fields_set:
+        return ABSENT
+    return LOST if meta.hint is None else Hint.room(meta.hint.room_id)
+
+
 def scan_input(
     meta: s.ScanMeta,
     *,
-    hint_given: bool,
     now: datetime,
-    feature_kind: str,
+    feature_kind: FeatureKind,
     features: np.ndarray,
     images: tuple[tuple[str, bytes], ...] = (),
 ) -> ScanInput:
-    hint_kind = "absent" if not hint_given else ("lost" if meta.hint is None else "room")
     return ScanInput(
         robot_id=meta.robot_id,
         taken_at=meta.taken_at or now,
         mode=meta.mode,
-        hint_kind=hint_kind,  # type: ignore[arg-type]
-        hint_room_id=meta.hint.room_id if meta.hint is not None else None,
-        feature_kind=feature_kind,  # type: ignore[arg-type]
+        hint=hint_of(meta),
+        feature_kind=feature_kind,
         features=features,
         images=images,
         odometry=(
@@ -95,16 +99,11 @@ def answer(result: ScanResult, response: Response) -> s.ScanOut:
         scan_id=result.scan_id,
         outcome=result.outcome,
         room_id=result.room_id,
-        pose=shapes.pose(result.pose),
-        match=shapes.match(result.match),
-        candidates=[
-            s.CandidateOut(
-                room_id=c.room_id, matched_fraction=c.matched_fraction, pose=shapes.pose(c.pose)
-            )
-            for c in result.candidates
-        ],
+        pose=convert.pose(result.pose),
+        match=convert.match(result.match),
+        candidates=[convert.candidate(c) for c in result.candidates],
         searched=result.searched,
-        annotations=[shapes.annotation(a) for a in result.annotations],
+        annotations=[convert.annotation(a) for a in result.annotations],
         discriminating=result.discriminating.tolist(),
     )
 
@@ -128,7 +127,6 @@ def _scan(pipeline: Pipeline, settings: Settings, body: s.ScanIn) -> ScanResult:
     kind, features = parse_features(body.points, body.segments, limits=limits(settings))
     scan = scan_input(
         body,
-        hint_given="hint" in body.model_fields_set,
         now=pipeline.store.clock(),
         feature_kind=kind,
         features=features,
@@ -192,7 +190,6 @@ def _stereo(
         images = tuple(sorted(parts.items()))
     scan = scan_input(
         meta,
-        hint_given="hint" in meta.model_fields_set,
         now=pipeline.store.clock(),
         feature_kind=kind,
         features=features,
@@ -212,13 +209,13 @@ def get_scan(scan_id: int, store: StoreDep) -> s.ScanDetail:
         taken_at=scan.taken_at,
         received_at=scan.received_at,
         mode=scan.mode,
-        hint=scan.hint if scan.hint != "lost" else "null",
+        hint=scan.hint.text,
         points=feats if scan.feature_kind == "points" else None,
         segments=feats if scan.feature_kind == "segments" else None,
         outcome=scan.outcome,
         searched=scan.searched,
         room_id=scan.room_id,
-        pose=shapes.pose(scan.pose),
-        match=shapes.match(scan.match),
+        pose=convert.pose(scan.pose),
+        match=convert.match(scan.match),
         processed_at=scan.processed_at,
     )

@@ -6,10 +6,10 @@ import numpy as np
 from fastapi import APIRouter, Query, Response
 
 from roomrec_core import model as core_model
-from service import images, shapes
-from service import schemas as s
-from service.deps import AdminDep, SettingsDep, StoreDep
-from service.routes.errors import ADMIN_ERRORS, ERRORS
+from service.api import convert, images
+from service.api import schemas as s
+from service.api.deps import AdminDep, SettingsDep, StoreDep
+from service.api.errors import ADMIN_ERRORS, ERRORS
 from service.settings import Settings
 from service.store import RoomState, Store
 
@@ -33,7 +33,7 @@ def list_rooms(
     include_merged: bool = Query(False, description="Also list rooms absorbed by a merge."),
 ) -> s.RoomList:
     """The rooms of the world model."""
-    rooms = [shapes.room(r) for r in store.list_rooms(include_merged=include_merged)]
+    rooms = [convert.room(r) for r in store.list_rooms(include_merged=include_merged)]
     return s.RoomList(data=rooms, count=len(rooms))
 
 
@@ -43,16 +43,16 @@ def get_room(room_id: int, store: StoreDep, settings: SettingsDep) -> s.RoomDeta
     state, weights = _current_weights(store, settings, room_id)
     pts = np.column_stack([state.model.points_xy, weights]).tolist()
     return s.RoomDetail(
-        **shapes.room(state.record).model_dump(),
+        **convert.room(state.record).model_dump(),
         points=pts,
-        annotations=[shapes.annotation(a) for a in store.annotations(room_id)],
+        annotations=[convert.annotation(a) for a in store.annotations(room_id)],
     )
 
 
 @router.patch("/{room_id}")
 def update_room(room_id: int, body: s.RoomPatch, store: StoreDep) -> s.RoomOut:
     """Rename a room."""
-    return shapes.room(store.rename_room(room_id, body.name))
+    return convert.room(store.rename_room(room_id, body.name))
 
 
 @router.delete("/{room_id}", status_code=204, dependencies=[AdminDep], responses=ADMIN_ERRORS)
@@ -101,7 +101,7 @@ def room_image_png(
 @router.post("/{room_id}/annotations", status_code=201)
 def create_annotation(room_id: int, body: s.AnnotationIn, store: StoreDep) -> s.AnnotationOut:
     """Mark a place in the room (room frame): a door, a charger, a shelf."""
-    return shapes.annotation(
+    return convert.annotation(
         store.add_annotation(room_id, kind=body.kind, label=body.label, x=body.x, y=body.y)
     )
 

@@ -12,14 +12,15 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
 
-from service import db, errors
-from service.deps import AppState
+from service import db
+from service.api import errors
+from service.api.body_limit import BodySizeLimit
+from service.api.deps import AppState
+from service.api.routes import ROUTERS
+from service.api.schemas import StereoMeta
 from service.jobs import Jobs
-from service.limits import BodySizeLimit
 from service.metrics import Metrics
 from service.pipeline import Pipeline
-from service.routes import ROUTERS
-from service.schemas import StereoMeta
 from service.settings import Settings
 from service.store import Clock, Store, utc_now
 from service.workers import Workers

@@ -5,10 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter
 from starlette.concurrency import run_in_threadpool
 
-from service import schemas as s
-from service import shapes
-from service.deps import AdminDep, JobsDep, StoreDep
-from service.routes.errors import ADMIN_ERRORS
+from service.api import convert
+from service.api import schemas as s
+from service.api.deps import AdminDep, JobsDep, StoreDep
+from service.api.errors import ADMIN_ERRORS
 
 router = APIRouter(
     prefix="/v1/admin", tags=["admin"], dependencies=[AdminDep], responses=ADMIN_ERRORS
@@ -36,7 +36,7 @@ def list_merges(store: StoreDep) -> list[s.MergeOut]:
             absorbed=m.absorbed,
             survivor_origin_scan_id=m.survivor_origin_scan_id,
             absorbed_origin_scan_id=m.absorbed_origin_scan_id,
-            transform=shapes.pose(m.transform),
+            transform=convert.pose(m.transform),
             at=m.at,
         )
         for m in store.merges()

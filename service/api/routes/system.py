@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Response
 from prometheus_client import CONTENT_TYPE_LATEST
 
-from service import schemas as s
-from service.deps import StateDep
+from service.api import schemas as s
+from service.api.deps import StateDep
 
 router = APIRouter(tags=["system"])
 

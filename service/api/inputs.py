@@ -18,12 +18,12 @@ import PIL.Image
 
 from roomrec_core.geometry import FloatArray
 from roomrec_core.stereo import Camera, StereoView
-from service.schemas import CameraIn, StereoViewIn
+from service.api.schemas import CameraIn, StereoViewIn
 from service.store import Invalid
 
 
 @dataclass(frozen=True)
-class Limits:
+class ScanLimits:
     max_points: int
     max_coordinate_m: float
     max_stereo_views: int = 36
@@ -34,7 +34,7 @@ def parse_features(
     points: Sequence[Sequence[float]] | None,
     segments: Sequence[Sequence[float]] | None,
     *,
-    limits: Limits,
+    limits: ScanLimits,
 ) -> tuple[Literal["points", "segments"], FloatArray]:
     """The scan's features as (N, 2) points or (N, 6) segments, validated."""
     if (points is None) == (segments is None):
@@ -130,7 +130,7 @@ def parse_stereo(
     camera: CameraIn,
     parts: Mapping[str, bytes],
     *,
-    limits: Limits,
+    limits: ScanLimits,
 ) -> tuple[list[StereoView], Camera]:
     """Decode and check the views' image pairs and the calibration."""
     if len(views) > limits.max_stereo_views:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from service import schemas as s
-from service import shapes
-from service.deps import StoreDep
-from service.routes.errors import ERRORS
+from service.api import convert
+from service.api import schemas as s
+from service.api.deps import StoreDep
+from service.api.errors import ERRORS
 
 router = APIRouter(prefix="/v1/robots", tags=["robots"], responses=ERRORS)
 
@@ -19,7 +19,7 @@ def get_robot(robot_id: str, store: StoreDep) -> s.RobotOut:
     return s.RobotOut(
         robot_id=r.robot_id,
         room_id=r.room_id,
-        pose=shapes.pose(r.pose),
+        pose=convert.pose(r.pose),
         last_scan_id=r.last_scan_id,
         updated_at=r.updated_at,
     )

@@ -1,4 +1,8 @@
-"""Error answers: always JSON ``{"detail": "..."}`` saying what is wrong and how to fix it."""
+"""Error answers: always JSON ``{"detail": "..."}`` saying what is wrong and how to fix it.
+
+The handlers of the domain's exceptions (``service.store.errors``) and the error answers
+each router documents in the OpenAPI document.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +14,23 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
+from service.api.schemas import ErrorOut
 from service.jobs import JobFailed
 from service.store import Conflict, Invalid, NotFound, VersionConflict
 
 log = logging.getLogger("roomrec.errors")
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    404: {"model": ErrorOut, "description": "Unknown id"},
+    409: {"model": ErrorOut, "description": "Conflict with what is stored"},
+    413: {"model": ErrorOut, "description": "Request body too large"},
+    422: {"model": ErrorOut, "description": "Invalid input; `detail` says how to fix it"},
+}
+ADMIN_ERRORS: dict[int | str, dict[str, Any]] = {
+    **ERRORS,
+    401: {"model": ErrorOut, "description": "Admin token missing"},
+    403: {"model": ErrorOut, "description": "Admin token wrong"},
+}
 
 
 def _location(loc: tuple[Any, ...] | list[Any]) -> str:
@@ -61,7 +78,7 @@ def install(app: FastAPI) -> None:
             status_code=422, content={"detail": validation_detail(errors), "errors": errors}
         )
 
-    # the store's errors carry their own detail
+    # the domain's errors carry their own detail
     for error, status in ((Invalid, 422), (NotFound, 404), (Conflict, 409), (VersionConflict, 409)):
         app.add_exception_handler(error, _detail_handler(status))
 

@@ -1,0 +1,70 @@
+"""A scan as the pipeline takes it in, and what it answers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime
+
+import numpy as np
+
+from roomrec_core import Candidate, Match, Pose2
+from roomrec_core.geometry import FloatArray
+from service.domain import FeatureKind, Hint, Mode
+from service.store import AnnotationRecord, MatchRecord, NewScan
+
+
+@dataclass(frozen=True, eq=False)
+class ScanInput:
+    """A validated scan as the robot sent it.
+
+    ``features`` is (N, 2) groundplane points or (N, 6) segments, in the scan frame;
+    ``odometry`` is this scan's frame in the robot's previous scan's frame.
+    """
+
+    robot_id: str
+    taken_at: datetime
+    mode: Mode
+    hint: Hint
+    feature_kind: FeatureKind
+    features: FloatArray
+    images: tuple[tuple[str, bytes], ...] = ()
+    odometry: Pose2 | None = None
+
+    def new_scan(self) -> NewScan:
+        """The scan as the store keeps it."""
+        return NewScan(
+            robot_id=self.robot_id,
+            taken_at=self.taken_at,
+            mode=self.mode,
+            hint=self.hint,
+            feature_kind=self.feature_kind,
+            features=self.features,
+            images=self.images,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ScanResult:
+    """What the robot is told about its scan. Annotations and ``discriminating`` are in
+    the scan frame."""
+
+    scan_id: int | None
+    outcome: str
+    room_id: int | None
+    pose: Pose2 | None
+    match: MatchRecord | None
+    candidates: tuple[Candidate, ...]
+    searched: str | None
+    annotations: tuple[AnnotationRecord, ...] = ()
+    discriminating: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+
+
+def match_record(m: Match | None) -> MatchRecord | None:
+    if m is None:
+        return None
+    return MatchRecord(
+        matched_fraction=float(m.matched_fraction),
+        matched_points=int(m.matched_points),
+        data_points=int(m.data_points),
+        variance=float(m.variance),
+    )

@@ -1,0 +1,79 @@
+"""The only code that queries or commits: one :class:`Store` facade over the aggregates.
+
+``scans`` (the per-scan fast path), ``rooms`` (rooms and annotations), ``map`` (edges and
+robots) and ``maintenance`` (merges, leases, job runs, statistics) share one engine, one
+model cache and one set of prebuilt statements (``base``).
+"""
+
+from __future__ import annotations
+
+from service.store.cache import MODEL_CACHE_ROOMS, ModelCache
+from service.store.errors import Conflict, Invalid, NotFound, VersionConflict
+from service.store.maintenance import MaintenanceStore
+from service.store.map import MapStore
+from service.store.records import (
+    AnnotationRecord,
+    Clock,
+    EdgeRecord,
+    MatchRecord,
+    MergeRecord,
+    ModelKey,
+    ModelUpdate,
+    NewRoom,
+    NewScan,
+    RobotDeadReckoned,
+    RobotFixed,
+    RobotRecord,
+    RoomRecord,
+    RoomState,
+    ScanOutcome,
+    ScanRecord,
+    SearchContext,
+    VersionedModel,
+    utc_now,
+)
+from service.store.rooms import RoomStore
+from service.store.scans import ScanStore
+
+
+class Store(ScanStore, RoomStore, MapStore, MaintenanceStore):
+    """Persistence of the world model over one SQLAlchemy engine: every public method is
+    one transaction (see the aggregates for what each holds).
+
+    Parameters
+    ----------
+    engine : Engine
+        A migrated database.
+    clock : callable, optional
+        Returns the current time (timezone-aware); the system clock by default.
+    """
+
+
+__all__ = [
+    "MODEL_CACHE_ROOMS",
+    "AnnotationRecord",
+    "Clock",
+    "Conflict",
+    "EdgeRecord",
+    "Invalid",
+    "MatchRecord",
+    "MergeRecord",
+    "ModelCache",
+    "ModelKey",
+    "ModelUpdate",
+    "NewRoom",
+    "NewScan",
+    "NotFound",
+    "RobotDeadReckoned",
+    "RobotFixed",
+    "RobotRecord",
+    "RoomRecord",
+    "RoomState",
+    "ScanOutcome",
+    "ScanRecord",
+    "SearchContext",
+    "Store",
+    "VersionConflict",
+    "VersionedModel",
+    "utc_now",
+]

@@ -1,0 +1,143 @@
+"""Rows <-> records: float64 array columns, model columns, poses.
+
+Arrays (model points, weights, scan features) are stored as little-endian float64 bytes:
+decoding one is a ``numpy.frombuffer``, much faster than JSON.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlalchemy import CursorResult
+
+from roomrec_core import Pose2, RoomModel
+from roomrec_core.geometry import FloatArray
+from service.domain import Hint
+from service.store import tables as t
+from service.store.records import (
+    AnnotationRecord,
+    EdgeRecord,
+    MatchRecord,
+    RoomRecord,
+    ScanRecord,
+)
+
+
+def pack(arr: np.ndarray) -> bytes:
+    """Array -> little-endian float64 bytes."""
+    return np.ascontiguousarray(arr, dtype="<f8").tobytes()
+
+
+def unpack(data: bytes, columns: int = 1) -> FloatArray:
+    """Little-endian float64 bytes -> array of shape (N,) or (N, columns)."""
+    arr = np.frombuffer(data, dtype="<f8").astype(np.float64)
+    return arr if columns == 1 else arr.reshape(-1, columns)
+
+
+def pose(x: float | None, y: float | None, theta: float | None) -> Pose2 | None:
+    """The pose of three nullable columns (``None`` when any is null)."""
+    if x is None or y is None or theta is None:
+        return None
+    return Pose2(x, y, theta)
+
+
+def pose_columns(p: Pose2 | None, prefix: str = "pose_") -> dict[str, float | None]:
+    """``{pose_x, pose_y, pose_theta}`` of a pose (nulls for ``None``)."""
+    return {
+        f"{prefix}x": p.x if p else None,
+        f"{prefix}y": p.y if p else None,
+        f"{prefix}theta": p.theta if p else None,
+    }
+
+
+def inserted_id(res: CursorResult[Any]) -> int:
+    key = res.inserted_primary_key
+    assert key is not None
+    return int(key[0])
+
+
+def decode_model(
+    points_xy: bytes,
+    weights: bytes,
+    last_seen_s: bytes,
+    sightings: bytes,
+    uses: int,
+    cell_size_m: float,
+) -> RoomModel:
+    """A room model from its stored columns."""
+    return RoomModel(
+        points_xy=unpack(points_xy, 2),
+        weights=unpack(weights),
+        last_seen_s=unpack(last_seen_s),
+        sightings=unpack(sightings),
+        uses=uses,
+        cell_size_m=cell_size_m,
+    )
+
+
+def model_columns(model: RoomModel) -> dict[str, Any]:
+    """The stored columns of a room model."""
+    return {
+        "points_xy": pack(model.points_xy),
+        "weights": pack(model.weights),
+        "last_seen_s": pack(model.last_seen_s),
+        "sightings": pack(model.sightings),
+        "n_points": len(model),
+        "uses": int(model.uses),
+        "cell_size_m": float(model.cell_size_m),
+    }
+
+
+def room_model(row: t.Room) -> RoomModel:
+    return decode_model(
+        row.points_xy, row.weights, row.last_seen_s, row.sightings, row.uses, row.cell_size_m
+    )
+
+
+def room_record(row: t.Room) -> RoomRecord:
+    return RoomRecord(
+        id=row.id,
+        name=row.name,
+        n_points=row.n_points,
+        version=row.version,
+        origin_scan_id=row.origin_scan_id,
+        created_at=row.created_at,
+        updated_at=row.updated_at,
+        merged_into=row.merged_into,
+    )
+
+
+def scan_record(row: t.Scan) -> ScanRecord:
+    match = None
+    if row.matched_fraction is not None:
+        match = MatchRecord(
+            matched_fraction=row.matched_fraction,
+            matched_points=row.matched_points or 0,
+            data_points=row.data_points or 0,
+            variance=row.variance if row.variance is not None else 0.0,
+        )
+    return ScanRecord(
+        id=row.id,
+        robot_id=row.robot_id,
+        taken_at=row.taken_at,
+        received_at=row.received_at,
+        mode=row.mode,  # type: ignore[arg-type]
+        hint=Hint.from_text(row.hint),
+        feature_kind=row.feature_kind,
+        features=unpack(row.features, 2 if row.feature_kind == "points" else 6),
+        outcome=row.outcome,
+        searched=row.searched,
+        room_id=row.room_id,
+        pose=pose(row.pose_x, row.pose_y, row.pose_theta),
+        match=match,
+        processed_at=row.processed_at,
+    )
+
+
+def annotation_record(row: t.Annotation) -> AnnotationRecord:
+    return AnnotationRecord(row.id, row.room_id, row.kind, row.label, row.x, row.y)
+
+
+def edge_record(row: t.Edge) -> EdgeRecord:
+    return EdgeRecord(row.id, row.a, row.b, row.kind, row.traversals)

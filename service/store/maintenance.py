@@ -1,0 +1,272 @@
+"""Maintenance: merges of duplicate rooms, maintained models, job leases and runs, health
+and statistics."""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime, timedelta
+from typing import Any
+
+from sqlalchemy import delete, func, insert, or_, select, text, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from roomrec_core import Pose2, RoomModel, world
+from service.store import tables as t
+from service.store.base import StoreBase
+from service.store.codecs import model_columns, pose
+from service.store.errors import VersionConflict
+from service.store.records import MergeRecord, ModelUpdate, VersionedModel
+
+JOBS = ("merge-duplicates", "decay")
+
+
+class MaintenanceStore(StoreBase):
+    """What the background jobs and the admin endpoints read and write."""
+
+    # ---- merges and maintained models ------------------------------------------------
+
+    def merges(self) -> list[MergeRecord]:
+        with self.reading() as s:
+            rows = s.scalars(select(t.Merge).order_by(t.Merge.id)).all()
+            return [
+                MergeRecord(
+                    survivor=r.survivor_id,
+                    absorbed=r.absorbed_id,
+                    survivor_origin_scan_id=r.survivor_origin_scan_id,
+                    absorbed_origin_scan_id=r.absorbed_origin_scan_id,
+                    transform=Pose2(r.tx, r.ty, r.ttheta),
+                    at=r.at,
+                )
+                for r in rows
+            ]
+
+    def replace_model(self, update_: ModelUpdate) -> None:
+        """Write a maintained model (decay, pruning); ``VersionConflict`` when it changed."""
+        with self._writing_core() as conn:
+            key = self._sql.write_model_at(conn, update_, now=self.clock())
+        self.models.put(key, update_.model)
+
+    def apply_merge(
+        self,
+        *,
+        survivor: VersionedModel,
+        absorbed: VersionedModel,
+        survivor_from_absorbed: Pose2,
+        merged: RoomModel,
+    ) -> None:
+        """Absorb one room into another in one transaction.
+
+        The survivor gets the merged model; the absorbed room keeps its rows with
+        ``merged_into`` set; scans, robots, annotations and edges move to the survivor
+        with their coordinates brought into the survivor's frame; the merge is recorded.
+        Raises ``VersionConflict`` when either room changed since it was read.
+        """
+        sid, aid, tf = survivor.room_id, absorbed.room_id, survivor_from_absorbed
+        now = self.clock()
+        with self.writing() as s:
+            for state, values in (
+                (survivor, model_columns(merged)),
+                (absorbed, {"merged_into": sid}),
+            ):
+                _write_versioned(s, state, values, now)
+            s.execute(
+                update(t.Room)
+                .where(t.Room.merged_into == aid)
+                .values(merged_into=sid)
+                .execution_options(synchronize_session=False)
+            )
+            _move_into(s, aid, sid, tf, now)
+            _rekey_edges(s, aid, sid, now)
+            s.add(
+                t.Merge(
+                    survivor_id=sid,
+                    absorbed_id=aid,
+                    survivor_origin_scan_id=survivor.key.origin_scan_id,
+                    absorbed_origin_scan_id=absorbed.key.origin_scan_id,
+                    tx=tf.x,
+                    ty=tf.y,
+                    ttheta=tf.theta,
+                    at=now,
+                )
+            )
+
+    # ---- job leases and runs ---------------------------------------------------------
+
+    def try_lease(self, name: str, holder: str, *, ttl_s: float) -> bool:
+        """Take job ``name``'s lease for ``ttl_s`` unless another holder has a live one."""
+        now = self.clock()
+        expires = now + timedelta(seconds=ttl_s)
+        try:
+            with self.writing() as s:
+                res = s.execute(
+                    update(t.JobLease)
+                    .where(
+                        t.JobLease.name == name,
+                        or_(t.JobLease.expires_at < now, t.JobLease.holder == holder),
+                    )
+                    .values(holder=holder, expires_at=expires)
+                    .execution_options(synchronize_session=False)
+                )
+                if res.rowcount == 1:  # type: ignore[attr-defined]
+                    return True
+                if s.get(t.JobLease, name) is not None:
+                    return False
+                s.execute(insert(t.JobLease).values(name=name, holder=holder, expires_at=expires))
+                return True
+        except IntegrityError:
+            return False
+
+    def release_lease(self, name: str, holder: str) -> None:
+        with self.writing() as s:
+            s.execute(
+                delete(t.JobLease).where(t.JobLease.name == name, t.JobLease.holder == holder)
+            )
+
+    def record_job_run(
+        self,
+        *,
+        job: str,
+        holder: str,
+        trigger: str,
+        status: str,
+        detail: dict[str, Any],
+        started_at: datetime,
+    ) -> None:
+        with self.writing() as s:
+            s.add(
+                t.JobRun(
+                    job=job,
+                    holder=holder,
+                    trigger=trigger,
+                    status=status,
+                    detail=json.dumps(detail, sort_keys=True, default=str),
+                    started_at=started_at,
+                    finished_at=self.clock(),
+                )
+            )
+
+    # ---- health and statistics -------------------------------------------------------
+
+    def ping(self) -> None:
+        """Raise when the database does not answer."""
+        with self.reading() as s:
+            s.execute(text("SELECT 1"))
+
+    def count_active_rooms(self) -> int:
+        with self.reading() as s:
+            return _count(s, t.Room, t.Room.merged_into.is_(None))
+
+    def stats(self) -> dict[str, Any]:
+        with self.reading() as s:
+            rooms = _count(s, t.Room)
+            active = _count(s, t.Room, t.Room.merged_into.is_(None))
+            points = (
+                s.scalar(select(func.sum(t.Room.n_points)).where(t.Room.merged_into.is_(None))) or 0
+            )
+            outcomes = dict(
+                s.execute(select(t.Scan.outcome, func.count()).group_by(t.Scan.outcome)).all()
+            )
+            return {
+                "rooms": active,
+                "rooms_merged": rooms - active,
+                "model_points": int(points),
+                "scans": sum(outcomes.values()),
+                "scans_by_outcome": {
+                    (k if k is not None else "pending"): v
+                    for k, v in sorted(outcomes.items(), key=lambda kv: str(kv[0]))
+                },
+                "robots": _count(s, t.Robot),
+                "edges": _count(s, t.Edge),
+                "annotations": _count(s, t.Annotation),
+                "merges": _count(s, t.Merge),
+                "last_job_runs": _last_job_runs(s),
+            }
+
+
+def _count(s: Session, table: type[t.Base], *where: Any) -> int:
+    return s.scalar(select(func.count()).select_from(table).where(*where)) or 0
+
+
+def _last_job_runs(s: Session) -> dict[str, Any]:
+    last_runs = {}
+    for job in JOBS:
+        row = s.scalars(
+            select(t.JobRun).where(t.JobRun.job == job).order_by(t.JobRun.id.desc())
+        ).first()
+        if row is not None:
+            last_runs[job] = {
+                "status": row.status,
+                "finished_at": row.finished_at.isoformat(),
+                "detail": json.loads(row.detail),
+            }
+    return last_runs
+
+
+def _write_versioned(
+    s: Session, state: VersionedModel, values: dict[str, Any], now: datetime
+) -> None:
+    """Update a room read at ``state.version``; ``VersionConflict`` when it changed since."""
+    res = s.execute(
+        update(t.Room)
+        .where(
+            t.Room.id == state.room_id,
+            t.Room.version == state.version,
+            t.Room.merged_into.is_(None),
+        )
+        .values(version=t.Room.version + 1, updated_at=now, **values)
+        .execution_options(synchronize_session=False)
+    )
+    if res.rowcount != 1:  # type: ignore[attr-defined]
+        raise VersionConflict(f"room {state.room_id} changed; retry the merge")
+
+
+def _move_into(s: Session, aid: int, sid: int, tf: Pose2, now: datetime) -> None:
+    """Scans, robots and annotations of room ``aid`` move to ``sid``, into its frame."""
+    for scan in s.scalars(select(t.Scan).where(t.Scan.room_id == aid)):
+        scan.room_id = sid
+        p = pose(scan.pose_x, scan.pose_y, scan.pose_theta)
+        if p is not None:
+            p = tf.compose(p)
+            scan.pose_x, scan.pose_y, scan.pose_theta = p.x, p.y, p.theta
+    for robot in s.scalars(select(t.Robot).where(t.Robot.room_id == aid)):
+        robot.room_id = sid
+        p = pose(robot.pose_x, robot.pose_y, robot.pose_theta)
+        if p is not None:
+            p = tf.compose(p)
+            robot.pose_x, robot.pose_y, robot.pose_theta = p.x, p.y, p.theta
+        robot.updated_at = now
+    for ann in s.scalars(select(t.Annotation).where(t.Annotation.room_id == aid)):
+        x, y = tf.apply([[ann.x, ann.y]])[0]
+        ann.room_id, ann.x, ann.y = sid, float(x), float(y)
+
+
+def _rekey_edges(s: Session, aid: int, sid: int, now: datetime) -> None:
+    """Edges of room ``aid`` become edges of ``sid``: an edge between the two goes away, one
+    that now duplicates another adds its traversals to it."""
+    for edge in list(s.scalars(select(t.Edge).where(or_(t.Edge.a == aid, t.Edge.b == aid)))):
+        a = sid if edge.a == aid else edge.a
+        b = sid if edge.b == aid else edge.b
+        s.delete(edge)
+        s.flush()
+        if a == b:
+            continue
+        lo, hi = world.normalize_edge(a, b)
+        other = s.scalars(
+            select(t.Edge).where(t.Edge.a == lo, t.Edge.b == hi, t.Edge.kind == edge.kind)
+        ).first()
+        if other is not None:
+            other.traversals += edge.traversals
+            other.updated_at = now
+        else:
+            s.add(
+                t.Edge(
+                    a=lo,
+                    b=hi,
+                    kind=edge.kind,
+                    traversals=edge.traversals,
+                    created_at=edge.created_at,
+                    updated_at=now,
+                )
+            )
+        s.flush()

@@ -1,0 +1,120 @@
+"""The statements of the per-scan path, built once per store.
+
+Executing the same statement object again reuses its compiled form and result layout; a
+new, even identical, statement is keyed and adapted again (about 0.1 ms each). Values go in
+as execution parameters.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import Connection, Dialect, bindparam, delete, insert, select, update
+
+from service.store import tables as t
+from service.store.codecs import model_columns
+from service.store.errors import VersionConflict
+from service.store.records import ModelKey, ModelUpdate
+from service.store.upsert import Upsert
+
+
+class ScanStatements:
+    """The prebuilt statements of receiving a scan, the search context, the model reads and
+    the outcome write."""
+
+    def __init__(self, dialect: Dialect) -> None:
+        self._reads()
+        self._writes(dialect)
+
+    def _reads(self) -> None:
+        """The search context's, the models' and the annotations' reads."""
+        room, ann, robot = t.Room, t.Annotation, t.Robot
+        self.robot_room = select(robot.room_id).where(robot.robot_id == bindparam("robot_id"))
+        self.robot_state = select(
+            robot.room_id, robot.pose_x, robot.pose_y, robot.pose_theta, robot.pose_travel_m
+        ).where(robot.robot_id == bindparam("robot_id"))
+        self.active_keys = (
+            select(room.id, room.version, room.origin_scan_id)
+            .where(room.merged_into.is_(None))
+            .order_by(room.id)
+        )
+        self.keys_of = self.active_keys.where(room.id.in_(bindparam("room_ids", expanding=True)))
+        self.edges = select(t.Edge.a, t.Edge.b)
+        self.annotated = select(ann.room_id).distinct()
+        self.merged_into = select(room.merged_into).where(room.id == bindparam("room_id"))
+        self.models = select(
+            room.id,
+            room.version,
+            room.origin_scan_id,
+            room.points_xy,
+            room.weights,
+            room.last_seen_s,
+            room.sightings,
+            room.uses,
+            room.cell_size_m,
+        ).where(room.id.in_(bindparam("room_ids", expanding=True)), room.merged_into.is_(None))
+        self.annotations = (
+            select(ann.id, ann.room_id, ann.kind, ann.label, ann.x, ann.y)
+            .where(ann.room_id == bindparam("room_id"))
+            .order_by(ann.id)
+        )
+
+    def _writes(self, dialect: Dialect) -> None:
+        """Storing and discarding a scan, and the outcome's writes."""
+        room, robot = t.Room, t.Robot
+        self.insert_scan = insert(t.Scan)
+        self.insert_image = insert(t.ScanImage)
+        self.delete_scan = delete(t.Scan).where(t.Scan.id == bindparam("scan_id"))
+        self.insert_room = insert(t.Room)
+        self.scan_outcome = update(t.Scan).where(t.Scan.id == bindparam("b_scan_id"))
+        write_model = (
+            update(room)
+            .where(
+                room.id == bindparam("b_room_id"),
+                room.version == bindparam("b_version"),
+                room.merged_into.is_(None),
+            )
+            .values(version=room.version + 1)
+        )
+        # the origin scan of the room written, to key the model written
+        self.returning = bool(dialect.update_returning)
+        self.write_model = (
+            write_model.returning(room.origin_scan_id) if self.returning else write_model
+        )
+        self.origin_scan = select(room.origin_scan_id).where(room.id == bindparam("room_id"))
+        robot_keys, seen = ["robot_id"], ["last_scan_id", "updated_at"]
+        self.robot_seen = Upsert(dialect.name, robot, robot_keys, seen)
+        self.robot_moved = Upsert(
+            dialect.name,
+            robot,
+            robot_keys,
+            [*seen, "room_id", "pose_x", "pose_y", "pose_theta", "pose_travel_m"],
+        )
+        self.edge_crossed = Upsert(
+            dialect.name,
+            t.Edge,
+            ["a", "b", "kind"],
+            ["updated_at"],
+            {"traversals": t.Edge.traversals + 1},
+        )
+
+    def write_model_at(self, conn: Connection, update_: ModelUpdate, *, now: datetime) -> ModelKey:
+        """The optimistic model write: ``VersionConflict`` (nothing written) when the room
+        changed; the key of the state written."""
+        params = {
+            "b_room_id": update_.room_id,
+            "b_version": update_.expected_version,
+            "updated_at": now,
+            **model_columns(update_.model),
+        }
+        res = conn.execute(self.write_model, params)
+        if self.returning:
+            row = res.first()
+            if row is None:
+                raise VersionConflict(f"room {update_.room_id} changed; retry")
+            origin_scan_id = row[0]
+        else:
+            if res.rowcount != 1:
+                raise VersionConflict(f"room {update_.room_id} changed; retry")
+            origin_scan_id = conn.scalar(self.origin_scan, {"room_id": update_.room_id})
+        return ModelKey(update_.room_id, update_.expected_version + 1, origin_scan_id)
