@@ -7,7 +7,14 @@ from roomrec_core.features import SegmentFilter, project_segments
 from roomrec_core.geometry import Pose2
 from roomrec_core.grid import CELL_SIZE_M, occupied_cells
 from roomrec_core.model import RoomModel
-from roomrec_core.recognize import Candidate, Decision, Match, decide, match
+from roomrec_core.recognize import (
+    Candidate,
+    Decision,
+    Match,
+    RecognitionConfig,
+    decide,
+    match,
+)
 
 __all__ = [
     "CELL_SIZE_M",
@@ -15,6 +22,7 @@ __all__ = [
     "Decision",
     "Match",
     "Pose2",
+    "RecognitionConfig",
     "RoomModel",
     "SegmentFilter",
     "decide",

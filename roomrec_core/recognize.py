@@ -31,6 +31,50 @@ Outcome = Literal["recognized", "ambiguous", "unrecognized"]
 
 
 @dataclass(frozen=True)
+class RecognitionConfig:
+    """The knobs of :func:`decide` (and the match radius of :func:`match`), in one place.
+
+    Attributes
+    ----------
+    threshold : float
+        Least share of data points matched for a recognition (the memo's 0.70), in (0, 1].
+    radius_m : float
+        Match radius of a model-data point pair, metres.
+    prerank_keep : int
+        Rooms the lost-mode index keeps for the full fit. With 8, ``roomrec eval carmen``
+        gave the same decisions as fitting every model on all four real logs.
+    rival_z : float
+        A rival fit within this many standard errors of the winner's share is as good.
+    same_place_agreement : float
+        Least share of each of two rooms' points, mapped into the data frame, within
+        ``radius_m`` of the other's for the two fits to be one place.
+    same_pose_m, same_pose_rad : float
+        Two fits of one room closer than this are one pose.
+    slide_ratio : float
+        The winner's fit slid away by more than ``same_pose_m`` scoring this share of it
+        makes the outcome ambiguous (a corridor).
+    """
+
+    threshold: float = 0.7
+    radius_m: float = 0.3
+    prerank_keep: int = 8
+    rival_z: float = 2.0
+    same_place_agreement: float = 0.6
+    same_pose_m: float = 0.5
+    same_pose_rad: float = math.radians(5.0)
+    slide_ratio: float = 0.85
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.threshold <= 1.0:
+            raise ValueError(f"threshold must be in (0, 1], got {self.threshold}")
+        if not (math.isfinite(self.radius_m) and self.radius_m > 0.0):
+            raise ValueError(f"radius_m must be a positive distance in metres, got {self.radius_m}")
+
+
+DEFAULT_RECOGNITION = RecognitionConfig()
+
+
+@dataclass(frozen=True)
 class Match:
     """The best fit of one model to one data set.
 
@@ -234,7 +278,12 @@ def match_hypotheses(
     return tuple(sorted(distinct, key=_memo_order))
 
 
-def match(model: RoomModel, data_points_xy: ArrayLike, *, radius_m: float = 0.3) -> Match | None:
+def match(
+    model: RoomModel,
+    data_points_xy: ArrayLike,
+    *,
+    radius_m: float = DEFAULT_RECOGNITION.radius_m,
+) -> Match | None:
     """Fit ``model`` to the data; ``None`` when no alignment could be formed.
 
     Parameters
@@ -297,15 +346,16 @@ def differences(a_xy: FloatArray, b_xy: FloatArray, radius_m: float) -> FloatArr
 def decide(
     candidates: Mapping[int, RoomModel],
     data_points_xy: ArrayLike,
-    threshold: float = 0.7,
+    threshold: float = DEFAULT_RECOGNITION.threshold,
     *,
-    radius_m: float = 0.3,
-    prerank_keep: int = 8,
-    rival_z: float = 2.0,
-    same_place_agreement: float = 0.6,
-    same_pose_m: float = 0.5,
-    same_pose_rad: float = math.radians(5.0),
-    slide_ratio: float = 0.85,
+    radius_m: float = DEFAULT_RECOGNITION.radius_m,
+    prerank_keep: int = DEFAULT_RECOGNITION.prerank_keep,
+    rival_z: float = DEFAULT_RECOGNITION.rival_z,
+    same_place_agreement: float = DEFAULT_RECOGNITION.same_place_agreement,
+    same_pose_m: float = DEFAULT_RECOGNITION.same_pose_m,
+    same_pose_rad: float = DEFAULT_RECOGNITION.same_pose_rad,
+    slide_ratio: float = DEFAULT_RECOGNITION.slide_ratio,
+    config: RecognitionConfig | None = None,
 ) -> Decision:
     """Recognize the data among ``candidates`` (room id -> model).
 
@@ -331,20 +381,39 @@ def decide(
         The rooms to consider.
     data_points_xy : array_like, shape (N, 2)
         Data points in the scan frame, metres.
-    threshold : float
-        Least share of data points matched for a recognition (the memo's 0.70).
-    prerank_keep : int
-        Rooms the lost-mode index keeps for the full fit. With 8, ``roomrec eval carmen``
-        gave the same decisions as fitting every model on all four real logs.
+    threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m, \
+same_pose_rad, slide_ratio
+        The knobs, as described in :class:`RecognitionConfig` (and with its defaults).
+    config : RecognitionConfig, optional
+        Every knob at once; the separate arguments must then be left at their defaults.
 
     Returns
     -------
     Decision
         ``discriminating`` holds, when ambiguous, the data-frame places where the winner and
         its rivals predict different features (where the robot should look).
+
+    Raises
+    ------
+    ValueError
+        A knob out of range (``threshold`` outside (0, 1]).
+    TypeError
+        ``config`` given together with a separate knob that is not at its default.
     """
-    if not 0.0 < threshold <= 1.0:
-        raise ValueError(f"threshold must be in (0, 1], got {threshold}")
+    loose = RecognitionConfig(
+        threshold=threshold,
+        radius_m=radius_m,
+        prerank_keep=prerank_keep,
+        rival_z=rival_z,
+        same_place_agreement=same_place_agreement,
+        same_pose_m=same_pose_m,
+        same_pose_rad=same_pose_rad,
+        slide_ratio=slide_ratio,
+    )
+    if config is None:
+        config = loose
+    elif loose != DEFAULT_RECOGNITION:
+        raise TypeError("give decide its knobs either as arguments or as config, not both")
     if not candidates:
         return Decision("unrecognized", None, None)
     cell = next(iter(candidates.values())).cell_size_m
@@ -354,10 +423,23 @@ def decide(
 
     # 1. lost mode: pre-rank with the cheap index, fit only the most promising rooms
     ids = list(candidates)
-    if len(ids) > prerank_keep:
-        ids = prerank(candidates, data, keep=prerank_keep)
+    if len(ids) > config.prerank_keep:
+        ids = prerank(candidates, data, keep=config.prerank_keep)
 
-    # 2. all distinct fits of every kept room
+    # 2. all distinct fits of every kept room; 3 and 4: judge them
+    hyps = _all_fits(candidates, ids, data, cell, config)
+    return _judge(hyps, models=candidates, data=data, config=config)
+
+
+def _all_fits(
+    candidates: Mapping[int, RoomModel],
+    ids: list[int],
+    data: FloatArray,
+    cell: float,
+    config: RecognitionConfig,
+) -> list[_Hypothesis]:
+    """Step 2 of :func:`decide`: every distinct fit of every room in ``ids`` to the ``data``
+    (occupied cells of size ``cell``)."""
     hyps: list[_Hypothesis] = []
     data_lines = align.hough_lines(data)
     # match_hypotheses reduces its data to cells of the model's grid: do it once here
@@ -369,25 +451,14 @@ def decide(
         found = match_hypotheses(
             model,
             cells_of[model.cell_size_m],
-            radius_m=radius_m,
-            min_fraction=0.8 * threshold,
+            radius_m=config.radius_m,
+            min_fraction=0.8 * config.threshold,
             data_lines=data_lines,
             data_are_cells=True,
         )
         for m in found:
             hyps.append(_Hypothesis(rid, m, _predicted_view(model, m.pose, data, 2 * cell)))
-    return _judge(
-        hyps,
-        threshold,
-        models=candidates,
-        data=data,
-        radius_m=radius_m,
-        rival_z=rival_z,
-        same_place_agreement=same_place_agreement,
-        same_pose_m=same_pose_m,
-        same_pose_rad=same_pose_rad,
-        slide_ratio=slide_ratio,
-    )
+    return hyps
 
 
 def _slide_rival(
@@ -492,16 +563,10 @@ def _pinned_relation(
 
 def _judge(
     hyps: list[_Hypothesis],
-    threshold: float,
     *,
     models: Mapping[int, RoomModel],
     data: FloatArray,
-    radius_m: float,
-    rival_z: float,
-    same_place_agreement: float,
-    same_pose_m: float,
-    same_pose_rad: float,
-    slide_ratio: float,
+    config: RecognitionConfig,
 ) -> Decision:
     """Steps 3 and 4 of :func:`decide` on the collected fits."""
     if not hyps:
@@ -514,44 +579,11 @@ def _judge(
 
     # 3. the memo's rule
     best = hyps[0]
-    if best.match.matched_fraction < threshold:
+    if best.match.matched_fraction < config.threshold:
         return Decision("unrecognized", None, None, ranked)
 
     # 4. is it pinned down?
-    rivals = []
-    share = best.match.matched_fraction
-    margin = rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / len(data))
-    for h in hyps[1:]:
-        if h.match.matched_fraction < share - margin:
-            break
-        if h.room_id == best.room_id:
-            dt, dr = h.match.pose.distance_to(best.match.pose)
-            if dt <= same_pose_m and dr <= same_pose_rad:
-                continue
-        elif _agreement(
-            h.view_xy, best.view_xy, radius_m
-        ) >= same_place_agreement and _pinned_relation(
-            models[best.room_id],
-            models[h.room_id],
-            best.match.pose @ h.match.pose.inverse(),
-            radius_m=radius_m,
-            rival_z=rival_z,
-            same_pose_m=same_pose_m,
-            same_pose_rad=same_pose_rad,
-        ):
-            continue
-        rivals.append(h)
-    slid, ratio = _slide_rival(
-        models[best.room_id],
-        data,
-        best.match.pose,
-        radius_m=radius_m,
-        exclude_m=same_pose_m,
-        exclude_rad=same_pose_rad,
-    )
-    if ratio >= slide_ratio:
-        slid_match = Match(slid, best.match.matched_fraction * ratio, 0, len(data), math.nan)
-        rivals.append(_Hypothesis(best.room_id, slid_match, np.empty((0, 2))))
+    rivals = _rivals(hyps, models=models, data=data, config=config)
     if rivals:
         # where the hypotheses predict different features, anywhere in the models, mapped
         # into the data frame (the robot may have to move to look)
@@ -559,10 +591,60 @@ def _judge(
         places = np.concatenate(
             [
                 differences(
-                    mine, r.match.pose.inverse().apply(models[r.room_id].points_xy), radius_m
+                    mine,
+                    r.match.pose.inverse().apply(models[r.room_id].points_xy),
+                    config.radius_m,
                 )
                 for r in rivals
             ]
         )
         return Decision("ambiguous", best.room_id, best.match, ranked, places)
     return Decision("recognized", best.room_id, best.match, ranked)
+
+
+def _rivals(
+    hyps: list[_Hypothesis],
+    *,
+    models: Mapping[int, RoomModel],
+    data: FloatArray,
+    config: RecognitionConfig,
+) -> list[_Hypothesis]:
+    """Step 4 of :func:`decide`: the fits as good as the best one, ``hyps[0]`` (``hyps``
+    sorted best first), that are not the same place, and the best fit slid along a corridor
+    when it scores nearly as well."""
+    best = hyps[0]
+    rivals = []
+    share = best.match.matched_fraction
+    margin = config.rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / len(data))
+    for h in hyps[1:]:
+        if h.match.matched_fraction < share - margin:
+            break
+        if h.room_id == best.room_id:
+            dt, dr = h.match.pose.distance_to(best.match.pose)
+            if dt <= config.same_pose_m and dr <= config.same_pose_rad:
+                continue
+        elif _agreement(
+            h.view_xy, best.view_xy, config.radius_m
+        ) >= config.same_place_agreement and _pinned_relation(
+            models[best.room_id],
+            models[h.room_id],
+            best.match.pose @ h.match.pose.inverse(),
+            radius_m=config.radius_m,
+            rival_z=config.rival_z,
+            same_pose_m=config.same_pose_m,
+            same_pose_rad=config.same_pose_rad,
+        ):
+            continue
+        rivals.append(h)
+    slid, ratio = _slide_rival(
+        models[best.room_id],
+        data,
+        best.match.pose,
+        radius_m=config.radius_m,
+        exclude_m=config.same_pose_m,
+        exclude_rad=config.same_pose_rad,
+    )
+    if ratio >= config.slide_ratio:
+        slid_match = Match(slid, best.match.matched_fraction * ratio, 0, len(data), math.nan)
+        rivals.append(_Hypothesis(best.room_id, slid_match, np.empty((0, 2))))
+    return rivals
