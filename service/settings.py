@@ -1,7 +1,8 @@
 """The daemon's configuration: one pydantic-settings object, environment prefix ``ROOMREC_``.
 
-Every option of every stage has its default here, and only here; ``Settings`` builds the
-per-stage configurations (the core's ``MaintenanceConfig``, the segment filter) from it.
+Every option of every stage is a setting here. A default the core also has is read from the
+core's dataclass (``RecognitionConfig``, ``OdometryTolerance``, ``MaintenanceConfig``), so
+that it is written once; ``Settings`` builds those per-stage configurations from its values.
 """
 
 from __future__ import annotations
@@ -13,8 +14,14 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from roomrec_core.model import MaintenanceConfig
 from roomrec_core.odometry import OdometryTolerance
+from roomrec_core.recognize import RecognitionConfig
 
 WeightingScheme = Literal["increment", "recency", "time_decay", "use_decay"]
+
+# The core's defaults, the settings' defaults where they mirror them.
+_RECOGNITION = RecognitionConfig()
+_ODOMETRY = OdometryTolerance()
+_MAINTENANCE = MaintenanceConfig()
 
 
 class Settings(BaseSettings):
@@ -43,7 +50,16 @@ class Settings(BaseSettings):
 
     # Recognition.
     recognition_threshold: float = Field(
-        0.7, gt=0, le=1, description="Share of data points a room must match to be recognized."
+        _RECOGNITION.threshold,
+        gt=0,
+        le=1,
+        description="Share of data points a room must match to be recognized.",
+    )
+    match_radius_m: float = Field(
+        _RECOGNITION.radius_m,
+        gt=0,
+        description="Distance within which a data point overlaps a model point in recognition "
+        "(the fit of a scan to a room), m.",
     )
     extend_min_fraction: float = Field(
         0.5,
@@ -73,19 +89,21 @@ class Settings(BaseSettings):
 
     # The odometry check (the core's OdometryTolerance), for scans that carry odometry.
     odometry_base_m: float = Field(
-        0.5,
+        _ODOMETRY.base_m,
         ge=0,
         description="A recognition in the robot's room may lie this far from where its "
         "odometry puts it right after a recognition, m.",
     )
     odometry_base_rad: float = Field(
-        0.1745, ge=0, description="The same for the heading (10 degrees), radians."
+        _ODOMETRY.base_rad, ge=0, description="The same for the heading (10 degrees), radians."
     )
     odometry_drift_per_m: float = Field(
-        0.1, ge=0, description="Odometry translation drift, metres per metre travelled."
+        _ODOMETRY.drift_per_m,
+        ge=0,
+        description="Odometry translation drift, metres per metre travelled.",
     )
     odometry_drift_rad_per_m: float = Field(
-        0.0349,
+        _ODOMETRY.drift_rad_per_m,
         ge=0,
         description="Odometry heading drift (2 degrees a metre), radians per metre travelled.",
     )
@@ -98,22 +116,32 @@ class Settings(BaseSettings):
         "hallucinations and moved furniture).",
     )
     half_life_s: float = Field(
-        7 * 86400.0, gt=0, description="Half-life of a point's weight (time_decay), seconds."
+        _MAINTENANCE.half_life_s,
+        gt=0,
+        description="Half-life of a point's weight (time_decay), seconds.",
     )
     use_decay_factor: float = Field(
-        0.9, gt=0, le=1, description="Weight factor per use of the model (use_decay)."
+        _MAINTENANCE.use_decay_factor,
+        gt=0,
+        le=1,
+        description="Weight factor per use of the model (use_decay).",
     )
     recency_gain: float = Field(
-        2.0, ge=1, description="Weight given to the current data over memory (recency)."
+        _MAINTENANCE.recency_gain,
+        ge=1,
+        description="Weight given to the current data over memory (recency).",
     )
     prune_below: float = Field(
-        0.3,
+        _MAINTENANCE.prune_below,
         ge=0,
         description="Points whose current weight falls below this are pruned (at merges and "
         "by the decay job).",
     )
-    match_radius_m: float = Field(
-        0.3048, gt=0, description="Distance within which a data point overlaps a model point, m."
+    merge_radius_m: float = Field(
+        _MAINTENANCE.match_radius_m,
+        gt=0,
+        description="Distance within which a merged data point overlaps (reinforces) a model "
+        "point, in the merge of a recognized scan or of two duplicate rooms, m.",
     )
 
     # Input limits.
@@ -176,5 +204,10 @@ class Settings(BaseSettings):
             use_decay_factor=self.use_decay_factor,
             recency_gain=self.recency_gain,
             prune_below=self.prune_below,
-            match_radius_m=self.match_radius_m,
+            match_radius_m=self.merge_radius_m,
         )
+
+    def recognition_config(self) -> RecognitionConfig:
+        """The core's recognition configuration (``decide``); the other knobs at the core's
+        defaults."""
+        return RecognitionConfig(threshold=self.recognition_threshold, radius_m=self.match_radius_m)

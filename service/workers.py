@@ -10,7 +10,7 @@ from typing import Literal
 import numpy as np
 
 import roomrec_core
-from roomrec_core import Decision, Match, RoomModel, kernels
+from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels
 from roomrec_core.stereo import Camera, StereoView
 
 
@@ -42,12 +42,16 @@ class Workers:
             self._pool.submit(kernels.warm_up)
 
     def decide(
-        self, models: Mapping[int, RoomModel], points_xy: np.ndarray, threshold: float
+        self, models: Mapping[int, RoomModel], points_xy: np.ndarray, config: RecognitionConfig
     ) -> Decision:
-        return self._pool.submit(roomrec_core.decide, dict(models), points_xy, threshold).result()
+        """``roomrec_core.decide`` among ``models`` with every knob of ``config``."""
+        return self._pool.submit(
+            roomrec_core.decide, dict(models), points_xy, config=config
+        ).result()
 
-    def match(self, model: RoomModel, points_xy: np.ndarray) -> Match | None:
-        return self._pool.submit(roomrec_core.match, model, points_xy).result()
+    def match(self, model: RoomModel, points_xy: np.ndarray, *, radius_m: float) -> Match | None:
+        """``roomrec_core.match`` of ``model`` to the data at match radius ``radius_m``."""
+        return self._pool.submit(roomrec_core.match, model, points_xy, radius_m=radius_m).result()
 
     def extract_segments(self, views: list[StereoView], camera: Camera) -> np.ndarray:
         """Every fitted segment, unfiltered: the stored scan keeps them all so that a later,

@@ -241,7 +241,7 @@ class Pipeline:
                 decision = self.workers.decide(
                     {rid: vm.model for rid, vm in models.items()},
                     points,
-                    self.settings.recognition_threshold,
+                    self.settings.recognition_config(),
                 )
                 self.metrics.recognition_seconds.observe(time.perf_counter() - t)
             if decision.outcome != "unrecognized":
@@ -284,7 +284,9 @@ class Pipeline:
         if state is None:
             raise Invalid(f"room {room_id} no longer exists; GET /v1/rooms lists the rooms")
         t = time.perf_counter()
-        m = self.workers.match(state.model, points) if len(occupied_cells(points)) else None
+        m = None
+        if len(occupied_cells(points)):
+            m = self.workers.match(state.model, points, radius_m=self.settings.match_radius_m)
         timings["recognize_ms"] = (time.perf_counter() - t) * 1000.0
         self.metrics.recognition_seconds.observe(time.perf_counter() - t)
         if m is None or m.matched_fraction < self.settings.extend_min_fraction:
