@@ -1,10 +1,10 @@
-# Entry points: make install | make run | make test | make bench
+# Entry points: make install | make run | make check | make test | make bench
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 
-.PHONY: install run test lint bench openapi clean
+.PHONY: install run check test lint bench openapi clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -20,13 +20,19 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 install: $(VENV)/.installed
 
+# No flags: every setting (database, address, port, ...) comes from ROOMREC_* or its default.
 run: $(VENV)/.installed
-	$(BIN)/roomrec serve --db ./roomrec.db --host 127.0.0.1 --port 8080
+	$(BIN)/roomrec serve
 
 lint: $(STAMP)
 	$(BIN)/ruff check roomrec_core service tests bench
 	$(BIN)/mypy
 
+# The fast loop: lint and the core and service tests.
+check: $(STAMP) lint
+	$(BIN)/pytest tests/core tests/service -q
+
+# The whole suite: end-to-end, real logs, packaging (several minutes).
 test: $(STAMP) lint
 	$(BIN)/pytest -q
 
