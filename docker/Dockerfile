@@ -10,12 +10,16 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     NUMBA_CACHE_DIR=/app/.numba-cache
 
 WORKDIR /app
-COPY pyproject.toml README.md alembic.ini* ./
-COPY roomrec_core ./roomrec_core
-COPY service ./service
-COPY migrations ./migrations
-# Editable install: the daemon finds migrations/ beside service/ in /app.
-RUN pip install -e '.[postgres]'
+# Build the wheel from the sources (migrations/ goes in as the package roomrec_migrations)
+# and install it with the postgres extra; the sources are not kept in the image.
+COPY pyproject.toml README.md /tmp/src/
+COPY roomrec_core /tmp/src/roomrec_core
+COPY service /tmp/src/service
+COPY migrations /tmp/src/migrations
+RUN ln -s migrations /tmp/src/roomrec_migrations \
+    && pip wheel --no-deps --wheel-dir /tmp/wheels /tmp/src \
+    && pip install "$(ls /tmp/wheels/roomrec-*.whl)[postgres]" \
+    && rm -rf /tmp/src /tmp/wheels
 # Compile the recognition kernels into the image (the daemon would do it on start-up).
 RUN python -c "from roomrec_core import kernels; kernels.warm_up()" \
     && chmod -R a+rX "$NUMBA_CACHE_DIR"

@@ -2,11 +2,13 @@
 
 SQLite gets WAL, foreign keys, a busy timeout and ``BEGIN IMMEDIATE`` for write
 transactions (so two writers queue on the lock instead of failing on a stale snapshot).
-The schema is changed only by the Alembic migrations in ``migrations/``.
+The schema is changed only by the Alembic migrations in ``migrations/``, installed as the
+package ``roomrec_migrations`` (the wheel ships it; an editable install maps it to the folder).
 """
 
 from __future__ import annotations
 
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +17,7 @@ from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event, inspect
 from sqlalchemy.engine import make_url
 
-MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
+MIGRATIONS_PACKAGE = "roomrec_migrations"
 
 # Execution option that makes a SQLite transaction start with BEGIN IMMEDIATE.
 WRITE_OPTION = "roomrec_write"
@@ -63,10 +65,34 @@ def make_engine(
     return engine
 
 
+def migrations_dir() -> Path:
+    """The Alembic script directory (``env.py``, ``versions/``), wherever roomrec is installed.
+
+    Raises
+    ------
+    RuntimeError
+        The migrations are not installed (an editable install older than them) or not files
+        on disk (e.g. roomrec imported from a zip archive).
+    """
+    try:
+        root = resources.files(MIGRATIONS_PACKAGE)
+    except ModuleNotFoundError as exc:
+        raise RuntimeError(
+            f"the migrations ({MIGRATIONS_PACKAGE}) are not installed: reinstall roomrec "
+            "(make install, or pip install -e . in the repository)"
+        ) from exc
+    if not isinstance(root, Path) or not (root / "env.py").is_file():
+        raise RuntimeError(
+            f"the migrations ({MIGRATIONS_PACKAGE}) are not a folder on disk: {root!r}; "
+            "install roomrec from its wheel or the repository (pip install .)"
+        )
+    return root.resolve()
+
+
 def alembic_config(engine: Engine) -> Config:
     """An Alembic configuration for ``engine``, independent of the working directory."""
     cfg = Config()
-    cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
+    cfg.set_main_option("script_location", str(migrations_dir()))
     cfg.set_main_option(
         "sqlalchemy.url", engine.url.render_as_string(hide_password=False).replace("%", "%%")
     )

@@ -48,3 +48,12 @@ def test_compose_runs_the_daemon_with_a_volume_and_has_a_postgres_fleet_profile(
     for service in fleet:
         assert any("postgresql" in part for part in service["command"])
     assert set(compose["volumes"]) >= {"roomrec-data", "postgres-data"}
+
+
+def test_dockerfile_installs_the_wheel_with_its_migrations_not_the_source_tree() -> None:
+    runs = " ".join(rest for keyword, rest in dockerfile_instructions() if keyword == "RUN")
+    copies = [rest.split() for keyword, rest in dockerfile_instructions() if keyword == "COPY"]
+    assert "pip wheel" in runs and ".whl" in runs
+    assert "pip install -e" not in runs and "--editable" not in runs
+    assert any(parts[0] == "migrations" for parts in copies)
+    assert "roomrec_migrations" in runs  # the link the wheel's package comes through

@@ -1,13 +1,27 @@
-"""What the shipped code imports is installed by `make install` (the main dependencies)."""
+"""What the shipped code imports is installed by `make install` (the main dependencies); the
+wheel ships everything the daemon needs (its migrations too)."""
 
 from __future__ import annotations
 
 import ast
 import importlib.metadata as md
+import os
 import re
+import shutil
+import site
+import sqlite3
+import subprocess
 import sys
+import time
 import tomllib
+import zipfile
 from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from service.launch import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ("roomrec_core", "service")
@@ -62,3 +76,92 @@ def test_every_third_party_import_of_the_shipped_code_is_installed_by_make_insta
     assert not missing, (
         f"imported by roomrec_core/service, not installed by make install: {missing}"
     )
+
+
+NOT_SOURCES = (
+    ".git",
+    ".venv",
+    "build",
+    "dist",
+    "*.egg-info",
+    "__pycache__",
+    ".*_cache",
+    ".hypothesis",
+    "roomrec.db*",
+)
+
+
+def _run(*cmd: str | Path, **kwargs: Any) -> str:
+    done = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kwargs)
+    assert done.returncode == 0, f"{cmd} failed:\n{done.stdout}\n{done.stderr}"
+    return done.stdout
+
+
+def _wheel_venv(tmp_path: Path) -> tuple[Path, Path]:
+    """Build the wheel from a clean copy of the sources (a build in the tree would reuse a
+    stale ``build/``) and install it (no dependencies) into a new venv that borrows this
+    interpreter's installed dependencies through a ``.pth`` file (their ``.pth`` files, the
+    editable install's among them, are not run there); the wheel and the venv."""
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, symlinks=True, ignore=shutil.ignore_patterns(*NOT_SOURCES))
+    _run(sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", tmp_path / "dist", src)
+    (wheel,) = (tmp_path / "dist").glob("roomrec-*.whl")
+    venv = tmp_path / "venv"
+    _run(sys.executable, "-m", "venv", "--without-pip", venv)
+    python = venv / "bin" / "python"
+    purelib = _run(python, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))")
+    (Path(purelib.strip()) / "roomrec-test-deps.pth").write_text("\n".join(site.getsitepackages()))
+    _run(sys.executable, "-m", "pip", "--python", python, "install", "-q", "--no-deps", wheel)
+    return wheel, venv
+
+
+@pytest.mark.slow
+def test_the_wheel_ships_the_migrations_and_its_daemon_serves(tmp_path: Path) -> None:
+    wheel, venv = _wheel_venv(tmp_path)
+    names = set(zipfile.ZipFile(wheel).namelist())
+    versions = {
+        f"roomrec_migrations/versions/{p.name}" for p in ROOT.glob("migrations/versions/*.py")
+    }
+    assert {"roomrec_migrations/env.py", "roomrec_migrations/script.py.mako"} | versions <= names
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("ROOMREC_", "PYTHON"))}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
+    where = _run(
+        venv / "bin" / "python",
+        "-c",
+        "import roomrec_core, roomrec_migrations, service; "
+        "print(roomrec_core.__file__, roomrec_migrations.__file__, service.__file__)",
+        cwd=tmp_path,  # not the repository: nothing may come from the source tree
+        env=env,
+    ).split()
+    assert all(Path(p).is_relative_to(venv) for p in where), where
+    port, db_path = free_port(), tmp_path / "wheel.db"
+    with open(tmp_path / "serve.log", "wb") as log:
+        proc = subprocess.Popen(
+            [venv / "bin" / "roomrec", "serve", "--db", db_path, "--port", str(port)],
+            cwd=tmp_path,
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+    try:
+        assert _healthz(proc, f"http://127.0.0.1:{port}") == 200, (
+            tmp_path / "serve.log"
+        ).read_text()
+        assert httpx.get(f"http://127.0.0.1:{port}/v1/rooms").json()["count"] == 0
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    with sqlite3.connect(db_path) as conn:
+        tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master")}
+    assert {"alembic_version", "rooms", "scans"} <= tables
+
+
+def _healthz(proc: subprocess.Popen[bytes], base_url: str, timeout_s: float = 120.0) -> int | None:
+    """``GET /healthz``'s status once the daemon answers; None if it exits or never answers."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            return httpx.get(base_url + "/healthz", timeout=2.0).status_code
+        except httpx.TransportError:
+            time.sleep(0.2)
+    return None
