@@ -19,7 +19,7 @@ from service.settings import Settings
 from service.store import tables
 
 REPO = Path(__file__).resolve().parents[2]
-API_MD = REPO.parent / "shared" / "docs" / "api.md"
+API_MD = REPO / "docs" / "api.md"
 
 
 def test_settings_defaults_are_safe() -> None:
@@ -116,9 +116,7 @@ def test_operation_ids_are_tag_dash_name_and_unique() -> None:
         assert re.fullmatch(r"[a-z]+-[a-z0-9-]+", op_id), op_id
 
 
-def test_every_path_of_the_contract_is_served() -> None:
-    if not API_MD.is_file():
-        pytest.skip(f"{API_MD} is absent")
+def test_every_path_of_the_contract_is_served_and_every_served_path_is_in_it() -> None:
     doc = json.loads(openapi_document())
     served = {
         (method.upper(), re.sub(r"\{[^}]+\}", "{}", path))
@@ -130,6 +128,20 @@ def test_every_path_of_the_contract_is_served() -> None:
         wanted.add((method, re.sub(r"\{[^}]+\}", "{}", path)))
     assert wanted, "no endpoints found in api.md"
     assert wanted <= served, sorted(wanted - served)
+    assert served <= wanted, f"document these in docs/api.md: {sorted(served - wanted)}"
+
+
+def test_every_field_of_the_api_is_named_in_the_contract() -> None:
+    schemas = json.loads(openapi_document())["components"]["schemas"]
+    text = API_MD.read_text()
+    missing = {
+        name: unnamed
+        for name, schema in schemas.items()
+        if (
+            unnamed := [f for f in schema.get("properties", {}) if not re.search(rf"\b{f}\b", text)]
+        )
+    }
+    assert not missing, f"describe these fields in docs/api.md: {missing}"
 
 
 def test_the_migrations_build_exactly_the_orm_tables(tmp_path: Path) -> None:
