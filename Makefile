@@ -24,7 +24,7 @@ run: $(VENV)/.installed
 	$(BIN)/roomrec serve --db ./roomrec.db --host 127.0.0.1 --port 8080
 
 lint: $(STAMP)
-	$(BIN)/ruff check roomrec_core service tests bench
+	$(BIN)/ruff check roomrec_core service roomrec_eval tests bench
 	$(BIN)/mypy
 
 test: $(STAMP) lint

@@ -49,7 +49,7 @@ from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import Decision, decide, match
-from service.eval_carmen import MAX_ERROR_M, MAX_ERROR_RAD
+from roomrec_eval.carmen import MAX_ERROR_M, MAX_ERROR_RAD
 
 THRESHOLD = 0.7
 KEEP = 8  # decide()'s default prerank_keep

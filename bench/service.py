@@ -24,7 +24,7 @@ import httpx
 import numpy as np
 
 from roomrec_core import occupied_cells, sim
-from service.launch import daemon_process
+from roomrec_eval.launch import daemon_process
 
 SEED = 20260105
 N_ROOMS = 5

@@ -14,16 +14,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     commands.add_serve(sub)
     commands.add_export_openapi(sub)
-    commands.add_demo(sub)
-
-    ev = sub.add_parser("eval", help="evaluate recognition on real logs or the memo's experiment")
-    ev_sub = ev.add_subparsers(dest="eval_command", required=True)
-    from service import eval_carmen, eval_duplicates, eval_paper, eval_replay
-
-    eval_carmen.add_parser(ev_sub)
-    eval_duplicates.add_parser(ev_sub)
-    eval_paper.add_parser(ev_sub)
-    eval_replay.add_parser(ev_sub)
+    # The demo and the evaluations are not the daemon: they live in roomrec_eval, the one
+    # place the service names it. An install without it (the daemon's image) still serves.
+    try:
+        from roomrec_eval.cli import add_subcommands
+    except ModuleNotFoundError as exc:
+        if exc.name != "roomrec_eval":
+            raise
+    else:
+        add_subcommands(sub)
     return parser
 
 

@@ -1,4 +1,4 @@
-"""Sub-commands of ``roomrec`` that run the daemon: serve, export-openapi, demo."""
+"""Sub-commands of ``roomrec`` that run the daemon: serve, export-openapi."""
 
 from __future__ import annotations
 
@@ -75,8 +75,3 @@ def add_export_openapi(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser("export-openapi", help="print the OpenAPI document")
     p.set_defaults(func=_export_openapi)
 
-
-def add_demo(sub: Any) -> None:
-    from service import demo
-
-    demo.add_parser(sub)

@@ -17,8 +17,8 @@ LONG_FUNCTIONS_ALLOWED = {
     "roomrec_core/kernels.py",  # numba kernels: one loop nest each
     "migrations/versions/0001_initial.py",  # the initial schema
 }
-# TODO(issue 8): modules not yet split by their owners (moving to roomrec_eval/).
-MODULES_NOT_YET_SPLIT = {"service/eval_paper.py"}
+# TODO(issue 8): modules not yet split by their owners.
+MODULES_NOT_YET_SPLIT: set[str] = set()
 # TODO(issue 8): functions over the limit, not yet split (the evaluation modules move to
 # roomrec_eval/; the core's are numerical steps to cut into named sub-steps).
 FUNCTIONS_NOT_YET_SPLIT = {
@@ -32,12 +32,12 @@ FUNCTIONS_NOT_YET_SPLIT = {
     "roomrec_core/sim/rooms.py:make_room",
     "roomrec_core/sim/scan.py:scan_segments",
     "roomrec_core/stereo/segments.py:fit_segments",
-    "service/demo.py:simulated_part",
-    "service/eval_carmen.py:evaluate",
-    "service/eval_paper.py:_judge",
-    "service/eval_paper.py:run_trial",
-    "service/eval_paper.py:format_table",
-    "service/eval_replay.py:replay",
+    "roomrec_eval/demo.py:simulated_part",
+    "roomrec_eval/carmen.py:evaluate",
+    "roomrec_eval/paper.py:_judge",
+    "roomrec_eval/paper.py:run_trial",
+    "roomrec_eval/paper.py:format_table",
+    "roomrec_eval/replay.py:replay",
 }
 
 
@@ -96,6 +96,11 @@ def _offending(paths: Iterator[Path], banned: tuple[str, ...], **kw: bool) -> li
 
 def test_the_core_imports_neither_the_service_nor_the_evaluation() -> None:
     assert _offending(_modules("roomrec_core"), ("service", "roomrec_eval")) == []
+
+
+def test_the_evaluation_does_not_import_the_service() -> None:
+    """It drives the daemon over HTTP only (``python -m service.cli serve`` in a child)."""
+    assert _offending(_modules("roomrec_eval"), ("service",)) == []
 
 
 def test_the_service_does_not_import_the_evaluation() -> None:

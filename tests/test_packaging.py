@@ -10,7 +10,7 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ("roomrec_core", "service")
+SHIPPED = ("roomrec_core", "service", "roomrec_eval")
 
 
 def _imported_modules() -> set[str]:
@@ -60,5 +60,5 @@ def test_every_third_party_import_of_the_shipped_code_is_installed_by_make_insta
         & (installed | extras)
     }
     assert not missing, (
-        f"imported by roomrec_core/service, not installed by make install: {missing}"
+        f"imported by roomrec_core/service/roomrec_eval, not installed by make install: {missing}"
     )

@@ -24,7 +24,7 @@ from fastapi.testclient import TestClient
 
 from roomrec_core import Pose2
 from roomrec_core.datasets import StationView, load_station_views
-from service.eval_carmen import MAX_ERROR_M, MAX_ERROR_RAD
+from roomrec_eval.carmen import MAX_ERROR_M, MAX_ERROR_RAD
 from tests.support import make_client
 
 pytestmark = pytest.mark.slow

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from roomrec_eval.demo import DEFAULT_LOG
 from service.cli import main
-from service.demo import DEFAULT_LOG
 
 pytestmark = pytest.mark.slow
 

@@ -13,7 +13,7 @@ from roomrec_core.datasets.carmen import (
     map_sharpness,
     read_scans,
 )
-from service.eval_carmen import evaluate
+from roomrec_eval.carmen import evaluate
 
 LOGS = ("intel", "aces", "csail", "freiburg-101")
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from service.eval_duplicates import evaluate
+from roomrec_eval.duplicates import evaluate
 
 
 @pytest.mark.slow

@@ -10,7 +10,7 @@ import pytest
 from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import Candidate, Decision, Match
-from service.eval_paper import PaperResult, PaperSetup, format_table, run_paper_experiment
+from roomrec_eval.paper import PaperResult, PaperSetup, format_table, run_paper_experiment
 
 SMALL = PaperSetup(n_first=3, n_second=2, n_third=2)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from service.eval_replay import replay
+from roomrec_eval.replay import replay
 
 
 @pytest.mark.slow

@@ -31,7 +31,7 @@ import httpx
 import numpy as np
 
 from roomrec_core import Pose2
-from service.launch import Daemon, daemon_process
+from roomrec_eval.launch import Daemon, daemon_process
 
 DEFAULT_LOG = Path(__file__).resolve().parents[1] / "examples" / "intel-corrected.log.gz"
 WRONG_M = 0.5

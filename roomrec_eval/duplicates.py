@@ -31,7 +31,7 @@ from roomrec_core import RoomModel
 from roomrec_core.datasets.carmen import load_station_views
 from roomrec_core.duplicates import find_duplicates, merge_duplicate
 from roomrec_core.geometry import Pose2
-from service.eval_carmen import MAX_ERROR_M, MAX_ERROR_RAD
+from roomrec_eval.carmen import MAX_ERROR_M, MAX_ERROR_RAD
 
 LEFT_OVERLAP = 0.7
 

@@ -33,8 +33,8 @@ import numpy as np
 
 from roomrec_core.datasets.carmen import load_station_views
 from roomrec_core.geometry import Pose2
-from service.eval_carmen import MAX_ERROR_M, MAX_ERROR_RAD
-from service.launch import daemon_process
+from roomrec_eval.carmen import MAX_ERROR_M, MAX_ERROR_RAD
+from roomrec_eval.launch import daemon_process
 
 
 @dataclass(frozen=True)
