@@ -24,7 +24,8 @@ What is printed
   (the daemon keeps models in memory); its build time is printed apart.
 * Index recall: among the queries whose true room the full fit recognizes
   (``match(true model, data)`` reaches the threshold at a pose within 0.5 m / 5 degrees
-  of the truth), the share whose true room ``prerank`` keeps, at 1, 4, 8 and 16 kept.
+  of the truth, ``roomrec_eval.truth``), the share whose true room ``prerank`` keeps, at
+  1, 4, 8 and 16 kept.
 * Recall of ``decide`` (recognized, right room, right pose) over all queries; the same
   for ``decide`` keeping 8 rooms instead of 16 (time and recall); and on
   the first few queries the full loop (``decide`` fitting every room), side by side,
@@ -49,7 +50,7 @@ from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import Decision, decide, match
-from roomrec_eval.carmen import MAX_ERROR_M, MAX_ERROR_RAD
+from roomrec_eval.truth import is_wrong
 
 THRESHOLD = 0.7
 KEEP = 8  # decide()'s default prerank_keep
@@ -148,8 +149,7 @@ def fast_scan(
 def _right(dec: Decision, room_id: int, truth: Pose2) -> bool:
     if dec.outcome != "recognized" or dec.room_id != room_id or dec.match is None:
         return False
-    dist, ang = dec.match.pose.distance_to(truth)
-    return dist <= MAX_ERROR_M and ang <= MAX_ERROR_RAD
+    return not is_wrong(dec.match.pose, truth)
 
 
 @dataclass(frozen=True)
@@ -227,8 +227,7 @@ def run(world: World, n_rooms: int, n_queries: int, n_full: int, rng: np.random.
         if (
             m is not None
             and m.matched_fraction >= THRESHOLD
-            and m.pose.distance_to(model_from_data)[0] <= MAX_ERROR_M
-            and m.pose.distance_to(model_from_data)[1] <= MAX_ERROR_RAD
+            and not is_wrong(m.pose, model_from_data)
         ):
             truth_rank.append(kept.index(rid) if rid in kept else 2 * KEEP)
         if q < n_full:

@@ -1,7 +1,8 @@
 """Benchmark of ``match`` on true pairs of a real log (intel), with Open3D side by side.
 
 True pairs: two station views of the intel log whose true overlap is high (at least 80% of
-the second view's cells within one cell of the first's under the corrected poses). A match is
+the second view's cells within one cell of the first's under the corrected poses: the
+``coverage`` of ``roomrec_eval.truth``). A match is
 right when its pose is within 0.3 m / 3 degrees of the truth. The time is the wall time of
 ``match`` with the model's lookup already built (models are built once and matched many
 times); the one-off cost of building a model's lookup is printed apart.
@@ -19,12 +20,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from roomrec_core import Pose2, RoomModel, match
 from roomrec_core.align import model_lines
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.fit import model_lookup
+from roomrec_eval.truth import coverage
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 LOG = SHARED / "data" / "carmen" / "intel-corrected.log.gz"
@@ -40,13 +41,11 @@ def true_pairs(
     """Pairs (model view, data view, true model_from_data) with high true overlap."""
     out = []
     for i, a in enumerate(views):
-        tree = cKDTree(a.points_xy)
         for b in views[i + 1 :]:
             rel = a.world_from_scan.inverse() @ b.world_from_scan
             if math.hypot(rel.x, rel.y) > 16.0:
                 continue
-            d, _ = tree.query(rel.apply(b.points_xy), distance_upper_bound=0.3)
-            if np.mean(np.isfinite(d)) >= min_overlap:
+            if coverage(a, b) >= min_overlap:
                 out.append((a, b, rel))
     rng = np.random.default_rng(0)
     if len(out) > max_pairs:

@@ -12,9 +12,9 @@ visited only once and puts far more look-alike views among the candidates: a har
 
 A query *has a true match* when some model covers at least 70% of its cells under the true
 poses. A recognition is *true* when the recognized model covers the query's place (at least
-half of its cells under the truth) and the pose is within 0.5 m / 5 degrees of the truth;
-any other recognition is *false*. A different station that covers the same place is a true
-recognition when its pose is right.
+half of its cells under the truth) and the pose is within 0.5 m / 5 degrees of the truth
+(both defined in :mod:`roomrec_eval.truth`); any other recognition is *false*. A different
+station that covers the same place is a true recognition when its pose is right.
 """
 
 from __future__ import annotations
@@ -23,22 +23,23 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from roomrec_core import RoomModel, decide
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.geometry import Pose2
-
-TRUE_MATCH_COVERAGE = 0.7
-COVERS_PLACE = 0.5
-MAX_ERROR_M = 0.5
-MAX_ERROR_RAD = math.radians(5.0)
+from roomrec_eval.truth import (
+    COVERS_PLACE,
+    TRUE_MATCH_COVERAGE,
+    coverage,
+    error_is_wrong,
+    pose_error,
+)
 
 
 @dataclass(frozen=True)
@@ -99,15 +100,71 @@ class CarmenReport:
         return self.recognized_with_true_match / self.with_true_match
 
 
-def coverage(model: StationView, query: StationView, *, radius_m: float = 0.3) -> float:
-    """Share of the query's cells within ``radius_m`` of a model cell under the true poses."""
-    if len(model.points_xy) == 0 or len(query.points_xy) == 0:
-        return 0.0
-    model_from_query = model.world_from_scan.inverse() @ query.world_from_scan
-    d, _ = cKDTree(model.points_xy).query(
-        model_from_query.apply(query.points_xy), distance_upper_bound=radius_m
+def _split(
+    views: list[StationView],
+    protocol: Literal["split", "leave-out"],
+    max_queries: int | None,
+) -> tuple[list[StationView], list[StationView]]:
+    """The model views and the query views of ``protocol``, at most ``max_queries`` of those."""
+    if protocol == "split":
+        model_views, query_views = views[: len(views) // 2], views[len(views) // 2 :]
+    elif protocol == "leave-out":
+        model_views, query_views = views, views[::2]
+    else:
+        raise ValueError(f"protocol must be 'split' or 'leave-out', got {protocol!r}")
+    if max_queries is not None and max_queries < len(query_views):
+        pick = np.linspace(0, len(query_views) - 1, max_queries).round().astype(int)
+        query_views = [query_views[i] for i in np.unique(pick)]
+    return model_views, query_views
+
+
+def _judge(
+    query: StationView,
+    candidates: Mapping[int, RoomModel],
+    by_id: Mapping[int, StationView],
+    threshold: float,
+    keep: int,
+    options: Mapping[str, Any],
+) -> QueryResult:
+    """Decide one query against ``candidates`` and check the decision against the truth."""
+    cov = {i: coverage(by_id[i], query) for i in candidates}
+    has_true = max(cov.values(), default=0.0) >= TRUE_MATCH_COVERAGE
+    d = decide(candidates, query.points_xy, threshold, prerank_keep=keep, **options)
+    correct: bool | None = None
+    err_m = err_rad = math.nan
+    if d.outcome == "recognized" and d.room_id is not None and d.match is not None:
+        truth: Pose2 = by_id[d.room_id].world_from_scan.inverse() @ query.world_from_scan
+        err_m, err_rad = pose_error(d.match.pose, truth)
+        correct = cov[d.room_id] >= COVERS_PLACE and not error_is_wrong(err_m, err_rad)
+    return QueryResult(query.index, d.outcome, d.room_id, has_true, correct, err_m, err_rad)
+
+
+def _report(
+    log: str | Path, n_models: int, results: list[QueryResult], seconds: float
+) -> CarmenReport:
+    """Count the outcomes and the pose errors of the true recognitions."""
+    true_rec = [r for r in results if r.correct is True]
+    errs_m = np.array([r.error_m for r in true_rec])
+    errs_rad = np.array([r.error_rad for r in true_rec])
+    nan = math.nan
+    return CarmenReport(
+        log=Path(log).name,
+        models=n_models,
+        queries=len(results),
+        with_true_match=sum(r.has_true_match for r in results),
+        recognized=len(true_rec),
+        false_recognitions=sum(r.correct is False for r in results),
+        ambiguous=sum(r.outcome == "ambiguous" for r in results),
+        unrecognized=sum(r.outcome == "unrecognized" for r in results),
+        recognized_with_true_match=sum(r.correct is True and r.has_true_match for r in results),
+        missed=sum(r.has_true_match and r.correct is None for r in results),
+        pose_error_median_m=float(np.median(errs_m)) if len(errs_m) else nan,
+        pose_error_max_m=float(errs_m.max()) if len(errs_m) else nan,
+        pose_error_median_rad=float(np.median(errs_rad)) if len(errs_rad) else nan,
+        pose_error_max_rad=float(errs_rad.max()) if len(errs_rad) else nan,
+        results=tuple(results),
+        seconds=seconds,
     )
-    return float(np.mean(np.isfinite(d)))
 
 
 def evaluate(
@@ -148,15 +205,7 @@ def evaluate(
     views = load_station_views(
         log, spacing_m=spacing_m, window_m=window_m, view_range_m=view_range_m
     )
-    if protocol == "split":
-        model_views, query_views = views[: len(views) // 2], views[len(views) // 2 :]
-    elif protocol == "leave-out":
-        model_views, query_views = views, views[::2]
-    else:
-        raise ValueError(f"protocol must be 'split' or 'leave-out', got {protocol!r}")
-    if max_queries is not None and max_queries < len(query_views):
-        pick = np.linspace(0, len(query_views) - 1, max_queries).round().astype(int)
-        query_views = [query_views[i] for i in np.unique(pick)]
+    model_views, query_views = _split(views, protocol, max_queries)
     models = {v.index: RoomModel.from_points(v.points_xy) for v in model_views}
     by_id = {v.index: v for v in model_views}
     keep = len(models) if prerank_keep is None else prerank_keep
@@ -168,46 +217,10 @@ def evaluate(
         candidates = models
         if protocol == "leave-out":
             candidates = {i: m for i, m in models.items() if abs(i - q.index) > neighbour_views}
-        cov = {i: coverage(by_id[i], q) for i in candidates}
-        has_true = max(cov.values(), default=0.0) >= TRUE_MATCH_COVERAGE
-        d = decide(candidates, q.points_xy, threshold, prerank_keep=keep, **options)
-        correct: bool | None = None
-        err_m = err_rad = math.nan
-        if d.outcome == "recognized" and d.room_id is not None and d.match is not None:
-            truth: Pose2 = by_id[d.room_id].world_from_scan.inverse() @ q.world_from_scan
-            err_m, err_rad = d.match.pose.distance_to(truth)
-            correct = (
-                cov[d.room_id] >= COVERS_PLACE and err_m <= MAX_ERROR_M and err_rad <= MAX_ERROR_RAD
-            )
-        results.append(
-            QueryResult(q.index, d.outcome, d.room_id, has_true, correct, err_m, err_rad)
-        )
+        results.append(_judge(q, candidates, by_id, threshold, keep, options))
         if progress is not None and (n + 1) % 10 == 0:
             progress(f"{Path(log).name}: {n + 1}/{len(query_views)} queries")
-    seconds = time.perf_counter() - t0
-
-    true_rec = [r for r in results if r.correct is True]
-    errs_m = np.array([r.error_m for r in true_rec])
-    errs_rad = np.array([r.error_rad for r in true_rec])
-    nan = math.nan
-    return CarmenReport(
-        log=Path(log).name,
-        models=len(models),
-        queries=len(results),
-        with_true_match=sum(r.has_true_match for r in results),
-        recognized=len(true_rec),
-        false_recognitions=sum(r.correct is False for r in results),
-        ambiguous=sum(r.outcome == "ambiguous" for r in results),
-        unrecognized=sum(r.outcome == "unrecognized" for r in results),
-        recognized_with_true_match=sum(r.correct is True and r.has_true_match for r in results),
-        missed=sum(r.has_true_match and r.correct is None for r in results),
-        pose_error_median_m=float(np.median(errs_m)) if len(errs_m) else nan,
-        pose_error_max_m=float(errs_m.max()) if len(errs_m) else nan,
-        pose_error_median_rad=float(np.median(errs_rad)) if len(errs_rad) else nan,
-        pose_error_max_rad=float(errs_rad.max()) if len(errs_rad) else nan,
-        results=tuple(results),
-        seconds=seconds,
-    )
+    return _report(log, len(models), results, time.perf_counter() - t0)
 
 
 def format_report(r: CarmenReport) -> str:

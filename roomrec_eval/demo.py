@@ -32,10 +32,9 @@ import numpy as np
 
 from roomrec_core import Pose2
 from roomrec_eval.launch import Daemon, daemon_process
+from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_error
 
 DEFAULT_LOG = Path(__file__).resolve().parents[1] / "examples" / "intel-corrected.log.gz"
-WRONG_M = 0.5
-WRONG_RAD = math.radians(5.0)
 SIM_VISITS = ("lab", "office", "store", "lab", "office", "store", "office")
 
 
@@ -54,7 +53,7 @@ class PhaseReport:
         if error is not None:
             self.errors_m.append(error[0])
             self.errors_rad.append(error[1])
-            if error[0] > WRONG_M or error[1] > WRONG_RAD:
+            if error_is_wrong(*error):
                 self.wrong += 1
 
     def line(self) -> str:
@@ -89,10 +88,6 @@ def say(text: str = "") -> None:
 def pose_of(answer: dict[str, Any]) -> Pose2:
     p = answer["pose"]
     return Pose2(float(p["x"]), float(p["y"]), float(p["theta"]))
-
-
-def pose_error(got: Pose2, truth: Pose2) -> tuple[float, float]:
-    return got.distance_to(truth)
 
 
 def fmt_pose(p: Pose2) -> str:
@@ -307,8 +302,8 @@ def summarize(report: DemoReport, daemon: Daemon, *, keep_running: bool) -> None
         f"{report.merged} duplicate rooms merged"
     )
     say(
-        f"  wrong recognitions (wrong room, or pose off by more than {WRONG_M} m / "
-        f"{math.degrees(WRONG_RAD):.0f} deg): {report.wrong}"
+        f"  wrong recognitions (wrong room, or pose off by more than {MAX_ERROR_M} m / "
+        f"{math.degrees(MAX_ERROR_RAD):.0f} deg): {report.wrong}"
     )
     if keep_running:
         say()

@@ -8,9 +8,10 @@ the daemon's scheduled job would, until a round merges nothing.
 
 The corrected poses give the truth. A room's frame is the frame of the view that founded it,
 so a merge's true ``survivor_from_absorbed`` is ``world_from_survivor^-1 @
-world_from_absorbed``; a merge whose transform is off by more than 0.5 m / 5 degrees is a
-*false merge* (it corrupts the map). What is left unmerged is counted as the pairs of final
-rooms that still overlap under the truth (70 % of the smaller one's points within one cell).
+world_from_absorbed``; a merge whose transform is off by more than 0.5 m / 5 degrees
+(:mod:`roomrec_eval.truth`) is a *false merge* (it corrupts the map). What is left unmerged
+is counted as the pairs of final rooms that still overlap under the truth (70 % of the
+smaller one's points within one cell).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from roomrec_core import RoomModel
 from roomrec_core.datasets.carmen import load_station_views
 from roomrec_core.duplicates import find_duplicates, merge_duplicate
 from roomrec_core.geometry import Pose2
-from roomrec_eval.carmen import MAX_ERROR_M, MAX_ERROR_RAD
+from roomrec_eval.truth import error_is_wrong, pose_error
 
 LEFT_OVERLAP = 0.7
 
@@ -118,8 +119,8 @@ def evaluate(
         false = 0
         for p in pairs:
             truth = world_from_room[p.survivor_id].inverse() @ world_from_room[p.absorbed_id]
-            err_m, err_rad = p.survivor_from_absorbed.distance_to(truth)
-            if err_m > MAX_ERROR_M or err_rad > MAX_ERROR_RAD:
+            err_m, err_rad = pose_error(p.survivor_from_absorbed, truth)
+            if error_is_wrong(err_m, err_rad):
                 false += 1
             else:
                 errors.append((err_m, err_rad))

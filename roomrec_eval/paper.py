@@ -37,7 +37,6 @@ candidate).
 from __future__ import annotations
 
 import argparse
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -48,6 +47,7 @@ from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.model import RoomModel, merge_scan, prune
 from roomrec_core.recognize import Decision, decide, match
 from roomrec_core.sim import SimRoom, make_room, random_pose_in, scan
+from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_error
 
 DecideFn = Callable[[Mapping[int, RoomModel], FloatArray, float], Decision]
 
@@ -202,8 +202,9 @@ class PaperSetup:
     """The rooms and data sets of the experiment (the memo's numbers by default).
 
     Sizes in metres; the memo's rooms 914 and 913 have similar dimensions, the third
-    room another size and shape. ``weighted_min_weight``: the low-weight elimination of
-    the weighted models (2: points seen only once are dropped).
+    room another size and shape. The pose-error limits are the project's
+    (:mod:`roomrec_eval.truth`) unless set here. ``weighted_min_weight``: the low-weight
+    elimination of the weighted models (2: points seen only once are dropped).
     """
 
     n_first: int = 11
@@ -212,8 +213,8 @@ class PaperSetup:
     first_size_m: tuple[float, float] = (7.3, 5.8)
     second_size_m: tuple[float, float] = (6.8, 6.2)
     third_size_m: tuple[float, float] = (9.5, 6.5)
-    max_pose_error_m: float = 0.5
-    max_pose_error_rad: float = math.radians(5.0)
+    max_pose_error_m: float = MAX_ERROR_M
+    max_pose_error_rad: float = MAX_ERROR_RAD
     weighted_min_weight: float = 2.0
 
 
@@ -245,12 +246,14 @@ def _judge(
     def pose_ok(model_id: int, pose: Pose2) -> tuple[bool, float, float]:
         # The true transform: the data's scan frame in the model's (room) frame.
         truth = pose_of[model_id].inverse() @ data_pose
-        err_m, err_rad = pose.distance_to(truth)
-        return (
-            err_m <= setup.max_pose_error_m and err_rad <= setup.max_pose_error_rad,
+        err_m, err_rad = pose_error(pose, truth)
+        wrong = error_is_wrong(
             err_m,
             err_rad,
+            max_error_m=setup.max_pose_error_m,
+            max_error_rad=setup.max_pose_error_rad,
         )
+        return not wrong, err_m, err_rad
 
     # Every (data, model) pair offered; a pair the decision did not fit is not accepted.
     same = sum(1 for room in room_of.values() if room == own_room)

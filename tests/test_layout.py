@@ -33,11 +33,9 @@ FUNCTIONS_NOT_YET_SPLIT = {
     "roomrec_core/sim/scan.py:scan_segments",
     "roomrec_core/stereo/segments.py:fit_segments",
     "roomrec_eval/demo.py:simulated_part",
-    "roomrec_eval/carmen.py:evaluate",
     "roomrec_eval/paper.py:_judge",
     "roomrec_eval/paper.py:run_trial",
     "roomrec_eval/paper.py:format_table",
-    "roomrec_eval/replay.py:replay",
 }
 
 

@@ -14,6 +14,7 @@ from roomrec_core.index import IndexConfig, RoomIndex, pair_histogram, prerank
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import match
 from roomrec_core.sim import make_building, random_pose_in, scan
+from roomrec_eval.truth import is_wrong
 
 N_ROOMS = 24
 
@@ -43,8 +44,7 @@ def test_true_room_is_kept_whenever_the_full_fit_recognizes_it(building) -> None
         m = match(models[room_id], data)
         if m is None or m.matched_fraction < 0.7:
             continue
-        dist, ang = m.pose.distance_to(truth)
-        if dist > 0.5 or ang > math.radians(5):
+        if is_wrong(m.pose, truth):
             continue
         recognizable += 1
         kept += room_id in prerank(models, data, keep=4)

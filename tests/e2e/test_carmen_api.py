@@ -6,13 +6,13 @@ by the job, later views come as lost queries (hint null) and as a tracked robot.
 recognition is compared with the truth: the room frame is the scan frame of the room's origin
 scan, so the true pose of view ``v`` in room ``r`` is ``world_from_origin(r)^-1 @
 world_from_scan(v)``; merges keep the survivor's frame and must bring the absorbed frame in
-with the true transform. No recognition may be off by more than 0.5 m or 5 degrees.
+with the true transform. No recognition may be off by more than 0.5 m or 5 degrees. The truth
+is checked by the code of ``roomrec eval replay`` (``roomrec_eval.replay.RoomFrames``).
 """
 
 from __future__ import annotations
 
 import importlib.util
-import math
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -22,9 +22,9 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from roomrec_core import Pose2
 from roomrec_core.datasets import StationView, load_station_views
-from roomrec_eval.carmen import MAX_ERROR_M, MAX_ERROR_RAD
+from roomrec_eval.replay import Recognition, RoomFrames
+from roomrec_eval.truth import error_is_wrong
 from tests.support import make_client
 
 pytestmark = pytest.mark.slow
@@ -38,21 +38,13 @@ TRACK_VIEWS = 24
 
 @dataclass(frozen=True)
 class Check:
-    phase: str
-    view: int
-    room_id: int
-    error_m: float
-    error_rad: float
+    """A recognition of one phase, checked against the truth by ``roomrec eval replay``'s code."""
 
-    @property
-    def wrong(self) -> bool:
-        return self.error_m > MAX_ERROR_M or self.error_rad > MAX_ERROR_RAD
+    phase: str
+    recognition: Recognition
 
     def __str__(self) -> str:
-        return (
-            f"{self.phase} view {self.view} in room {self.room_id}: off by {self.error_m:.2f} m, "
-            f"{math.degrees(self.error_rad):.1f} deg"
-        )
+        return f"{self.phase} {self.recognition}"
 
 
 @dataclass
@@ -61,7 +53,7 @@ class Replay:
 
     client: TestClient
     views: list[StationView]
-    world_from_room: dict[int, Pose2] = field(default_factory=dict)
+    frames: RoomFrames = field(default_factory=RoomFrames)
     checks: list[Check] = field(default_factory=list)
     outcomes: dict[str, Counter[str]] = field(default_factory=dict)
     answers: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
@@ -82,14 +74,9 @@ class Replay:
         ans: dict[str, Any] = r.json()
         self.outcomes.setdefault(phase, Counter())[ans["outcome"]] += 1
         self.answers.setdefault(phase, []).append(ans)
-        if ans["outcome"] == "new_room":
-            self.world_from_room[ans["room_id"]] = view.world_from_scan
-        elif ans["outcome"] == "recognized":
-            rid = ans["room_id"]
-            truth = self.world_from_room[rid].inverse() @ view.world_from_scan
-            p = ans["pose"]
-            err_m, err_rad = Pose2(p["x"], p["y"], p["theta"]).distance_to(truth)
-            self.checks.append(Check(phase, view.index, rid, err_m, err_rad))
+        checked = self.frames.check(ans, view)
+        if checked is not None:
+            self.checks.append(Check(phase, checked))
         return ans
 
 
@@ -156,12 +143,9 @@ def test_every_merge_brings_the_absorbed_frame_in_with_the_true_transform(replay
     assert replay.duplicate is not None and replay.duplicate["outcome"] == "new_room"
     assert replay.merge_job["merged"] == len(replay.merges)
     for m in replay.merges:
-        survivor, absorbed = m["survivor"], m["absorbed"]
-        truth = replay.world_from_room[survivor].inverse() @ replay.world_from_room[absorbed]
-        t = m["transform"]
-        err_m, err_rad = Pose2(t["x"], t["y"], t["theta"]).distance_to(truth)
-        assert err_m <= MAX_ERROR_M and err_rad <= MAX_ERROR_RAD, (m, truth)
-        assert replay.merged_into[absorbed] == survivor
+        error = replay.frames.merge_error(m)
+        assert not error_is_wrong(*error), (m, error)
+        assert replay.merged_into[m["absorbed"]] == m["survivor"]
 
 
 def test_merge_job_absorbs_the_forced_duplicate(replay: Replay) -> None:
@@ -192,5 +176,5 @@ def test_no_recognition_puts_the_robot_more_than_half_a_metre_or_5_degrees_off(
 ) -> None:
     counts = Counter(c.phase for c in replay.checks)
     assert counts["explore"] >= 10, counts
-    wrong = [str(c) for c in replay.checks if c.wrong]
+    wrong = [str(c) for c in replay.checks if c.recognition.wrong]
     assert not wrong, f"{len(wrong)} of {len(replay.checks)} wrong ({counts}): " + "; ".join(wrong)

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from roomrec_eval.demo import DEFAULT_LOG
+from roomrec_eval.truth import MAX_ERROR_M
 from service.cli import main
 
 pytestmark = pytest.mark.slow
@@ -30,7 +31,7 @@ def test_demo_reports_recognized_revisits_with_small_pose_errors(
     assert revisits, out
     for name, room_id, error_m in revisits:
         assert room_of[room_id] == name
-        assert float(error_m) < 0.5
+        assert float(error_m) < MAX_ERROR_M
     assert "WRONG ROOM" not in out
     # The real log was fed and counted; the summary says nothing was wrongly recognized.
     assert re.search(r"real log, exploring: 12 scans -> .*new_room", out), out
