@@ -134,33 +134,60 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[Phas
         true_pose = sim.random_pose_in(rooms[name], rng)
         pts = sim.scan(rooms[name], true_pose, rng)
         ans = post_scan(client, {"robot_id": "sim-robot", "points": pts.tolist()})
-        outcome, rid = ans["outcome"], ans["room_id"]
-        if outcome == "new_room":
-            origin[rid] = (name, true_pose)
-            report.add(outcome)
-            say(f"   in the {name:6s}: new room {rid} ({len(pts)} features)")
-        elif outcome == "recognized" and rid in origin:
-            known_name, origin_pose = origin[rid]
-            truth = origin_pose.inverse() @ true_pose
-            err = pose_error(pose_of(ans), truth)
-            if known_name != name:
-                err = (math.inf, math.inf)
-            report.add(outcome, err)
-            verdict = (
-                f"WRONG ROOM ({known_name})"
-                if known_name != name
-                else f"off by {err[0]:.2f} m, {math.degrees(err[1]):.1f} deg"
-            )
-            say(
-                f"   in the {name:6s}: recognized room {rid} at {fmt_pose(pose_of(ans))}, "
-                f"truth {fmt_pose(truth)}: {verdict}"
-            )
-        else:
-            report.add(outcome)
-            say(f"   in the {name:6s}: {outcome}")
+        _visit(ans, name, true_pose, len(pts), origin, report)
     # A room founded twice (a revisit not recognized) is found and merged by the job; the
     # merge's transform is checked against the truth like a pose.
     merged = run_merge_job(client)
+    _check_merges(client, origin, report)
+    # The robot is switched off and on again somewhere in the office: lost, nothing stored.
+    true_pose = sim.random_pose_in(rooms["office"], rng)
+    pts = sim.scan(rooms["office"], true_pose, rng)
+    ans = post_scan(
+        client, {"robot_id": "sim-robot", "mode": "query", "hint": None, "points": pts.tolist()}
+    )
+    _lost_in_the_office(ans, true_pose, origin, report)
+    return report, merged
+
+
+def _visit(
+    ans: dict[str, Any],
+    name: str,
+    true_pose: Pose2,
+    n_points: int,
+    origin: dict[int, tuple[str, Pose2]],
+    report: PhaseReport,
+) -> None:
+    """Note and print the answer to a scan in the simulated room ``name`` at ``true_pose``."""
+    outcome, rid = ans["outcome"], ans["room_id"]
+    if outcome == "new_room":
+        origin[rid] = (name, true_pose)
+        report.add(outcome)
+        say(f"   in the {name:6s}: new room {rid} ({n_points} features)")
+    elif outcome == "recognized" and rid in origin:
+        known_name, origin_pose = origin[rid]
+        truth = origin_pose.inverse() @ true_pose
+        err = pose_error(pose_of(ans), truth)
+        if known_name != name:
+            err = (math.inf, math.inf)
+        report.add(outcome, err)
+        verdict = (
+            f"WRONG ROOM ({known_name})"
+            if known_name != name
+            else f"off by {err[0]:.2f} m, {math.degrees(err[1]):.1f} deg"
+        )
+        say(
+            f"   in the {name:6s}: recognized room {rid} at {fmt_pose(pose_of(ans))}, "
+            f"truth {fmt_pose(truth)}: {verdict}"
+        )
+    else:
+        report.add(outcome)
+        say(f"   in the {name:6s}: {outcome}")
+
+
+def _check_merges(
+    client: httpx.Client, origin: dict[int, tuple[str, Pose2]], report: PhaseReport
+) -> None:
+    """Check every merge of two simulated rooms against the truth, and print it."""
     for m in client.get("/v1/admin/merges").json():
         if m["survivor"] in origin and m["absorbed"] in origin:
             (s_name, s_pose), (a_name, a_pose) = origin[m["survivor"]], origin[m["absorbed"]]
@@ -174,12 +201,15 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[Phas
                 f"   room {m['absorbed']} ({a_name}) merged into room {m['survivor']} "
                 f"({s_name}), transform {fmt_pose(got)}: {verdict}"
             )
-    # The robot is switched off and on again somewhere in the office: lost, nothing stored.
-    true_pose = sim.random_pose_in(rooms["office"], rng)
-    pts = sim.scan(rooms["office"], true_pose, rng)
-    ans = post_scan(
-        client, {"robot_id": "sim-robot", "mode": "query", "hint": None, "points": pts.tolist()}
-    )
+
+
+def _lost_in_the_office(
+    ans: dict[str, Any],
+    true_pose: Pose2,
+    origin: dict[int, tuple[str, Pose2]],
+    report: PhaseReport,
+) -> None:
+    """Note and print the answer to the lost robot's query from ``true_pose`` in the office."""
     if ans["outcome"] == "recognized" and ans["room_id"] in origin:
         known_name, origin_pose = origin[ans["room_id"]]
         truth = origin_pose.inverse() @ true_pose
@@ -192,7 +222,6 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[Phas
     else:
         report.add(f"lost query {ans['outcome']}")
         say(f"   lost in the office (query, every room searched): {ans['outcome']}")
-    return report, merged
 
 
 # ---- 2. a real building ----------------------------------------------------------------

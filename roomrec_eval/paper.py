@@ -232,6 +232,57 @@ def _rooms(rng: np.random.Generator, setup: PaperSetup) -> tuple[SimRoom, SimRoo
     return first, second, third
 
 
+def _pose_check(
+    model_id: int,
+    pose: Pose2,
+    pose_of: Mapping[int, Pose2],
+    data_pose: Pose2,
+    setup: PaperSetup,
+) -> tuple[bool, float, float]:
+    """Whether ``pose`` of the data in model ``model_id`` is right, and its error (m, rad)."""
+    # The true transform: the data's scan frame in the model's (room) frame.
+    truth = pose_of[model_id].inverse() @ data_pose
+    err_m, err_rad = pose_error(pose, truth)
+    wrong = error_is_wrong(
+        err_m,
+        err_rad,
+        max_error_m=setup.max_pose_error_m,
+        max_error_rad=setup.max_pose_error_rad,
+    )
+    return not wrong, err_m, err_rad
+
+
+def _pairs(
+    decision: Decision,
+    own_room: str,
+    room_of: Mapping[int, str],
+    pose_of: Mapping[int, Pose2],
+    data_pose: Pose2,
+    setup: PaperSetup,
+    threshold: float,
+) -> Tally:
+    """The memo's per-pair statistic of one decision: its pairs offered, and fitted right."""
+    # Every (data, model) pair offered; a pair the decision did not fit is not accepted.
+    same = sum(1 for room in room_of.values() if room == own_room)
+    other = len(room_of) - same
+    same_ok = wrong_ok = 0
+    for cand in decision.candidates:
+        if cand.match.matched_fraction < threshold:
+            continue
+        if room_of[cand.room_id] != own_room:
+            wrong_ok += 1
+        elif _pose_check(cand.room_id, cand.match.pose, pose_of, data_pose, setup)[0]:
+            same_ok += 1
+        else:
+            wrong_ok += 1  # the right room at a wrong pose
+    return Tally(
+        pairs_same=same,
+        pairs_same_accepted=same_ok,
+        pairs_other=other,
+        pairs_wrong_accepted=wrong_ok,
+    )
+
+
 def _judge(
     decision: Decision,
     own_room: str,
@@ -242,39 +293,7 @@ def _judge(
     threshold: float,
 ) -> Tally:
     """Score one decision (one data set against its candidates), and its fitted pairs."""
-
-    def pose_ok(model_id: int, pose: Pose2) -> tuple[bool, float, float]:
-        # The true transform: the data's scan frame in the model's (room) frame.
-        truth = pose_of[model_id].inverse() @ data_pose
-        err_m, err_rad = pose_error(pose, truth)
-        wrong = error_is_wrong(
-            err_m,
-            err_rad,
-            max_error_m=setup.max_pose_error_m,
-            max_error_rad=setup.max_pose_error_rad,
-        )
-        return not wrong, err_m, err_rad
-
-    # Every (data, model) pair offered; a pair the decision did not fit is not accepted.
-    same = sum(1 for room in room_of.values() if room == own_room)
-    other = len(room_of) - same
-    same_ok = wrong_ok = 0
-    for cand in decision.candidates:
-        if cand.match.matched_fraction < threshold:
-            continue
-        if room_of[cand.room_id] != own_room:
-            wrong_ok += 1
-        elif pose_ok(cand.room_id, cand.match.pose)[0]:
-            same_ok += 1
-        else:
-            wrong_ok += 1  # the right room at a wrong pose
-    pairs = Tally(
-        pairs_same=same,
-        pairs_same_accepted=same_ok,
-        pairs_other=other,
-        pairs_wrong_accepted=wrong_ok,
-    )
-
+    pairs = _pairs(decision, own_room, room_of, pose_of, data_pose, setup, threshold)
     has_own_model = own_room in room_of.values()
     if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
         ambiguous = int(decision.outcome == "ambiguous")
@@ -287,7 +306,7 @@ def _judge(
     model_id = decision.room_id
     if room_of[model_id] != own_room:
         return pairs + Tally(queries=1, wrong_room=1)
-    ok, err_m, err_rad = pose_ok(model_id, decision.match.pose)
+    ok, err_m, err_rad = _pose_check(model_id, decision.match.pose, pose_of, data_pose, setup)
     return pairs + Tally(
         queries=1,
         correct=int(ok),
@@ -295,6 +314,100 @@ def _judge(
         pose_errors_m=(err_m,),
         pose_errors_rad=(err_rad,),
     )
+
+
+@dataclass(frozen=True)
+class _Trial:
+    """The data sets of one trial (each also its own unit-weight model) and how to decide."""
+
+    labels: list[str]
+    poses: list[Pose2]
+    scans: list[FloatArray]
+    models: dict[int, RoomModel]
+    threshold: float
+    setup: PaperSetup
+    decide_fn: DecideFn
+
+    def run(self, data_ids: list[int], model_ids: list[int]) -> Tally:
+        """Each data set of ``data_ids`` against the models of ``model_ids`` but its own."""
+        pose_of = dict(enumerate(self.poses))
+        tally = Tally()
+        for i in data_ids:
+            cands = {j: self.models[j] for j in model_ids if j != i}
+            decision = self.decide_fn(cands, self.scans[i], self.threshold)
+            room_of = {j: self.labels[j] for j in cands}
+            tally += _judge(
+                decision,
+                self.labels[i],
+                room_of,
+                pose_of,
+                self.poses[i],
+                self.setup,
+                self.threshold,
+            )
+        return tally
+
+    def built(self, data_ids: list[int]) -> RoomModel:
+        """A weighted model built from ``data_ids`` (the first is the initial model)."""
+        # The memo's Appendix: one data set is the initial model (here the richest one),
+        # each next one is recognized against the model so far and merged when it reaches
+        # the threshold (data sets that did not, are tried again once the model has
+        # grown); then the low-weight points (seen once) are eliminated (its Figure 12).
+        model = self.models[data_ids[0]]
+        pending = data_ids[1:]
+        clock_s = 0.0
+        while pending:
+            left = []
+            for j in pending:
+                m = match(model, self.scans[j])
+                if m is not None and m.matched_fraction >= self.threshold:
+                    clock_s += 1.0
+                    model = merge_scan(model, self.scans[j], m.pose, now_s=clock_s)
+                else:
+                    left.append(j)
+            if len(left) == len(pending):
+                break
+            pending = left
+        return prune(model, min_weight=self.setup.weighted_min_weight) if model.uses else model
+
+    def run_weighted(self, similar_ids: list[int]) -> Tally:
+        """Each data set of ``similar_ids`` against one model per room built from the others."""
+        labels, models = self.labels, self.models
+        tally = Tally()
+        rooms = sorted({labels[j] for j in similar_ids})
+        for i in similar_ids:
+            members = [
+                sorted(
+                    (j for j in similar_ids if labels[j] == r and j != i),
+                    key=lambda j: -len(models[j]),
+                )
+                for r in rooms
+            ]
+            cands = {r: self.built(ids) for r, ids in enumerate(members)}
+            decision = self.decide_fn(cands, self.scans[i], self.threshold)
+            room_of = dict(enumerate(rooms))
+            origin_pose = {r: self.poses[ids[0]] for r, ids in enumerate(members)}
+            tally += _judge(
+                decision, labels[i], room_of, origin_pose, self.poses[i], self.setup, self.threshold
+            )
+        return tally
+
+
+def _data_sets(
+    rng: np.random.Generator, setup: PaperSetup
+) -> tuple[list[str], list[Pose2], list[FloatArray]]:
+    """New rooms, and the data sets taken in them: room labels, true poses, scans."""
+    first, second, third = _rooms(rng, setup)
+    labels: list[str] = []
+    poses: list[Pose2] = []
+    scans: list[FloatArray] = []
+    for room, n in ((first, setup.n_first), (second, setup.n_second), (third, setup.n_third)):
+        for _ in range(n):
+            pose = random_pose_in(room, rng)
+            labels.append(room.name)
+            poses.append(pose)
+            scans.append(scan(room, pose, rng))
+    return labels, poses, scans
 
 
 def run_trial(
@@ -309,77 +422,18 @@ def run_trial(
 
     The ``weighted`` tally is empty unless ``weighted`` is true.
     """
-    first, second, third = _rooms(rng, setup)
-    labels: list[str] = []
-    poses: list[Pose2] = []
-    scans: list[FloatArray] = []
-    for room, n in ((first, setup.n_first), (second, setup.n_second), (third, setup.n_third)):
-        for _ in range(n):
-            pose = random_pose_in(room, rng)
-            labels.append(room.name)
-            poses.append(pose)
-            scans.append(scan(room, pose, rng))
+    labels, poses, scans = _data_sets(rng, setup)
     models = {i: RoomModel.from_points(s) for i, s in enumerate(scans)}
-    pose_of = dict(enumerate(poses))
+    trial = _Trial(labels, poses, scans, models, threshold, setup, decide_fn)
     n_similar = setup.n_first + setup.n_second
     similar_ids = list(range(n_similar))
     every_id = list(range(len(scans)))
-
-    def run(data_ids: list[int], model_ids: list[int]) -> Tally:
-        tally = Tally()
-        for i in data_ids:
-            cands = {j: models[j] for j in model_ids if j != i}
-            decision = decide_fn(cands, scans[i], threshold)
-            room_of = {j: labels[j] for j in cands}
-            tally += _judge(decision, labels[i], room_of, pose_of, poses[i], setup, threshold)
-        return tally
-
-    def built(data_ids: list[int]) -> RoomModel:
-        # The memo's Appendix: one data set is the initial model (here the richest one),
-        # each next one is recognized against the model so far and merged when it reaches
-        # the threshold (data sets that did not, are tried again once the model has
-        # grown); then the low-weight points (seen once) are eliminated (its Figure 12).
-        model = models[data_ids[0]]
-        pending = data_ids[1:]
-        clock_s = 0.0
-        while pending:
-            left = []
-            for j in pending:
-                m = match(model, scans[j])
-                if m is not None and m.matched_fraction >= threshold:
-                    clock_s += 1.0
-                    model = merge_scan(model, scans[j], m.pose, now_s=clock_s)
-                else:
-                    left.append(j)
-            if len(left) == len(pending):
-                break
-            pending = left
-        return prune(model, min_weight=setup.weighted_min_weight) if model.uses else model
-
-    def run_weighted() -> Tally:
-        tally = Tally()
-        rooms = sorted(set(labels[:n_similar]))
-        for i in similar_ids:
-            members = [
-                sorted(
-                    (j for j in similar_ids if labels[j] == r and j != i),
-                    key=lambda j: -len(models[j]),
-                )
-                for r in rooms
-            ]
-            cands = {r: built(ids) for r, ids in enumerate(members)}
-            decision = decide_fn(cands, scans[i], threshold)
-            room_of = dict(enumerate(rooms))
-            origin_pose = {r: poses[ids[0]] for r, ids in enumerate(members)}
-            tally += _judge(decision, labels[i], room_of, origin_pose, poses[i], setup, threshold)
-        return tally
-
     third_ids = every_id[n_similar:]
     return (
-        run(similar_ids, similar_ids),
-        run(third_ids, similar_ids),
-        run(third_ids, every_id),
-        run_weighted() if weighted else Tally(),
+        trial.run(similar_ids, similar_ids),
+        trial.run(third_ids, similar_ids),
+        trial.run(third_ids, every_id),
+        trial.run_weighted(similar_ids) if weighted else Tally(),
     )
 
 
@@ -432,17 +486,27 @@ def _pct(x: float) -> str:
     return f"{100.0 * x:5.1f} %"
 
 
-def format_table(result: PaperResult) -> str:
-    """The memo's table (false negatives, false positives at the threshold) beside ours."""
+def _summary(name: str, t: Tally, fn: bool = True) -> str:
+    """One line of the memo's table: a group's false-negative and false-positive rates."""
+    fn_text = _pct(t.false_negative_rate) if fn else "-"
+    return f"{f'{name} ({t.queries})':44} {fn_text:>15} {_pct(t.false_positive_rate):>15}"
+
+
+def _row(name: str, t: Tally) -> str:
+    """One line of the per-data-set table."""
+    return (
+        f"{name:28} {t.queries:9d} {t.correct:7d} {_pct(t.false_negative_rate):>10} "
+        f"{_pct(t.false_positive_rate):>10} {t.wrong_room:10d} {t.wrong_pose:10d} "
+        f"{t.ambiguous:9d}"
+    )
+
+
+def _memo_table(result: PaperResult) -> list[str]:
+    """The memo's rates beside ours, per pair and per data set, and what they count."""
     memo_tests = result.similar_total + result.novel_total
     pair_fn, pair_fp = result.pair_false_negative_rate, result.pair_false_positive_rate
     n_pairs = memo_tests.pairs_same + memo_tests.pairs_other
-
-    def summary(name: str, t: Tally, fn: bool = True) -> str:
-        fn_text = _pct(t.false_negative_rate) if fn else "-"
-        return f"{f'{name} ({t.queries})':44} {fn_text:>15} {_pct(t.false_positive_rate):>15}"
-
-    lines = [
+    return [
         f"Memo 1186 experiment on simulated rooms: {result.trials} trials, seed {result.seed}, "
         f"threshold {result.threshold:.2f}",
         "rooms 914 and 913 of similar size, 11 + 6 data sets each against the other 16; "
@@ -453,11 +517,11 @@ def format_table(result: PaperResult) -> str:
         f"{_pct(MEMO_FALSE_NEGATIVE_RATE):>15} {_pct(MEMO_FALSE_POSITIVE_RATE):>15}",
         f"{f'per model-data pair, memo tests ({n_pairs})':44} {_pct(pair_fn):>15} "
         f"{_pct(pair_fp):>15}",
-        summary("decide(): 914 + 913 data sets", result.similar_total),
-        summary("decide(): third room vs 914/913", result.novel_total, fn=False),
-        summary("decide(): third room vs all", result.third_own_total),
+        _summary("decide(): 914 + 913 data sets", result.similar_total),
+        _summary("decide(): third room vs 914/913", result.novel_total, fn=False),
+        _summary("decide(): third room vs all", result.third_own_total),
         *(
-            [summary("decide(): 914 + 913 vs weighted models", result.weighted_total)]
+            [_summary("decide(): 914 + 913 vs weighted models", result.weighted_total)]
             if result.weighted
             else []
         ),
@@ -471,28 +535,31 @@ def format_table(result: PaperResult) -> str:
         "off by more than",
         "0.5 m / 5 deg; false negative = unrecognized or ambiguous while a model of the room was "
         "a candidate.",
-        "",
+    ]
+
+
+def _data_set_table(result: PaperResult) -> list[str]:
+    """The outcomes per data set, trial by trial and over all trials."""
+    lines = [
         f"{'per data set':28} {'data sets':>9} {'correct':>7} {'false neg.':>10} "
         f"{'false pos.':>10} {'wrong room':>10} {'wrong pose':>10} {'ambiguous':>9}",
     ]
-
-    def row(name: str, t: Tally) -> str:
-        return (
-            f"{name:28} {t.queries:9d} {t.correct:7d} {_pct(t.false_negative_rate):>10} "
-            f"{_pct(t.false_positive_rate):>10} {t.wrong_room:10d} {t.wrong_pose:10d} "
-            f"{t.ambiguous:9d}"
-        )
-
     groups = (result.similar, result.novel, result.third_own)
     for i, (s, nv, own) in enumerate(zip(*groups, strict=True)):
-        lines.append(row(f"trial {i}: 914 + 913", s))
-        lines.append(row(f"trial {i}: third vs 914/913", nv))
-        lines.append(row(f"trial {i}: third vs all", own))
-    lines.append(row("all: 914 + 913", result.similar_total))
-    lines.append(row("all: third vs 914/913", result.novel_total))
-    lines.append(row("all: third vs all", result.third_own_total))
+        lines.append(_row(f"trial {i}: 914 + 913", s))
+        lines.append(_row(f"trial {i}: third vs 914/913", nv))
+        lines.append(_row(f"trial {i}: third vs all", own))
+    lines.append(_row("all: 914 + 913", result.similar_total))
+    lines.append(_row("all: third vs 914/913", result.novel_total))
+    lines.append(_row("all: third vs all", result.third_own_total))
     if result.weighted:
-        lines.append(row("all: 914 + 913 vs weighted", result.weighted_total))
+        lines.append(_row("all: 914 + 913 vs weighted", result.weighted_total))
+    return lines
+
+
+def format_table(result: PaperResult) -> str:
+    """The memo's table (false negatives, false positives at the threshold) beside ours."""
+    lines = [*_memo_table(result), "", *_data_set_table(result)]
     total = result.total
     if total.pose_errors_m:
         err_m = np.asarray(total.pose_errors_m)

@@ -19,8 +19,8 @@ LONG_FUNCTIONS_ALLOWED = {
 }
 # TODO(issue 8): modules not yet split by their owners.
 MODULES_NOT_YET_SPLIT: set[str] = set()
-# TODO(issue 8): functions over the limit, not yet split (the evaluation modules move to
-# roomrec_eval/; the core's are numerical steps to cut into named sub-steps).
+# TODO(issue 8): functions over the limit, not yet split (the core's are numerical steps to
+# cut into named sub-steps).
 FUNCTIONS_NOT_YET_SPLIT = {
     "roomrec_core/duplicates.py:find_duplicates",
     "roomrec_core/index.py:_vote_poses",
@@ -32,10 +32,6 @@ FUNCTIONS_NOT_YET_SPLIT = {
     "roomrec_core/sim/rooms.py:make_room",
     "roomrec_core/sim/scan.py:scan_segments",
     "roomrec_core/stereo/segments.py:fit_segments",
-    "roomrec_eval/demo.py:simulated_part",
-    "roomrec_eval/paper.py:_judge",
-    "roomrec_eval/paper.py:run_trial",
-    "roomrec_eval/paper.py:format_table",
 }
 
 
