@@ -29,7 +29,6 @@ from tests.support import make_client
 
 pytestmark = pytest.mark.slow
 
-LOG = "intel-corrected.log.gz"
 EXPLORE_VIEWS = 90
 LOST_STEP = 3
 LOST_VIEWS = 36
@@ -117,9 +116,9 @@ def tracking(rep: Replay) -> None:
 
 
 @pytest.fixture(scope="module")
-def replay(carmen_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Replay]:
+def replay(intel_log: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Replay]:
     """The whole replay through the API: explore, merge, lost queries, tracking."""
-    views = load_station_views(carmen_dir / LOG)
+    views = load_station_views(intel_log)
     assert len(views) > EXPLORE_VIEWS + LOST_STEP * LOST_VIEWS
     with make_client(tmp_path_factory.mktemp("carmen")) as client:
         rep = Replay(client, views)

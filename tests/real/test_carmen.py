@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -18,22 +19,22 @@ from roomrec_eval.carmen import evaluate
 LOGS = ("intel", "aces", "csail", "freiburg-101")
 
 
-def _log(carmen_dir: Path, name: str) -> Path:
-    return carmen_dir / f"{name}-corrected.log.gz"
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("name", LOGS)
-def test_the_chosen_beam_convention_gives_the_sharpest_map(carmen_dir: Path, name: str) -> None:
-    scans = read_scans(_log(carmen_dir, name))
+def test_the_chosen_beam_convention_gives_the_sharpest_map(
+    carmen_log: Callable[[str], Path], name: str
+) -> None:
+    scans = read_scans(carmen_log(name))
     scores = {c: map_sharpness(scans, convention=c) for c in BEAM_CONVENTIONS}
     assert min(scores, key=scores.__getitem__) == "fixed_step"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", LOGS)
-def test_station_views_are_frames_of_the_true_poses(carmen_dir: Path, name: str) -> None:
-    views = load_station_views(_log(carmen_dir, name))
+def test_station_views_are_frames_of_the_true_poses(
+    carmen_log: Callable[[str], Path], name: str
+) -> None:
+    views = load_station_views(carmen_log(name))
     assert len(views) > 50
     cells = np.array([len(v.points_xy) for v in views])
     assert 80 <= np.median(cells) <= 250  # ~110-210 cells on the four buildings
@@ -50,8 +51,10 @@ def test_station_views_are_frames_of_the_true_poses(carmen_dir: Path, name: str)
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", LOGS)  # 4 s (freiburg-101) to 25 s (intel) each
-def test_lost_mode_makes_no_false_recognition_and_finds_half(carmen_dir: Path, name: str) -> None:
-    report = evaluate(_log(carmen_dir, name))
+def test_lost_mode_makes_no_false_recognition_and_finds_half(
+    carmen_log: Callable[[str], Path], name: str
+) -> None:
+    report = evaluate(carmen_log(name))
     assert report.false_recognitions == 0
     assert report.with_true_match > 0
     assert report.recall >= 0.5

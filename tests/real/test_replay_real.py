@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -29,9 +30,9 @@ from roomrec_eval.replay import replay
 )  # intel: tests/e2e/test_carmen_api.py
 @pytest.mark.parametrize("odometry", [False, True], ids=["views", "views+odometry"])
 def test_no_recognition_of_a_whole_log_is_off_the_truth(
-    carmen_dir: Path, name: str, odometry: bool
+    carmen_log: Callable[[str], Path], name: str, odometry: bool
 ) -> None:
-    report = replay(carmen_dir / f"{name}-corrected.log.gz", odometry=odometry)
+    report = replay(carmen_log(name), odometry=odometry)
     assert report.recognitions > 0.5 * sum(report.outcomes.values())
     assert not report.wrong, [str(w) for w in report.wrong]
     assert report.false_merges == 0
