@@ -238,6 +238,11 @@ class MergeOut(BaseModel):
     at: AwareDatetime
 
 
+class MergeList(BaseModel):
+    data: list[MergeOut]
+    count: int
+
+
 class StatsOut(BaseModel):
     rooms: int
     rooms_merged: int

@@ -95,7 +95,7 @@ def merge_a_forced_duplicate(rep: Replay) -> None:
     job = rep.client.post("/v1/admin/jobs/merge-duplicates")
     assert job.status_code == 200, job.text
     rep.merge_job = job.json()
-    rep.merges = rep.client.get("/v1/admin/merges").json()
+    rep.merges = rep.client.get("/v1/admin/merges").json()["data"]
     for m in rep.merges:
         room = rep.client.get(f"/v1/rooms/{m['absorbed']}").json()
         rep.merged_into[m["absorbed"]] = room["merged_into"]

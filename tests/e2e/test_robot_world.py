@@ -99,7 +99,7 @@ def test_forced_duplicate_room_is_merged_by_the_job(tmp_path: Path) -> None:
         c.post(f"/v1/rooms/{b}/annotations", json={"kind": "charger", "x": 0.0, "y": 1.0})
         out = c.post("/v1/admin/jobs/merge-duplicates").json()
         assert out["merged"] == 1 and out["compared"] == 1
-        merges = c.get("/v1/admin/merges").json()
+        merges = c.get("/v1/admin/merges").json()["data"]
         assert len(merges) == 1
         m = merges[0]
         assert {m["survivor"], m["absorbed"]} == {a, b}

@@ -14,7 +14,7 @@ from tests.support import body, make_client, room_points
 
 def test_admin_endpoints_are_open_by_default(client: TestClient) -> None:
     assert client.get("/v1/admin/stats").status_code == 200
-    assert client.get("/v1/admin/merges").json() == []
+    assert client.get("/v1/admin/merges").json() == {"data": [], "count": 0}
     decay = client.post("/v1/admin/jobs/decay").json()
     assert decay == {"rooms": 0, "pruned_points": 0, "ran": True}
 

@@ -28,9 +28,9 @@ async def run_decay(jobs: JobsDep) -> s.DecayJobOut:
 
 
 @router.get("/merges")
-def list_merges(store: StoreDep) -> list[s.MergeOut]:
+def list_merges(store: StoreDep) -> s.MergeList:
     """Every merge of duplicate rooms, oldest first; ``transform`` maps absorbed -> survivor."""
-    return [
+    merges = [
         s.MergeOut(
             survivor=m.survivor,
             absorbed=m.absorbed,
@@ -41,6 +41,7 @@ def list_merges(store: StoreDep) -> list[s.MergeOut]:
         )
         for m in store.merges()
     ]
+    return s.MergeList(data=merges, count=len(merges))
 
 
 @router.get("/stats")
