@@ -188,7 +188,7 @@ def _check_merges(
     client: httpx.Client, origin: dict[int, tuple[str, Pose2]], report: PhaseReport
 ) -> None:
     """Check every merge of two simulated rooms against the truth, and print it."""
-    for m in client.get("/v1/admin/merges").json():
+    for m in client.get("/v1/admin/merges").json()["data"]:
         if m["survivor"] in origin and m["absorbed"] in origin:
             (s_name, s_pose), (a_name, a_pose) = origin[m["survivor"]], origin[m["absorbed"]]
             t = m["transform"]

@@ -218,7 +218,7 @@ def replay(
                 client.post("/v1/admin/jobs/merge-duplicates").raise_for_status()
             if progress is not None and k % 20 == 0:
                 progress(f"{Path(log).name}: {k}/{len(views)} views, {len(wrong)} wrong")
-        merges = client.get("/v1/admin/merges").json()
+        merges = client.get("/v1/admin/merges").json()["data"]
         false_merges = sum(error_is_wrong(*frames.merge_error(m)) for m in merges)
         rooms = client.get("/v1/rooms").json()["count"]
     return ReplayReport(
