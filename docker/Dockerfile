@@ -15,6 +15,7 @@ WORKDIR /app
 COPY pyproject.toml README.md /tmp/src/
 COPY roomrec_core /tmp/src/roomrec_core
 COPY service /tmp/src/service
+COPY roomrec_eval /tmp/src/roomrec_eval
 COPY migrations /tmp/src/migrations
 RUN ln -s migrations /tmp/src/roomrec_migrations \
     && pip wheel --no-deps --wheel-dir /tmp/wheels /tmp/src \
