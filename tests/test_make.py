@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from service.launch import free_port
+from roomrec_eval.launch import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

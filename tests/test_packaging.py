@@ -21,7 +21,7 @@ from typing import Any
 import httpx
 import pytest
 
-from service.launch import free_port
+from roomrec_eval.launch import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ("roomrec_core", "service", "roomrec_eval")
