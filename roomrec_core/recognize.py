@@ -123,6 +123,9 @@ class Decision:
     discriminating : ndarray, shape (K, 2)
         When ambiguous: places in the data (scan) frame where the competing
         hypotheses disagree; empty otherwise.
+    fits : tuple of Candidate
+        Every distinct fit of every kept room (several per room where its model fits the
+        data at several poses), best share first: a tracker's starting hypotheses.
     """
 
     outcome: Outcome
@@ -130,6 +133,7 @@ class Decision:
     match: Match | None
     candidates: tuple[Candidate, ...] = ()
     discriminating: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+    fits: tuple[Candidate, ...] = ()
 
 
 def _as_cells(model: RoomModel, data_points_xy: ArrayLike) -> FloatArray:
@@ -576,11 +580,12 @@ def _judge(
     for h in hyps:
         best_per_room.setdefault(h.room_id, h.match)
     ranked = tuple(Candidate(rid, m) for rid, m in best_per_room.items())
+    fits = tuple(Candidate(h.room_id, h.match) for h in hyps)
 
     # 3. the memo's rule
     best = hyps[0]
     if best.match.matched_fraction < config.threshold:
-        return Decision("unrecognized", None, None, ranked)
+        return Decision("unrecognized", None, None, ranked, fits=fits)
 
     # 4. is it pinned down?
     rivals = _rivals(hyps, models=models, data=data, config=config)
@@ -598,8 +603,8 @@ def _judge(
                 for r in rivals
             ]
         )
-        return Decision("ambiguous", best.room_id, best.match, ranked, places)
-    return Decision("recognized", best.room_id, best.match, ranked)
+        return Decision("ambiguous", best.room_id, best.match, ranked, places, fits)
+    return Decision("recognized", best.room_id, best.match, ranked, fits=fits)
 
 
 def _rivals(

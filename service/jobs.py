@@ -17,7 +17,7 @@ from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 
-from roomrec_core import duplicates
+from roomrec_core import duplicates, tracking
 from roomrec_core import model as core_model
 from service.metrics import Metrics
 from service.settings import Settings
@@ -140,9 +140,24 @@ class Jobs:
         )
         # 2. Merge pair by pair; a room absorbed in this run takes no further part.
         gone: set[int] = set()
-        merged = 0
+        merged = refused = 0
         for pair in pairs:
             if pair.survivor_id in gone or pair.absorbed_id in gone:
+                continue
+            if not tracking.merge_agrees_with_map(
+                self.store.edge_transforms(),
+                pair.survivor_id,
+                pair.absorbed_id,
+                pair.survivor_from_absorbed,
+                self.settings.tracking_config(),
+            ):
+                refused += 1
+                log.info(
+                    '{"event": "merge_refused", "survivor": %d, "absorbed": %d, '
+                    '"why": "the map relates the two rooms by another transform"}',
+                    pair.survivor_id,
+                    pair.absorbed_id,
+                )
                 continue
             survivor, absorbed = states[pair.survivor_id], states[pair.absorbed_id]
             model = core_model.merge_models(
@@ -172,7 +187,7 @@ class Jobs:
                 pair.survivor_id,
                 pair.absorbed_id,
             )
-        return {"merged": merged, "compared": n * (n - 1) // 2}
+        return {"merged": merged, "compared": n * (n - 1) // 2, "refused_by_map": refused}
 
     def decay_and_prune(self) -> dict[str, Any]:
         """The decay job's work (no lease, not recorded): ``{rooms, pruned_points}``."""

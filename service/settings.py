@@ -15,6 +15,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from roomrec_core.model import MaintenanceConfig
 from roomrec_core.odometry import OdometryTolerance
 from roomrec_core.recognize import RecognitionConfig
+from roomrec_core.tracking import TrackingConfig
 
 WeightingScheme = Literal["increment", "recency", "time_decay", "use_decay"]
 
@@ -85,6 +86,19 @@ class Settings(BaseSettings):
         8,
         ge=1,
         description="Attempts at an optimistic model update (recognition re-run on conflict).",
+    )
+
+    # Tracking (the core's TrackingConfig).
+    tracking: bool = Field(
+        True,
+        description="Track each robot with hypotheses carried from scan to scan (motion from "
+        "its odometry or its scans' overlap); off: every scan is decided on its own.",
+    )
+    max_speed_m_s: float = Field(
+        TrackingConfig().max_speed_m_s,
+        gt=0,
+        description="Top speed of a robot: bounds how far it can have moved between two "
+        "scans (by their taken_at), m/s.",
     )
 
     # The odometry check (the core's OdometryTolerance), for scans that carry odometry.
@@ -186,6 +200,14 @@ class Settings(BaseSettings):
         description="Bearer token required by the admin endpoints and room deletion "
         "(unset: no authentication).",
     )
+
+    def tracking_config(self) -> TrackingConfig:
+        """The core's tracker configuration."""
+        return TrackingConfig(
+            threshold=self.recognition_threshold,
+            radius_m=self.match_radius_m,
+            max_speed_m_s=self.max_speed_m_s,
+        )
 
     def odometry_tolerance(self) -> OdometryTolerance:
         """The core's odometry check tolerance."""

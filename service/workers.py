@@ -5,12 +5,12 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 import roomrec_core
-from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels
+from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels, tracking
 from roomrec_core.stereo import Camera, StereoView
 
 
@@ -47,6 +47,22 @@ class Workers:
         """``roomrec_core.decide`` among ``models`` with every knob of ``config``."""
         return self._pool.submit(
             roomrec_core.decide, dict(models), points_xy, config=config
+        ).result()
+
+    def track(self, *args: Any) -> tracking.TrackResult | None:
+        """``roomrec_core.tracking.step(hypotheses, motion, points, models, edges,
+        global_decision, serial, config)`` in the pool."""
+        hyps, motion, points, models, edges, decision, serial, config = args
+        return self._pool.submit(
+            tracking.step,
+            hyps,
+            motion,
+            points,
+            models,
+            edges,
+            global_decision=decision,
+            serial=serial,
+            config=config,
         ).result()
 
     def match(self, model: RoomModel, points_xy: np.ndarray, *, radius_m: float) -> Match | None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from roomrec_core import Candidate, Pose2
+from roomrec_core.tracking import Hypothesis
 from service.api import schemas as s
 from service.store import AnnotationRecord, EdgeRecord, MatchRecord, RoomRecord
 
@@ -42,7 +43,23 @@ def room(r: RoomRecord) -> s.RoomOut:
 
 
 def edge(e: EdgeRecord) -> s.EdgeOut:
-    return s.EdgeOut(id=e.id, a=e.a, b=e.b, kind=e.kind, traversals=e.traversals)
+    return s.EdgeOut(
+        id=e.id,
+        a=e.a,
+        b=e.b,
+        kind=e.kind,
+        traversals=e.traversals,
+        transform=pose(e.a_from_b),
+        sigma_m=e.sigma_m,
+        sigma_rad=e.sigma_rad,
+        observations=e.observations,
+    )
+
+
+def hypothesis(h: Hypothesis) -> s.HypothesisOut:
+    return s.HypothesisOut(
+        room_id=h.room_id, pose=pose(h.pose), matched_fraction=h.share, confirmed=h.confirmed
+    )
 
 
 def candidate(c: Candidate) -> s.CandidateOut:

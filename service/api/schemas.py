@@ -122,7 +122,13 @@ class ScanOut(BaseModel):
     searched: Literal["hint", "all"] | None
     annotations: list[AnnotationOut] = Field(description="The room's annotations, scan frame.")
     discriminating: list[list[float]] = Field(
-        description="(ambiguous only) where, in the scan frame, the candidates differ."
+        description="(ambiguous only) where, in the scan frame, the candidates differ: "
+        "distinct cells, nearest first."
+    )
+    pending: bool = Field(
+        False,
+        description="The recognition is not merged yet: it waits for the robot's next scans "
+        "to confirm it along its motion (a lost robot's first recognition).",
     )
 
 
@@ -141,6 +147,11 @@ class ScanDetail(BaseModel):
     pose: Pose | None
     match: MatchOut | None
     processed_at: AwareDatetime | None
+    merge_state: Literal["pending", "applied", "discarded"] | None = Field(
+        None,
+        description="A recognition that waited for confirmation: pending, applied (merged "
+        "into its room) or discarded (refuted); null for every other scan.",
+    )
 
 
 # ---- rooms -----------------------------------------------------------------------------
@@ -193,6 +204,14 @@ class EdgeOut(BaseModel):
     b: int
     kind: str
     traversals: int
+    transform: Pose | None = Field(
+        None,
+        description="a_from_b: maps room b's frame into room a's, as robots crossing the edge "
+        "measured it (null until measured); lays the building out in one frame.",
+    )
+    sigma_m: float | None = Field(None, description="Uncertainty of the transform, metres.")
+    sigma_rad: float | None = Field(None, description="Uncertainty of its heading, radians.")
+    observations: int = Field(0, description="Crossings that measured the transform.")
 
 
 class MapOut(BaseModel):
@@ -206,12 +225,24 @@ class EdgeIn(BaseModel):
     kind: str = Field("door", min_length=1, max_length=50)
 
 
+class HypothesisOut(BaseModel):
+    room_id: int
+    pose: Pose
+    matched_fraction: float = Field(description="Share of the last scan matched there.")
+    confirmed: bool = Field(description="True for the robot's tracked place.")
+
+
 class RobotOut(BaseModel):
     robot_id: str
     room_id: int | None
     pose: Pose | None
     last_scan_id: int | None
     updated_at: AwareDatetime
+    hypotheses: list[HypothesisOut] = Field(
+        default_factory=list,
+        description="Where the tracker believes the robot may be (one confirmed entry while "
+        "it is tracked; several unconfirmed ones while it tells look-alike places apart).",
+    )
 
 
 # ---- admin ---------------------------------------------------------------------------------
@@ -220,6 +251,11 @@ class RobotOut(BaseModel):
 class MergeJobOut(BaseModel):
     merged: int = Field(description="Rooms absorbed into another.")
     compared: int = Field(description="Pairs of rooms compared.")
+    refused_by_map: int = Field(
+        0,
+        description="Duplicate pairs not merged because the map's edge transforms relate the "
+        "two rooms differently (look-alike places, not one place).",
+    )
     ran: bool = Field(description="False when another daemon holds the job's lease.")
 
 

@@ -32,6 +32,7 @@ from service.metrics import Metrics
 from service.pipeline.locks import RoomLocks, retried
 from service.pipeline.outcomes import Outcomes
 from service.pipeline.scan import ScanInput, ScanResult, match_record
+from service.pipeline.tracking import TrackingLocalizer
 from service.settings import Settings
 from service.store import (
     Invalid,
@@ -61,6 +62,9 @@ class Pipeline:
         self.locks = RoomLocks()
         self.outcomes = Outcomes(
             store=store, locks=self.locks, config=self.config, min_points=settings.min_scan_points
+        )
+        self.tracker = TrackingLocalizer(
+            store=store, workers=workers, settings=settings, outcomes=self.outcomes
         )
 
     def ground_points(self, scan: ScanInput) -> FloatArray:
@@ -148,9 +152,12 @@ class Pipeline:
         def attempt(n: int) -> ScanResult | None:
             nonlocal lock_room
             with self.locks.hold(lock_room):
-                result, lock_room = self._localize_once(
-                    scan, scan_id, points, hint_room, n_cells, timings, n
-                )
+                if self.settings.tracking:
+                    result, lock_room = self.tracker.once(scan, scan_id, points, timings)
+                else:
+                    result, lock_room = self._localize_once(
+                        scan, scan_id, points, hint_room, n_cells, timings, n
+                    )
             return result
 
         return retried(

@@ -7,11 +7,12 @@ import dataclasses
 
 import numpy as np
 
-from roomrec_core import Decision, Match, Pose2, RoomModel, world
+from roomrec_core import Decision, Match, Pose2, RoomModel, occupied_cells, world
 from roomrec_core import model as core_model
 from roomrec_core.geometry import FloatArray
 from roomrec_core.model import MaintenanceConfig
 from roomrec_core.odometry import OdometryPrior
+from roomrec_core.tracking import Hypothesis
 from service.pipeline.locks import RoomLocks
 from service.pipeline.scan import ScanInput, ScanResult, match_record
 from service.store import (
@@ -23,6 +24,7 @@ from service.store import (
     ScanOutcome,
     SearchContext,
     Store,
+    TrackState,
     VersionConflict,
     VersionedModel,
 )
@@ -36,6 +38,13 @@ def came_from(previous_room_id: int | None, room_id: int | None) -> int | None:
     if room_id is not None and world.transition_edge(previous_room_id, room_id) is None:
         return None
     return previous_room_id
+
+
+def fixed_track(room_id: int, pose: Pose2, points: FloatArray, scan: ScanInput) -> TrackState:
+    """A robot's tracker state once it is placed for sure: one confirmed hypothesis (room -1:
+    the room the outcome founds)."""
+    hypothesis = Hypothesis(room_id, pose, 1.0, True, 1.0)
+    return TrackState((hypothesis,), (), occupied_cells(points), scan.robot_time)
 
 
 class Outcomes:
@@ -89,6 +98,7 @@ class Outcomes:
             match=match_record(m),
             model=ModelUpdate(state.room_id, state.version, merged),
             robot=RobotFixed(came_from=came_from(previous, state.room_id)),
+            track=fixed_track(state.room_id, m.pose, points, scan),
         )
         try:
             with self.locks.hold(state.room_id):
@@ -119,6 +129,7 @@ class Outcomes:
             pose=pose,
             model=NewRoom(model),
             robot=RobotFixed(came_from=came_from(previous, None)),
+            track=fixed_track(-1, pose, points, scan),
         )
         room_id = self.store.record_outcome(outcome)
         return ScanResult(scan_id, "new_room", room_id, pose, None, (), searched)

@@ -18,7 +18,8 @@ class ScanInput:
     """A validated scan as the robot sent it.
 
     ``features`` is (N, 2) groundplane points or (N, 6) segments, in the scan frame;
-    ``odometry`` is this scan's frame in the robot's previous scan's frame.
+    ``odometry`` is this scan's frame in the robot's previous scan's frame; the time between
+    two scans bounds the robot's motion only when both carry the robot's own ``taken_at``.
     """
 
     robot_id: str
@@ -29,6 +30,12 @@ class ScanInput:
     features: FloatArray
     images: tuple[tuple[str, bytes], ...] = ()
     odometry: Pose2 | None = None
+    clock_from_robot: bool = True  # False: taken_at is when the daemon received it
+
+    @property
+    def robot_time(self) -> datetime | None:
+        """When the robot says it took the scan (``None``: it did not say)."""
+        return self.taken_at if self.clock_from_robot else None
 
     def new_scan(self) -> NewScan:
         """The scan as the store keeps it."""
@@ -57,6 +64,7 @@ class ScanResult:
     searched: str | None
     annotations: tuple[AnnotationRecord, ...] = ()
     discriminating: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+    pending: bool = False  # a recognition whose merge waits for the next scans
 
 
 def match_record(m: Match | None) -> MatchRecord | None:

@@ -6,6 +6,8 @@ decoding one is a ``numpy.frombuffer``, much faster than JSON.
 
 from __future__ import annotations
 
+import json
+from datetime import datetime
 from typing import Any
 
 import numpy as np
@@ -13,14 +15,17 @@ from sqlalchemy import CursorResult
 
 from roomrec_core import Pose2, RoomModel
 from roomrec_core.geometry import FloatArray
+from roomrec_core.tracking import EdgeTransform, Hypothesis
 from service.domain import Hint
 from service.store import tables as t
 from service.store.records import (
     AnnotationRecord,
     EdgeRecord,
     MatchRecord,
+    PendingScan,
     RoomRecord,
     ScanRecord,
+    TrackState,
 )
 
 
@@ -132,6 +137,7 @@ def scan_record(row: t.Scan) -> ScanRecord:
         pose=pose(row.pose_x, row.pose_y, row.pose_theta),
         match=match,
         processed_at=row.processed_at,
+        merge_state=row.merge_state,
     )
 
 
@@ -140,4 +146,105 @@ def annotation_record(row: t.Annotation) -> AnnotationRecord:
 
 
 def edge_record(row: t.Edge) -> EdgeRecord:
-    return EdgeRecord(row.id, row.a, row.b, row.kind, row.traversals)
+    return EdgeRecord(
+        row.id,
+        row.a,
+        row.b,
+        row.kind,
+        row.traversals,
+        pose(row.tx, row.ty, row.ttheta),
+        row.sigma_m,
+        row.sigma_rad,
+        row.observations or 0,
+    )
+
+
+def edge_transform(
+    a: int,
+    b: int,
+    tx: float | None,
+    ty: float | None,
+    ttheta: float | None,
+    sigma_m: float | None,
+    sigma_rad: float | None,
+) -> EdgeTransform | None:
+    """An edge row's measured transform for the tracker (``None``: not measured)."""
+    a_from_b = pose(tx, ty, ttheta)
+    if a_from_b is None:
+        return None
+    return EdgeTransform(
+        a,
+        b,
+        a_from_b,
+        sigma_m if sigma_m is not None else 0.1,
+        sigma_rad if sigma_rad is not None else 0.0175,
+    )
+
+
+def _pose_json(p: Pose2) -> list[float]:
+    return [p.x, p.y, p.theta]
+
+
+def encode_track(track: TrackState) -> str:
+    """A robot's tracker state as the JSON stored in ``robots.track``."""
+    return json.dumps(
+        {
+            "hypotheses": [
+                {
+                    "room_id": h.room_id,
+                    "pose": _pose_json(h.pose),
+                    "evidence": h.evidence,
+                    "confirmed": h.confirmed,
+                    "share": h.share,
+                    "scans": h.scans,
+                    "lineage": h.lineage,
+                }
+                for h in track.hypotheses
+            ],
+            "pending": [
+                {
+                    "scan_id": p.scan_id,
+                    "lineage": p.lineage,
+                    "room_id": p.room_id,
+                    "pose": _pose_json(p.pose),
+                }
+                for p in track.pending
+            ],
+        }
+    )
+
+
+def decode_track(
+    text: str | None, last_cells: bytes | None, last_taken_at: datetime | None
+) -> TrackState:
+    """The tracker state stored with a robot (empty when none is)."""
+    cells = unpack(last_cells, 2) if last_cells is not None else None
+    if not text:
+        return TrackState(last_cells=cells, last_taken_at=last_taken_at)
+    doc = json.loads(text)
+    hyps = tuple(
+        Hypothesis(
+            int(h["room_id"]),
+            Pose2(*h["pose"]),
+            float(h["evidence"]),
+            bool(h["confirmed"]),
+            float(h["share"]),
+            int(h["scans"]),
+            int(h["lineage"]),
+        )
+        for h in doc.get("hypotheses", [])
+    )
+    pending = tuple(
+        PendingScan(int(p["scan_id"]), int(p["lineage"]), int(p["room_id"]), Pose2(*p["pose"]))
+        for p in doc.get("pending", [])
+    )
+    return TrackState(hyps, pending, cells, last_taken_at)
+
+
+def track_columns(track: TrackState) -> dict[str, Any]:
+    """The robot columns that hold its tracker state."""
+    return {
+        "track": encode_track(track),
+        "last_cells": None if track.last_cells is None else pack(track.last_cells),
+        "last_taken_at": track.last_taken_at,
+    }

@@ -4,6 +4,7 @@ and statistics."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from datetime import datetime, timedelta
 from typing import Any
 
@@ -11,12 +12,12 @@ from sqlalchemy import delete, func, insert, or_, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from roomrec_core import Pose2, RoomModel, world
+from roomrec_core import Pose2, RoomModel
 from service.store import tables as t
 from service.store.base import StoreBase
-from service.store.codecs import model_columns, pose
+from service.store.codecs import decode_track, encode_track, model_columns, pose, pose_columns
 from service.store.errors import VersionConflict
-from service.store.records import MergeRecord, ModelUpdate, VersionedModel
+from service.store.records import MergeRecord, ModelUpdate, TrackState, VersionedModel
 
 JOBS = ("merge-duplicates", "decay")
 
@@ -77,7 +78,8 @@ class MaintenanceStore(StoreBase):
                 .execution_options(synchronize_session=False)
             )
             _move_into(s, aid, sid, tf, now)
-            _rekey_edges(s, aid, sid, now)
+            _move_tracks(s, aid, sid, tf)
+            _rekey_edges(s, aid, sid, tf, now)
             s.add(
                 t.Merge(
                     survivor_id=sid,
@@ -241,32 +243,67 @@ def _move_into(s: Session, aid: int, sid: int, tf: Pose2, now: datetime) -> None
         ann.room_id, ann.x, ann.y = sid, float(x), float(y)
 
 
-def _rekey_edges(s: Session, aid: int, sid: int, now: datetime) -> None:
-    """Edges of room ``aid`` become edges of ``sid``: an edge between the two goes away, one
-    that now duplicates another adds its traversals to it."""
+def _move_tracks(s: Session, aid: int, sid: int, tf: Pose2) -> None:
+    """Robots' hypotheses and pending scans in room ``aid`` move to ``sid``, into its frame."""
+    for robot in s.scalars(select(t.Robot).where(t.Robot.track.is_not(None))):
+        track = decode_track(robot.track, None, None)
+        if not any(h.room_id == aid for h in track.hypotheses) and not any(
+            p.room_id == aid for p in track.pending
+        ):
+            continue
+        moved = TrackState(
+            tuple(
+                replace(h, room_id=sid, pose=tf @ h.pose) if h.room_id == aid else h
+                for h in track.hypotheses
+            ),
+            tuple(
+                replace(p, room_id=sid, pose=tf @ p.pose) if p.room_id == aid else p
+                for p in track.pending
+            ),
+        )
+        robot.track = encode_track(moved)
+
+
+def _rekey_edges(s: Session, aid: int, sid: int, tf: Pose2, now: datetime) -> None:
+    """Edges of room ``aid`` become edges of ``sid`` (their transforms brought into its
+    frame, ``tf`` = sid_from_aid): an edge between the two goes away, one that now
+    duplicates another adds its traversals to it."""
     for edge in list(s.scalars(select(t.Edge).where(or_(t.Edge.a == aid, t.Edge.b == aid)))):
         a = sid if edge.a == aid else edge.a
         b = sid if edge.b == aid else edge.b
+        a_from_b = pose(edge.tx, edge.ty, edge.ttheta)
+        if a_from_b is not None:
+            a_from_b = tf @ a_from_b if edge.a == aid else a_from_b @ tf.inverse()
         s.delete(edge)
         s.flush()
         if a == b:
             continue
-        lo, hi = world.normalize_edge(a, b)
+        if a > b:
+            a, b = b, a
+            a_from_b = None if a_from_b is None else a_from_b.inverse()
         other = s.scalars(
-            select(t.Edge).where(t.Edge.a == lo, t.Edge.b == hi, t.Edge.kind == edge.kind)
+            select(t.Edge).where(t.Edge.a == a, t.Edge.b == b, t.Edge.kind == edge.kind)
         ).first()
         if other is not None:
             other.traversals += edge.traversals
             other.updated_at = now
+            if other.tx is None and a_from_b is not None:
+                other.tx, other.ty, other.ttheta = a_from_b.x, a_from_b.y, a_from_b.theta
+                other.observations = edge.observations
         else:
             s.add(
                 t.Edge(
-                    a=lo,
-                    b=hi,
+                    a=a,
+                    b=b,
                     kind=edge.kind,
                     traversals=edge.traversals,
                     created_at=edge.created_at,
                     updated_at=now,
+                    **pose_columns(a_from_b, prefix="t"),
+                    sigma_m=edge.sigma_m,
+                    sigma_rad=edge.sigma_rad,
+                    observations=edge.observations,
+                    disagreements=edge.disagreements,
                 )
             )
         s.flush()

@@ -6,9 +6,10 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 
 from roomrec_core import world
+from roomrec_core.tracking import EdgeTransform
 from service.store import tables as t
 from service.store.base import StoreBase
-from service.store.codecs import edge_record, pose, room_record
+from service.store.codecs import decode_track, edge_record, edge_transform, pose, room_record
 from service.store.errors import Conflict, Invalid, NotFound
 from service.store.records import EdgeRecord, RobotRecord, RoomRecord
 
@@ -23,6 +24,12 @@ class MapStore(StoreBase):
             ).all()
             edges = s.scalars(select(t.Edge).order_by(t.Edge.id)).all()
             return [room_record(r) for r in rooms], [edge_record(e) for e in edges]
+
+    def edge_transforms(self) -> list[EdgeTransform]:
+        """Every edge whose transform has been measured, for the tracker's checks."""
+        with self._reading_core() as conn:
+            rows = conn.execute(self._sql.edges).all()
+        return [tf for tf in (edge_transform(*row) for row in rows) if tf is not None]
 
     def add_edge(self, a: int, b: int, kind: str) -> EdgeRecord:
         if a == b:
@@ -69,4 +76,5 @@ class MapStore(StoreBase):
                 pose=pose(row.pose_x, row.pose_y, row.pose_theta),
                 last_scan_id=row.last_scan_id,
                 updated_at=row.updated_at,
+                hypotheses=decode_track(row.track, None, None).hypotheses,
             )

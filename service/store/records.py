@@ -9,6 +9,7 @@ from typing import NamedTuple
 
 from roomrec_core import Pose2, RoomModel
 from roomrec_core.geometry import FloatArray
+from roomrec_core.tracking import EdgeTransform, Hypothesis
 from service.domain import FeatureKind, Hint, Mode
 
 Clock = Callable[[], datetime]
@@ -78,11 +79,17 @@ class AnnotationRecord:
 
 @dataclass(frozen=True)
 class EdgeRecord:
+    """A map edge; ``a_from_b`` (when measured) maps room ``b``'s frame into room ``a``'s."""
+
     id: int
     a: int
     b: int
     kind: str
     traversals: int
+    a_from_b: Pose2 | None = None
+    sigma_m: float | None = None
+    sigma_rad: float | None = None
+    observations: int = 0
 
 
 @dataclass(frozen=True)
@@ -92,6 +99,7 @@ class RobotRecord:
     pose: Pose2 | None
     last_scan_id: int | None
     updated_at: datetime
+    hypotheses: tuple[Hypothesis, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -118,6 +126,7 @@ class ScanRecord:
     pose: Pose2 | None
     match: MatchRecord | None
     processed_at: datetime | None
+    merge_state: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,6 +154,27 @@ class MergeRecord:
 
 
 @dataclass(frozen=True)
+class PendingScan:
+    """A robot's scan that waits for its hypothesis (``lineage``) to be confirmed: then it is
+    merged into ``room_id`` at ``pose``."""
+
+    scan_id: int
+    lineage: int
+    room_id: int
+    pose: Pose2
+
+
+@dataclass(frozen=True, eq=False)
+class TrackState:
+    """What the tracker keeps per robot between scans."""
+
+    hypotheses: tuple[Hypothesis, ...] = ()
+    pending: tuple[PendingScan, ...] = ()
+    last_cells: FloatArray | None = None
+    last_taken_at: datetime | None = None
+
+
+@dataclass(frozen=True)
 class SearchContext:
     """What the recognition loop needs to pick the rooms to search, the model state
     (``keys``) of every active room and the rooms that have annotations, as read at once."""
@@ -156,6 +186,8 @@ class SearchContext:
     annotated_room_ids: frozenset[int] = frozenset()
     robot_pose: Pose2 | None = None
     robot_travel_m: float = 0.0
+    track: TrackState = TrackState()
+    transforms: tuple[EdgeTransform, ...] = ()
 
     def keys_of(self, room_ids: Sequence[int]) -> list[ModelKey]:
         """The keys of those of ``room_ids`` that were active, in room id order."""
@@ -210,7 +242,11 @@ class ScanOutcome:
 
     ``room_id``, ``pose`` and ``match`` are what the scan is stored with (``room_id`` is the
     new room's for a :class:`NewRoom`); ``model`` is what changes in the world model;
-    ``robot`` what happens to the robot (``None``: it was only seen).
+    ``robot`` what happens to the robot (``None``: it was only seen); ``track`` the robot's
+    tracker state after the scan; ``edge`` a transform the scan measured between two rooms
+    (``b == -1``: the room this outcome founds); ``merge_state`` the scan's own ("pending"
+    when it waits for confirmation); ``applied`` and ``discarded`` the robot's pending
+    scans this outcome merged (into ``model``) or dropped.
     """
 
     scan_id: int
@@ -222,3 +258,8 @@ class ScanOutcome:
     match: MatchRecord | None = None
     model: ModelUpdate | NewRoom | None = None
     robot: RobotFixed | RobotDeadReckoned | None = None
+    track: TrackState | None = None
+    edge: EdgeTransform | None = None
+    merge_state: str | None = None
+    applied: tuple[int, ...] = ()
+    discarded: tuple[int, ...] = ()

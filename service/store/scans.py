@@ -9,23 +9,31 @@ recognition saw (model updates) are optimistic: they check the room's ``version`
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import replace
 from datetime import datetime
 from typing import Any
 
 from sqlalchemy import Connection, select
 
-from roomrec_core import RoomModel, world
+from roomrec_core import Pose2, RoomModel, world
+from roomrec_core.geometry import FloatArray
+from roomrec_core.tracking import EdgeTransform
 from service.store import tables as t
 from service.store.base import StoreBase
 from service.store.codecs import (
     decode_model,
+    decode_track,
+    edge_transform,
     inserted_id,
     model_columns,
     pack,
     pose,
     pose_columns,
     scan_record,
+    track_columns,
+    unpack,
 )
 from service.store.errors import Invalid, NotFound
 from service.store.records import (
@@ -37,6 +45,7 @@ from service.store.records import (
     ScanOutcome,
     ScanRecord,
     SearchContext,
+    TrackState,
     VersionedModel,
 )
 
@@ -99,15 +108,46 @@ class ScanStore(StoreBase):
             keys = tuple(ModelKey(*row) for row in conn.execute(self._sql.active_keys))
             edges = conn.execute(self._sql.edges).all()
             annotated = conn.scalars(self._sql.annotated).all()
+        transforms = (edge_transform(*row) for row in edges)
         return SearchContext(
             robot_room_id=robot.room_id if robot is not None else None,
             room_ids=tuple(k.room_id for k in keys),
-            edges=tuple((int(a), int(b)) for a, b in edges),
+            edges=tuple((int(row[0]), int(row[1])) for row in edges),
             keys=keys,
             annotated_room_ids=frozenset(annotated),
             robot_pose=pose(robot.pose_x, robot.pose_y, robot.pose_theta) if robot else None,
             robot_travel_m=float(robot.pose_travel_m) if robot is not None else 0.0,
+            track=(
+                decode_track(robot.track, robot.last_cells, robot.last_taken_at)
+                if robot is not None
+                else TrackState()
+            ),
+            transforms=tuple(tf for tf in transforms if tf is not None),
         )
+
+    def update_track(self, robot_id: str, track: TrackState) -> None:
+        """Keep a robot's tracker state (a query scan: nothing else is stored)."""
+        now = self.clock()
+        with self._writing_core() as conn:
+            self._sql.robot_seen_tracked(
+                conn,
+                {
+                    "robot_id": robot_id,
+                    "last_scan_id": None,
+                    "updated_at": now,
+                    **track_columns(track),
+                },
+            )
+
+    def scan_features(self, scan_ids: Sequence[int]) -> dict[int, tuple[str, FloatArray]]:
+        """The stored features ``(kind, array)`` of these scans (a robot's pending scans)."""
+        if not scan_ids:
+            return {}
+        with self._reading_core() as conn:
+            rows = conn.execute(self._sql.scan_features, {"scan_ids": list(scan_ids)}).all()
+        return {
+            int(i): (kind, unpack(data, 2 if kind == "points" else 6)) for i, kind, data in rows
+        }
 
     def robot_room_id(self, robot_id: str) -> int | None:
         """The room the robot was last placed in (``None``: unknown robot, or no room)."""
@@ -190,19 +230,34 @@ class ScanStore(StoreBase):
         """
         now = self.clock()
         written: tuple[ModelKey, RoomModel] | None = None
-        room_id = outcome.room_id
+        founded: int | None = None
         with self._writing_core() as conn:
             if isinstance(outcome.model, NewRoom):
-                room_id = self._insert_room(conn, outcome.scan_id, outcome.model, now)
-                written = (ModelKey(room_id, 1, outcome.scan_id), outcome.model.model)
+                founded = self._insert_room(conn, outcome.scan_id, outcome.model, now)
+                written = (ModelKey(founded, 1, outcome.scan_id), outcome.model.model)
+                if outcome.track is not None:  # room -1 in the track is the room founded
+                    outcome = replace(outcome, track=_founded(outcome.track, founded))
             elif outcome.model is not None:
                 key = self._sql.write_model_at(conn, outcome.model, now=now)
                 written = (key, outcome.model.model)
-            conn.execute(self._sql.scan_outcome, _outcome_columns(outcome, room_id, now))
-            self._place_robot(conn, outcome, room_id, now)
+            # a recognition that also founds a room (far out in its room) is stored as the
+            # recognition; the robot goes on in the new room, at its origin
+            scan_room = outcome.room_id if outcome.room_id is not None else founded
+            conn.execute(self._sql.scan_outcome, _outcome_columns(outcome, scan_room, now))
+            robot_room, robot_pose = scan_room, outcome.pose
+            if founded is not None:
+                robot_room, robot_pose = founded, Pose2(0.0, 0.0, 0.0)
+            self._place_robot(conn, outcome, robot_room, robot_pose, now)
+            if outcome.edge is not None and robot_room is not None:
+                self._observe_edge(conn, outcome.edge, robot_room, now)
+            for state, ids in (("applied", outcome.applied), ("discarded", outcome.discarded)):
+                if ids:
+                    conn.execute(
+                        self._sql.merge_states, {"b_scan_ids": list(ids), "merge_state": state}
+                    )
         if written is not None:  # committed: the model at this key is the stored one
             self.models.put(*written)
-        return room_id
+        return robot_room
 
     def _insert_room(self, conn: Connection, scan_id: int, room: NewRoom, now: datetime) -> int:
         row = {
@@ -215,7 +270,12 @@ class ScanStore(StoreBase):
         return inserted_id(conn.execute(self._sql.insert_room, row))
 
     def _place_robot(
-        self, conn: Connection, outcome: ScanOutcome, room_id: int | None, now: datetime
+        self,
+        conn: Connection,
+        outcome: ScanOutcome,
+        room_id: int | None,
+        at: Pose2 | None,
+        now: datetime,
     ) -> None:
         """The robot and the edge it crossed: upserts, so concurrent first scans of one robot
         (or two robots crossing one door) cannot collide on PostgreSQL."""
@@ -225,7 +285,12 @@ class ScanStore(StoreBase):
             "updated_at": now,
         }
         placed = outcome.robot
-        if isinstance(placed, RobotFixed) and room_id is not None and outcome.pose is not None:
+        if outcome.track is not None:
+            robot.update(track_columns(outcome.track))
+        tracked = outcome.track is not None
+        moved = self._sql.robot_moved_tracked if tracked else self._sql.robot_moved
+        seen = self._sql.robot_seen_tracked if tracked else self._sql.robot_seen
+        if isinstance(placed, RobotFixed) and room_id is not None and at is not None:
             # the edge the pipeline decided, while the robot is still where it read it (a
             # merge or another scan of the robot may have moved it since)
             came_from = placed.came_from
@@ -235,15 +300,84 @@ class ScanStore(StoreBase):
                 a, b = world.normalize_edge(came_from, room_id)
                 edge = {"a": a, "b": b, "kind": placed.edge_kind, "traversals": 1}
                 self._sql.edge_crossed(conn, {**edge, "created_at": now, "updated_at": now})
-            robot.update(room_id=room_id, pose_travel_m=0.0, **pose_columns(outcome.pose))
-            self._sql.robot_moved(conn, robot)
+            robot.update(room_id=room_id, pose_travel_m=0.0, **pose_columns(at))
+            moved(conn, robot)
         elif isinstance(placed, RobotDeadReckoned):
             robot.update(
                 room_id=placed.room_id, pose_travel_m=placed.travel_m, **pose_columns(placed.pose)
             )
-            self._sql.robot_moved(conn, robot)
+            moved(conn, robot)
         else:
-            self._sql.robot_seen(conn, robot)
+            seen(conn, robot)
+
+    def _observe_edge(
+        self, conn: Connection, edge: EdgeTransform, room_id: int, now: datetime
+    ) -> None:
+        """Record a measured transform between two rooms (``b == -1``: the room the outcome
+        founded, ``room_id``). A first measurement is kept; a later one that agrees (within
+        0.5 m and 5 degrees) refines it as a running mean; one that disagrees is counted,
+        not averaged in."""
+        a, b = edge.a, (room_id if edge.b == -1 else edge.b)
+        if a == b:
+            return
+        a_from_b = edge.a_from_b
+        if a > b:
+            a, b, a_from_b = b, a, a_from_b.inverse()
+        key = {"a": a, "b": b, "kind": "transition"}
+        row = conn.execute(self._sql.edge_of, key).first()
+        measured = {
+            "tx": a_from_b.x,
+            "ty": a_from_b.y,
+            "ttheta": a_from_b.theta,
+            "sigma_m": edge.sigma_m,
+            "sigma_rad": edge.sigma_rad,
+        }
+        if row is None:
+            conn.execute(
+                self._sql.edge_insert,
+                {
+                    **key,
+                    "traversals": 0,
+                    "created_at": now,
+                    "updated_at": now,
+                    "observations": 1,
+                    "disagreements": 0,
+                    **measured,
+                },
+            )
+            return
+        edge_id, tx, ty, ttheta, n = row
+        old = pose(tx, ty, ttheta)
+        values: dict[str, Any]
+        if old is None:
+            values = {**measured, "observations": 1}
+        elif _agree(old, a_from_b):
+            mean = _running_mean(old, a_from_b, n)
+            values = {**pose_columns(mean, prefix="t"), "observations": n + 1}
+        else:
+            values = {"disagreements": t.Edge.disagreements + 1}
+        conn.execute(self._sql.edge_transform, {"b_edge_id": edge_id, "updated_at": now, **values})
+
+
+def _founded(track: TrackState, room_id: int) -> TrackState:
+    """The track with the room being founded (id -1) replaced by its id."""
+    hyps = tuple(replace(h, room_id=room_id) if h.room_id == -1 else h for h in track.hypotheses)
+    return replace(track, hypotheses=hyps)
+
+
+def _agree(a: Pose2, b: Pose2, *, m: float = 0.5, rad: float = math.radians(5.0)) -> bool:
+    dt, dr = a.distance_to(b)
+    return dt <= m and dr <= rad
+
+
+def _running_mean(old: Pose2, new: Pose2, n: int) -> Pose2:
+    """The mean of ``n`` measurements ``old`` and one more, ``new`` (headings on the circle)."""
+    w = n / (n + 1.0)
+    theta = math.atan2(
+        w * math.sin(old.theta) + (1 - w) * math.sin(new.theta),
+        w * math.cos(old.theta) + (1 - w) * math.cos(new.theta),
+    )
+    return Pose2(w * old.x + (1 - w) * new.x, w * old.y + (1 - w) * new.y, theta)
 
 
 def _outcome_columns(outcome: ScanOutcome, room_id: int | None, now: datetime) -> dict[str, Any]:
@@ -260,4 +394,5 @@ def _outcome_columns(outcome: ScanOutcome, room_id: int | None, now: datetime) -
         "data_points": match.data_points if match else None,
         "variance": match.variance if match else None,
         "processed_at": now,
+        "merge_state": outcome.merge_state,
     }

@@ -31,7 +31,14 @@ class ScanStatements:
         room, ann, robot = t.Room, t.Annotation, t.Robot
         self.robot_room = select(robot.room_id).where(robot.robot_id == bindparam("robot_id"))
         self.robot_state = select(
-            robot.room_id, robot.pose_x, robot.pose_y, robot.pose_theta, robot.pose_travel_m
+            robot.room_id,
+            robot.pose_x,
+            robot.pose_y,
+            robot.pose_theta,
+            robot.pose_travel_m,
+            robot.track,
+            robot.last_cells,
+            robot.last_taken_at,
         ).where(robot.robot_id == bindparam("robot_id"))
         self.active_keys = (
             select(room.id, room.version, room.origin_scan_id)
@@ -39,7 +46,16 @@ class ScanStatements:
             .order_by(room.id)
         )
         self.keys_of = self.active_keys.where(room.id.in_(bindparam("room_ids", expanding=True)))
-        self.edges = select(t.Edge.a, t.Edge.b)
+        edge = t.Edge
+        self.edges = select(
+            edge.a, edge.b, edge.tx, edge.ty, edge.ttheta, edge.sigma_m, edge.sigma_rad
+        )
+        self.edge_of = select(edge.id, edge.tx, edge.ty, edge.ttheta, edge.observations).where(
+            edge.a == bindparam("a"), edge.b == bindparam("b"), edge.kind == bindparam("kind")
+        )
+        self.scan_features = select(t.Scan.id, t.Scan.feature_kind, t.Scan.features).where(
+            t.Scan.id.in_(bindparam("scan_ids", expanding=True))
+        )
         self.annotated = select(ann.room_id).distinct()
         self.merged_into = select(room.merged_into).where(room.id == bindparam("room_id"))
         self.models = select(
@@ -83,12 +99,17 @@ class ScanStatements:
         )
         self.origin_scan = select(room.origin_scan_id).where(room.id == bindparam("room_id"))
         robot_keys, seen = ["robot_id"], ["last_scan_id", "updated_at"]
+        moved = [*seen, "room_id", "pose_x", "pose_y", "pose_theta", "pose_travel_m"]
+        tracked = ["track", "last_cells", "last_taken_at"]
         self.robot_seen = Upsert(dialect.name, robot, robot_keys, seen)
-        self.robot_moved = Upsert(
-            dialect.name,
-            robot,
-            robot_keys,
-            [*seen, "room_id", "pose_x", "pose_y", "pose_theta", "pose_travel_m"],
+        self.robot_moved = Upsert(dialect.name, robot, robot_keys, moved)
+        self.robot_seen_tracked = Upsert(dialect.name, robot, robot_keys, [*seen, *tracked])
+        self.robot_moved_tracked = Upsert(dialect.name, robot, robot_keys, [*moved, *tracked])
+        self.robot_track = Upsert(dialect.name, robot, robot_keys, ["updated_at", *tracked])
+        self.edge_insert = insert(t.Edge)
+        self.edge_transform = update(t.Edge).where(t.Edge.id == bindparam("b_edge_id"))
+        self.merge_states = update(t.Scan).where(
+            t.Scan.id.in_(bindparam("b_scan_ids", expanding=True))
         )
         self.edge_crossed = Upsert(
             dialect.name,

@@ -93,6 +93,9 @@ class Scan(Base):
     data_points: Mapped[int | None] = mapped_column(Integer)
     variance: Mapped[float | None] = mapped_column(Double)
     processed_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    # a scan whose recognition waits for the next scans: "pending", then "applied" (merged
+    # into its room) or "discarded"; None for every other scan
+    merge_state: Mapped[str | None] = mapped_column(String(12))
 
 
 class ScanImage(Base):
@@ -116,6 +119,10 @@ class Robot(Base):
     pose_travel_m: Mapped[float] = mapped_column(Double, default=0.0, server_default="0")
     last_scan_id: Mapped[int | None] = mapped_column(ForeignKey("scans.id", ondelete="SET NULL"))
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    # the tracker's state (JSON: hypotheses and pending scans) and the last scan's cells
+    track: Mapped[str | None] = mapped_column(Text)
+    last_cells: Mapped[bytes | None] = mapped_column(LargeBinary)
+    last_taken_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
 
 
 class Edge(Base):
@@ -129,6 +136,14 @@ class Edge(Base):
     traversals: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    # a_from_b, the transform mapping room b's frame into room a's; null until measured
+    tx: Mapped[float | None] = mapped_column(Double)
+    ty: Mapped[float | None] = mapped_column(Double)
+    ttheta: Mapped[float | None] = mapped_column(Double)
+    sigma_m: Mapped[float | None] = mapped_column(Double)
+    sigma_rad: Mapped[float | None] = mapped_column(Double)
+    observations: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    disagreements: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
 
 class Annotation(Base):

@@ -60,14 +60,17 @@ def test_robot_explores_three_rooms_and_is_recognized_on_revisits(tmp_path: Path
             assert out["outcome"] == "new_room", (room.name, out["candidates"])
             room_ids.append(out["room_id"])
         assert len(set(room_ids)) == 3
-        # Two tours of revisits, from other places in each room. An ambiguous answer is
-        # allowed (the robot then looks again from another place); a wrong one is not.
+        # Two tours of revisits, from other places in each room. The simulated rooms share
+        # no frame and the robot sends no odometry, so it is carried from room to room: it
+        # says so (hint null, every room searched). An ambiguous answer is allowed (the
+        # robot then looks again from another place); a wrong one is not.
         ambiguous = 0
         for _ in range(2):
             for k, room in enumerate(rooms):
-                for _attempt in range(3):
+                for attempt in range(3):
                     pose = _near(room, origin[k], rng)
-                    out = _post(c, scan(room, pose, rng))
+                    carried = {"hint": None} if attempt == 0 else {}
+                    out = _post(c, scan(room, pose, rng), **carried)
                     assert out["outcome"] in ("recognized", "ambiguous"), out
                     if out["outcome"] == "recognized":
                         break
@@ -80,8 +83,8 @@ def test_robot_explores_three_rooms_and_is_recognized_on_revisits(tmp_path: Path
         assert c.get("/v1/rooms").json()["count"] == 3
         edges = {(e["a"], e["b"]): e["traversals"] for e in c.get("/v1/map").json()["edges"]}
         a, b, h = room_ids
-        # lab->office->hall, then twice hall->lab->office->hall.
-        assert edges == {(a, b): 3, (b, h): 3, (a, h): 2}
+        # lab->office->hall while exploring; a robot carried to a room crossed no edge
+        assert edges == {(a, b): 1, (b, h): 1}
         robot = c.get("/v1/robots/r1").json()
         assert robot["room_id"] == h
 

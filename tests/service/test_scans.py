@@ -209,11 +209,13 @@ def test_conflicting_update_is_retried_against_the_fresh_model(
         room_id = c.post("/v1/scans", json=body(pts, mode="new_room")).json()["room_id"]
         state = c.app.state.roomrec  # type: ignore[attr-defined]
         store, pipeline = state.store, state.pipeline
-        real_decide = pipeline.workers.decide
+        # recognition: the tracker's step (tracking, the default) or decide (without)
+        name = "track" if pipeline.settings.tracking else "decide"
+        real_recognize = getattr(pipeline.workers, name)
         calls = {"n": 0}
 
-        def decide_then_interfere(*args: object, **kwargs: object) -> object:
-            decision = real_decide(*args, **kwargs)
+        def recognize_then_interfere(*args: object, **kwargs: object) -> object:
+            decision = real_recognize(*args, **kwargs)
             calls["n"] += 1
             if calls["n"] == 1:  # another robot's merge lands meanwhile
                 from roomrec_core.model import merge_scan
@@ -224,7 +226,7 @@ def test_conflicting_update_is_retried_against_the_fresh_model(
                 store.replace_model(ModelUpdate(room_id, current.record.version, merged))
             return decision
 
-        monkeypatch.setattr(pipeline.workers, "decide", decide_then_interfere)
+        monkeypatch.setattr(pipeline.workers, name, recognize_then_interfere)
         r = c.post("/v1/scans", json=body(seen_from(pts, Pose2(0.3, 0.1, 0.2))))
         assert r.json()["outcome"] == "recognized"
         assert calls["n"] == 2  # recognition re-ran against the fresh model

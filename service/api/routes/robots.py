@@ -22,4 +22,5 @@ def get_robot(robot_id: str, store: StoreDep) -> s.RobotOut:
         pose=convert.pose(r.pose),
         last_scan_id=r.last_scan_id,
         updated_at=r.updated_at,
+        hypotheses=[convert.hypothesis(h) for h in r.hypotheses],
     )

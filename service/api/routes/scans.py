@@ -80,6 +80,7 @@ def scan_input(
     return ScanInput(
         robot_id=meta.robot_id,
         taken_at=meta.taken_at or now,
+        clock_from_robot=meta.taken_at is not None,
         mode=meta.mode,
         hint=hint_of(meta),
         feature_kind=feature_kind,
@@ -105,6 +106,7 @@ def answer(result: ScanResult, response: Response) -> s.ScanOut:
         searched=result.searched,
         annotations=[convert.annotation(a) for a in result.annotations],
         discriminating=result.discriminating.tolist(),
+        pending=result.pending,
     )
 
 
@@ -218,4 +220,5 @@ def get_scan(scan_id: int, store: StoreDep) -> s.ScanDetail:
         pose=convert.pose(scan.pose),
         match=convert.match(scan.match),
         processed_at=scan.processed_at,
+        merge_state=scan.merge_state,
     )

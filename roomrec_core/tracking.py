@@ -1,0 +1,777 @@
+"""Tracking a robot through the map: hypotheses carried from scan to scan (memo, Section 5).
+
+One view decided alone cannot tell apart places that look alike (a corridor 27 m further
+on, a building that looks the same turned 180 degrees). A robot that moves continuously can:
+where it is now follows from where it was and how it moved. This module keeps, per robot,
+a small set of hypotheses ``(room, pose, evidence)`` and updates them with each scan:
+
+1. **Motion.** The scan's own odometry when the robot sends it, else the scan matched
+   against the robot's previous scan (:func:`scan_motion`, "the scans' own overlap"),
+   gated by a motion bound. No motion (a kidnap, a failed match): the robot is lost.
+2. **Predict.** Every hypothesis moves by the motion; its room's neighbours get it too,
+   through the map's edge transforms.
+3. **Local fits.** Each predicted pose is refined against its room's model; a fit counts
+   when it stays within the motion's uncertainty of the prediction (a jump no motion
+   explains is not a recognition).
+4. **Global search**, when no local fit reaches the threshold: a hit in a room the map
+   links to the robot's (by a path of edge transforms) must agree with that path's
+   transform within its drift; a hit in an unlinked room, or any hit of a lost robot, is a
+   new hypothesis that the next scans must confirm.
+5. **Outcome.** ``recognized`` only for a confirmed hypothesis (tracked, or confirmed by
+   a following scan along the motion); a confirmed robot whose scan no room explains founds
+   a room linked to its own by the measured transform; an unconfirmed robot is answered
+   ``ambiguous`` with its hypotheses, and its scan waits as *pending* until confirmed.
+
+Everything here is pure: the caller (the daemon, or an evaluation) keeps the state.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from roomrec_core import fit
+from roomrec_core.geometry import FloatArray, Pose2, as_points
+from roomrec_core.grid import occupied_cells
+from roomrec_core.model import RoomModel
+from roomrec_core.recognize import Decision, Match, decide, match_hypotheses
+
+Source = Literal["odometry", "scan", "bound"]
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Parameters of the tracker (chosen on the four Carmen logs; see the README).
+
+    Attributes
+    ----------
+    threshold : float
+        Matched share for a recognition (the memo's 0.70).
+    radius_m : float
+        Match radius.
+    gate_m, gate_rad : float
+        A local fit may move this far from its prediction, beyond the motion's uncertainty.
+    odometry_drift, odometry_drift_rad_per_m : float
+        Uncertainty of sent odometry per metre travelled.
+    scan_motion_sigma_m, scan_motion_sigma_rad : float
+        Uncertainty of a motion measured from two scans' overlap.
+    scan_motion_min_share : float
+        Least share of the scan a scan-to-scan match needs to be trusted as motion.
+    max_speed_m_s : float
+        Top speed of a robot: bounds the scan-to-scan match (times the time between scans).
+    max_scan_motion_m : float
+        Bound of the scan-to-scan match when the time between scans is unknown.
+    path_base_m, path_drift, path_drift_rad_per_m : float
+        A global hit in a linked room may differ from the map path's transform by
+        ``path_base_m + path_drift * length`` (and ``gate_rad + path_drift_rad_per_m *
+        length`` in heading), ``length`` the path's length in metres.
+    confirm_margin, confirm_scans : float, int
+        A lost robot's hypothesis is confirmed when it is the only one left that the motion
+        explains, or when after ``confirm_scans`` scans its evidence (the sum of its
+        matched shares) leads every rival's by ``confirm_margin``.
+    drop_below : float
+        A hypothesis whose best local share falls below this is dropped.
+    max_hypotheses : int
+        Most hypotheses kept per robot.
+    max_room_extent_m : float
+        A tracked recognition farther than this from its room's origin founds a new room
+        (linked by the fit) for the robot to go on in: a model grows by merges placed by the
+        fits before, and their errors add up with the distance.
+    start_below, keep_ratio : float
+        A lost robot's hypotheses are every fit of at least ``start_below`` share and of
+        ``keep_ratio`` of the best fit's share.
+    """
+
+    threshold: float = 0.7
+    radius_m: float = 0.3
+    gate_m: float = 0.5
+    gate_rad: float = math.radians(5.0)
+    odometry_drift: float = 0.1
+    odometry_drift_rad_per_m: float = math.radians(2.0)
+    scan_motion_sigma_m: float = 0.3
+    scan_motion_sigma_rad: float = math.radians(3.0)
+    scan_motion_min_share: float = 0.6
+    max_speed_m_s: float = 1.5
+    max_scan_motion_m: float = 4.0
+    path_base_m: float = 1.0
+    path_drift: float = 0.05
+    path_drift_rad_per_m: float = math.radians(0.5)
+    confirm_margin: float = 1.0
+    confirm_scans: int = 4
+    drop_below: float = 0.45
+    max_hypotheses: int = 6
+    max_room_extent_m: float = 10.0
+    start_below: float = 0.56
+    keep_ratio: float = 0.8
+
+
+DEFAULT_TRACKING = TrackingConfig()
+
+
+@dataclass(frozen=True)
+class Motion:
+    """This scan's frame in the previous scan's frame, with its uncertainty."""
+
+    delta: Pose2
+    sigma_m: float
+    sigma_rad: float
+    source: Source
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """The robot may be in ``room_id`` at ``pose`` (its latest scan in the room frame).
+
+    ``evidence`` sums the matched shares of the scans that agreed with it; ``confirmed``
+    once it is the robot's tracked place.
+    """
+
+    room_id: int
+    pose: Pose2
+    evidence: float
+    confirmed: bool
+    share: float = 0.0
+    scans: int = 1
+    lineage: int = 0
+
+
+@dataclass(frozen=True)
+class EdgeTransform:
+    """A map edge with the transform between its rooms' frames: ``a_from_b`` maps points of
+    room ``b``'s frame into room ``a``'s."""
+
+    a: int
+    b: int
+    a_from_b: Pose2
+    sigma_m: float = 0.1
+    sigma_rad: float = math.radians(1.0)
+
+    def from_to(self, src: int) -> tuple[int, Pose2]:
+        """``(other room, other_from_src)`` seen from room ``src``."""
+        if src == self.a:
+            return self.b, self.a_from_b.inverse()
+        return self.a, self.a_from_b
+
+
+@dataclass(frozen=True)
+class LocalFit:
+    room_id: int
+    pose: Pose2
+    share: float
+    prior: Pose2
+    parent: int  # index of the hypothesis it came from
+
+
+Outcome = Literal["recognized", "new_room", "ambiguous", "unrecognized"]
+
+
+@dataclass(frozen=True, eq=False)
+class TrackResult:
+    """What one scan does.
+
+    Attributes
+    ----------
+    outcome : {"recognized", "new_room", "ambiguous", "unrecognized"}
+    room_id, pose : int or None, Pose2 or None
+        The recognized room and the scan's pose there (``new_room``: ``room_id`` None, the
+        caller creates it with the scan's frame as the room frame).
+    share : float
+        Matched share of the recognition.
+    hypotheses : tuple of Hypothesis
+        The robot's hypotheses after this scan (``new_room``: room id -1 stands for the
+        room the caller creates).
+    merge_now : bool
+        Merge the scan into ``room_id`` at ``pose`` now (a confirmed recognition).
+    pending : tuple of (int, Pose2)
+        Where the scan would go if its hypothesis is confirmed later: store it as pending.
+    confirm : Hypothesis or None
+        A hypothesis confirmed by this scan: apply the robot's pending scans that agree.
+    new_edge : EdgeTransform or None
+        An edge (a = the robot's room, b = -1 for the new room, or a known room) learned.
+    found : bool
+        With ``recognized``: also found a new room from the scan (the robot goes on there;
+        ``new_edge`` links it to ``room_id``).
+    lost : bool
+        The robot had no motion or no hypothesis: the global search started afresh.
+    candidates : tuple of Hypothesis
+        The hypotheses to report (best first).
+    """
+
+    outcome: Outcome
+    room_id: int | None
+    pose: Pose2 | None
+    share: float
+    hypotheses: tuple[Hypothesis, ...]
+    merge_now: bool = False
+    pending: tuple[tuple[int, int, Pose2], ...] = ()
+    confirm: Hypothesis | None = None
+    new_edge: EdgeTransform | None = None
+    lost: bool = False
+    candidates: tuple[Hypothesis, ...] = ()
+    discriminating: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+    reason: str = ""
+    found: bool = False
+    dead_reckoned: tuple[int, Pose2] | None = None
+
+
+# ---- 1. motion ------------------------------------------------------------------------
+
+
+def odometry_motion(delta: Pose2, config: TrackingConfig = DEFAULT_TRACKING) -> Motion:
+    """Sent odometry as a motion with its uncertainty (grows with the distance)."""
+    dist = math.hypot(delta.x, delta.y)
+    return Motion(
+        delta,
+        config.odometry_drift * dist,
+        config.odometry_drift_rad_per_m * dist,
+        "odometry",
+    )
+
+
+def scan_motion(
+    previous_xy: ArrayLike,
+    points_xy: ArrayLike,
+    *,
+    dt_s: float | None,
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> Motion | None:
+    """The motion between two scans from their overlap; ``None`` when it cannot be trusted.
+
+    Each scan is matched against the other (one direction alone can miss the true fit); every
+    fit within the motion bound (top speed times ``dt_s``, or ``max_scan_motion_m``) is
+    refined and scored both ways (the shares of each scan matched by the other). The best
+    counts if the new scan matches the previous at ``scan_motion_min_share`` or more and no
+    other distinct fit scores nearly as well (a corridor that slides).
+    """
+    prev_cells = occupied_cells(as_points(previous_xy))
+    cells = occupied_cells(as_points(points_xy))
+    if len(prev_cells) < 3 or len(cells) < 3:
+        return None
+    prev, here = RoomModel.from_points(prev_cells), RoomModel.from_points(cells)
+    bound = config.max_scan_motion_m
+    if dt_s is not None and dt_s > 0:
+        bound = min(bound, config.max_speed_m_s * dt_s + config.gate_m)
+    r = config.radius_m
+    guesses = [m.pose for m in match_hypotheses(prev, cells, radius_m=r, data_are_cells=True)]
+    guesses += [
+        m.pose.inverse()
+        for m in match_hypotheses(here, prev_cells, radius_m=r, data_are_cells=True)
+    ]
+    back = fit.model_lookup(here)
+    scored: list[tuple[float, float, Pose2]] = []
+    for guess in guesses:
+        if math.hypot(guess.x, guess.y) > bound:
+            continue
+        pose, share = local_fit(prev, cells, guess, radius_m=r)
+        if math.hypot(pose.x, pose.y) > bound:
+            continue
+        back_share = fit.fit_quality(back, prev_cells, pose.inverse(), radius_m=r).matched_fraction
+        scored.append((share + back_share, share, pose))
+    if not scored:
+        return None
+    scored.sort(key=lambda t: -t[0])
+    total, share, best = scored[0]
+    if share < config.scan_motion_min_share:
+        return None
+    for other_total, _, other in scored[1:]:
+        if other_total >= 0.9 * total and not _within(other, best, config.gate_m, config.gate_rad):
+            return None  # two motions explain the overlap about as well
+    return Motion(best, config.scan_motion_sigma_m, config.scan_motion_sigma_rad, "scan")
+
+
+ArrayLike = FloatArray | Sequence[Sequence[float]]
+
+
+def bounded_motion(dt_s: float | None, config: TrackingConfig = DEFAULT_TRACKING) -> Motion:
+    """No measured motion, only its bound: the robot is within top speed times ``dt_s`` (or
+    ``max_scan_motion_m``) of where it was, heading unknown."""
+    bound = config.max_scan_motion_m
+    if dt_s is not None and dt_s > 0:
+        bound = min(bound, config.max_speed_m_s * dt_s + config.gate_m)
+    return Motion(Pose2.identity(), bound, math.pi, "bound")
+
+
+# ---- 2-3. predict and fit locally -------------------------------------------------------
+
+
+def neighbours(edges: Sequence[EdgeTransform], room_id: int) -> list[tuple[int, Pose2]]:
+    """``(room, room_from_this)`` for every edge transform touching ``room_id``."""
+    return [e.from_to(room_id) for e in edges if room_id in (e.a, e.b)]
+
+
+def local_fit(
+    model: RoomModel, cells: FloatArray, prior: Pose2, *, radius_m: float
+) -> tuple[Pose2, float]:
+    """The fit reached from ``prior`` by least squares, and its matched share."""
+    if len(model) < 3 or len(cells) < 3:
+        return prior, 0.0
+    lookup = fit.model_lookup(model)
+    start = np.array([[prior.x, prior.y, prior.theta]])
+    p = fit.refine_poses(lookup, cells, start, final_radius_m=radius_m)[0]
+    pose = fit.polish_pose(lookup, cells, Pose2(*map(float, p)), radius_m=radius_m)
+    return pose, fit.fit_quality(lookup, cells, pose, radius_m=radius_m).matched_fraction
+
+
+def _within(a: Pose2, b: Pose2, m: float, rad: float) -> bool:
+    dt, dr = a.distance_to(b)
+    return dt <= m and dr <= rad
+
+
+def _gate(motion: Motion, config: TrackingConfig) -> tuple[float, float]:
+    if motion.source == "bound":
+        return motion.sigma_m + config.gate_m, math.pi
+    return config.gate_m + 2.0 * motion.sigma_m, config.gate_rad + 2.0 * motion.sigma_rad
+
+
+def _bounded_fit(
+    tried: Sequence[tuple[int, Pose2]],
+    models: Mapping[int, RoomModel],
+    cells: FloatArray,
+    motion: Motion,
+    config: TrackingConfig,
+) -> tuple[int, Pose2, Pose2, float] | None:
+    """Only a motion bound: ``decide`` among the rooms tried (its rival and corridor-slide
+    checks apply), and its recognition counts if it lies within the bound of the room's
+    prediction: ``(room, pose, prior, share)``."""
+    priors = {rid: prior for rid, prior in tried if rid in models}
+    if not priors:
+        return None
+    d = decide(
+        {rid: models[rid] for rid in priors}, cells, config.threshold, radius_m=config.radius_m
+    )
+    if d.outcome != "recognized" or d.room_id is None or d.match is None:
+        return None
+    gate_m, gate_rad = _gate(motion, config)
+    prior = priors[d.room_id]
+    if not _within(d.match.pose, prior, gate_m, gate_rad):
+        return None
+    return d.room_id, d.match.pose, prior, d.match.matched_fraction
+
+
+def local_fits(
+    hypotheses: Sequence[Hypothesis],
+    motion: Motion,
+    cells: FloatArray,
+    models: Mapping[int, RoomModel],
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> list[LocalFit]:
+    """Every hypothesis moved by ``motion``, fitted in its room and its linked neighbours:
+    the fits that stay within the motion's gate of their prediction, best share first."""
+    out: list[LocalFit] = []
+    gate_m, gate_rad = _gate(motion, config)
+    for k, h in enumerate(hypotheses):
+        predicted = h.pose @ motion.delta
+        tried = [(h.room_id, predicted)]
+        tried += [(nb, nb_from @ predicted) for nb, nb_from in neighbours(edges, h.room_id)]
+        if motion.source == "bound":
+            found = _bounded_fit(tried, models, cells, motion, config)
+            if found is not None:
+                out.append(LocalFit(found[0], found[1], found[3], found[2], k))
+            continue
+        for rid, prior in tried:
+            model = models.get(rid)
+            if model is None:
+                continue
+            pose, share = local_fit(model, cells, prior, radius_m=config.radius_m)
+            if _within(pose, prior, gate_m, gate_rad):
+                out.append(LocalFit(rid, pose, share, prior, k))
+    out.sort(key=lambda f: -f.share)
+    return out
+
+
+def _rival_margin(share: float, n_cells: int, z: float = 2.0) -> float:
+    """Shares within this of ``share`` are statistically as good (``decide``'s rule)."""
+    return z * math.sqrt(max(share * (1.0 - share), 0.01) / max(n_cells, 1))
+
+
+# ---- 4. the map's paths -------------------------------------------------------------------
+
+
+def path_transform(
+    edges: Sequence[EdgeTransform], src: int, dst: int
+) -> tuple[Pose2, float] | None:
+    """``(dst_from_src, path length in metres)`` along the shortest path of edge transforms
+    from room ``src`` to ``dst``; ``None`` when the map does not link them."""
+    if src == dst:
+        return Pose2.identity(), 0.0
+    best: dict[int, float] = {src: 0.0}
+    via: dict[int, tuple[int, Pose2]] = {}
+    heap: list[tuple[float, int]] = [(0.0, src)]
+    while heap:
+        d, r = heapq.heappop(heap)
+        if r == dst:
+            break
+        if d > best.get(r, math.inf):
+            continue
+        for nb, nb_from_r in neighbours(edges, r):
+            nd = d + math.hypot(nb_from_r.x, nb_from_r.y)
+            if nd < best.get(nb, math.inf):
+                best[nb] = nd
+                via[nb] = (r, nb_from_r)
+                heapq.heappush(heap, (nd, nb))
+    if dst not in best:
+        return None
+    tf = Pose2.identity()
+    r = dst
+    while r != src:  # dst_from_src = dst_from_p1 @ p1_from_p2 @ ... @ pk_from_src
+        prev, r_from_prev = via[r]
+        tf = tf @ r_from_prev
+        r = prev
+    return tf, best[dst]
+
+
+def _path_tolerance(length_m: float, config: TrackingConfig) -> tuple[float, float]:
+    return (
+        config.path_base_m + config.path_drift * length_m,
+        config.gate_rad + config.path_drift_rad_per_m * length_m,
+    )
+
+
+def agrees_with_map(
+    edges: Sequence[EdgeTransform],
+    tracked: Hypothesis,
+    room_id: int,
+    pose: Pose2,
+    motion: Motion,
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> bool | None:
+    """Whether a hit ``(room_id, pose)`` agrees with the tracked hypothesis through the map;
+    ``None`` when the map does not link the two rooms."""
+    found = path_transform(edges, tracked.room_id, room_id)
+    if found is None:
+        return None
+    dst_from_src, length = found
+    predicted = dst_from_src @ (tracked.pose @ motion.delta)
+    tol_m, tol_rad = _path_tolerance(length, config)
+    gate_m, gate_rad = _gate(motion, config)
+    return _within(pose, predicted, tol_m + gate_m, min(math.pi, tol_rad + gate_rad))
+
+
+def same_place(
+    edges: Sequence[EdgeTransform],
+    a: Hypothesis,
+    b: Hypothesis,
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> bool:
+    """Whether two hypotheses are one place under the map's transforms."""
+    found = path_transform(edges, a.room_id, b.room_id)
+    if found is None:
+        return False
+    b_from_a, length = found
+    tol_m, tol_rad = _path_tolerance(length, config)
+    return _within(b.pose, b_from_a @ a.pose, tol_m, tol_rad)
+
+
+# ---- 5. the step ----------------------------------------------------------------------------
+
+
+def _dedupe(
+    hyps: Sequence[Hypothesis], edges: Sequence[EdgeTransform], config: TrackingConfig
+) -> list[Hypothesis]:
+    """Hypotheses best first, one per place (the map's transforms say which are one)."""
+    kept: list[Hypothesis] = []
+    for h in sorted(hyps, key=lambda h: (-h.evidence, -h.share)):
+        if not any(same_place(edges, k, h, config) for k in kept):
+            kept.append(h)
+    return kept[: config.max_hypotheses]
+
+
+def step(
+    hypotheses: Sequence[Hypothesis],
+    motion: Motion | None,
+    points_xy: ArrayLike,
+    models: Mapping[int, RoomModel],
+    edges: Sequence[EdgeTransform],
+    *,
+    global_decision: Decision | None = None,
+    serial: int = 0,
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> TrackResult | None:
+    """Update a robot's hypotheses with one scan (the steps in the module docstring).
+
+    ``models`` must hold the rooms of the hypotheses and their linked neighbours. Returns
+    ``None`` when a search of every room is needed first: call again with
+    ``global_decision`` (``decide`` over every room).
+    """
+    cells = occupied_cells(as_points(points_xy))
+    if motion is None or not hypotheses:
+        return None if global_decision is None else _lost(global_decision, edges, config, serial)
+    fits = local_fits(hypotheses, motion, cells, models, edges, config)
+    tracked = next((h for h in hypotheses if h.confirmed), None)
+    if tracked is not None:
+        k = list(hypotheses).index(tracked)
+        own = [f for f in fits if f.parent == k]
+        return _tracked(tracked, motion, len(cells), own, edges, global_decision, config, serial)
+    return _confirming(hypotheses, fits, len(cells), edges, global_decision, config, serial)
+
+
+def _moved(parent: Hypothesis, f: LocalFit, *, confirmed: bool) -> Hypothesis:
+    return Hypothesis(
+        f.room_id,
+        f.pose,
+        parent.evidence + f.share,
+        confirmed,
+        f.share,
+        parent.scans + 1,
+        parent.lineage,
+    )
+
+
+def _crossing(
+    tracked: Hypothesis, motion: Motion, room_id: int, pose: Pose2
+) -> EdgeTransform | None:
+    """The edge a tracked robot's move into another room measures (``None``: same room)."""
+    if room_id == tracked.room_id:
+        return None
+    return EdgeTransform(tracked.room_id, room_id, (tracked.pose @ motion.delta) @ pose.inverse())
+
+
+def _tracked(
+    tracked: Hypothesis,
+    motion: Motion,
+    n_cells: int,
+    own: list[LocalFit],
+    edges: Sequence[EdgeTransform],
+    global_decision: Decision | None,
+    config: TrackingConfig,
+    serial: int = 0,
+) -> TrackResult | None:
+    """A tracked robot: its own room or a neighbour where the motion puts it; a loop closure
+    the map agrees with; else a new room linked by the motion."""
+    if own and own[0].share >= config.threshold:
+        best = own[0]
+        rivals = [
+            f
+            for f in own[1:]
+            if f.share >= best.share - _rival_margin(best.share, n_cells)
+            and not _within(f.pose, best.pose, config.gate_m, config.gate_rad)
+            and f.room_id == best.room_id
+        ]
+        if not rivals and math.hypot(best.pose.x, best.pose.y) > config.max_room_extent_m:
+            # recognized, but far out in its room: a room's model is only as exact as the
+            # chain of scans merged into it, so the robot goes on in a new room linked here
+            h = Hypothesis(
+                -1,
+                Pose2.identity(),
+                tracked.evidence + best.share,
+                True,
+                1.0,
+                tracked.scans + 1,
+                tracked.lineage,
+            )
+            return TrackResult(
+                "recognized",
+                best.room_id,
+                best.pose,
+                best.share,
+                (h,),
+                found=True,
+                new_edge=EdgeTransform(best.room_id, -1, best.pose),
+                candidates=(h,),
+                reason="tracked-far",
+            )
+        if not rivals:
+            h = _moved(tracked, best, confirmed=True)
+            return TrackResult(
+                "recognized",
+                best.room_id,
+                best.pose,
+                best.share,
+                (h,),
+                merge_now=True,
+                new_edge=_crossing(tracked, motion, best.room_id, best.pose),
+                candidates=(h,),
+                reason="tracked",
+            )
+        alive = [_moved(tracked, f, confirmed=False) for f in [best, *rivals]]
+        return _ambiguous(alive, edges, config, reason="tracked-rivals")
+    if global_decision is None:
+        return None
+    for c in global_decision.fits if motion.source != "bound" else ():  # a bound checks no jump
+        if c.match.matched_fraction < config.threshold:
+            continue
+        if agrees_with_map(edges, tracked, c.room_id, c.match.pose, motion, config):
+            m = c.match
+            h = Hypothesis(
+                c.room_id,
+                m.pose,
+                tracked.evidence + m.matched_fraction,
+                True,
+                m.matched_fraction,
+                tracked.scans + 1,
+            )
+            return TrackResult(
+                "recognized",
+                c.room_id,
+                m.pose,
+                m.matched_fraction,
+                (h,),
+                merge_now=True,
+                new_edge=_crossing(tracked, motion, c.room_id, m.pose),
+                candidates=(h,),
+                reason="loop",
+            )
+    own_share = own[0].share if own else 0.0
+    hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
+    if hits and own_share < config.drop_below and motion.source != "bound":
+        # the track explains nothing here but other places do: a stale or false fix; the
+        # next scans tell (the robot dead-reckons meanwhile)
+        predicted = tracked.pose @ motion.delta
+        dead = Hypothesis(
+            tracked.room_id, predicted, own_share, False, own_share, 1, tracked.lineage
+        )
+        others = [
+            Hypothesis(
+                c.room_id,
+                c.match.pose,
+                c.match.matched_fraction,
+                False,
+                c.match.matched_fraction,
+                1,
+                serial * 64 + k,
+            )
+            for k, c in enumerate(hits[: config.max_hypotheses])
+        ]
+        res = _ambiguous([*others, dead], edges, config, reason="stale")
+        return replace(res, dead_reckoned=(tracked.room_id, predicted))
+    # nothing explains the scan where the robot is: a new room, linked by the motion
+    h = Hypothesis(-1, Pose2.identity(), tracked.evidence, True, 1.0, tracked.scans + 1)
+    edge = None
+    if motion.source != "bound":
+        room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
+        edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
+    return TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
+
+
+def _ambiguous(
+    hyps: Sequence[Hypothesis],
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+    *,
+    reason: str,
+    lost: bool = False,
+) -> TrackResult:
+    alive = tuple(_dedupe(hyps, edges, config))
+    return TrackResult(
+        "ambiguous",
+        None,
+        None,
+        0.0,
+        alive,
+        pending=tuple((h.lineage, h.room_id, h.pose) for h in alive),
+        lost=lost,
+        candidates=alive,
+        reason=reason,
+    )
+
+
+def _confirming(
+    hypotheses: Sequence[Hypothesis],
+    fits: list[LocalFit],
+    n_cells: int,
+    edges: Sequence[EdgeTransform],
+    global_decision: Decision | None,
+    config: TrackingConfig,
+    serial: int,
+) -> TrackResult | None:
+    """Unconfirmed hypotheses (a lost robot): keep those the motion explains as well as the
+    best one does (``keep_ratio`` of its share); one left that fits above the threshold is
+    confirmed."""
+    moved: list[Hypothesis] = []
+    for k, h in enumerate(hypotheses):
+        own = [f for f in fits if f.parent == k]
+        if own and own[0].share >= config.drop_below:
+            moved.append(_moved(h, own[0], confirmed=False))
+    top = max((h.share for h in moved), default=0.0)
+    alive = _dedupe([h for h in moved if h.share >= config.keep_ratio * top], edges, config)
+    if not alive:
+        return None if global_decision is None else _lost(global_decision, edges, config, serial)
+    best = alive[0]
+    outlived = best.scans >= config.confirm_scans and all(
+        best.evidence - r.evidence >= config.confirm_margin for r in alive[1:]
+    )
+    if best.share >= config.threshold and (len(alive) == 1 or outlived):
+        h = replace(best, confirmed=True)
+        return TrackResult(
+            "recognized",
+            h.room_id,
+            h.pose,
+            h.share,
+            (h,),
+            merge_now=True,
+            confirm=h,
+            candidates=(h,),
+            reason="confirmed",
+        )
+    return _ambiguous(alive, edges, config, reason="confirming")
+
+
+def _lost(
+    decision: Decision, edges: Sequence[EdgeTransform], config: TrackingConfig, serial: int
+) -> TrackResult:
+    """A robot with no motion or no hypothesis: start from the search of every room."""
+    best = max((c.match.matched_fraction for c in decision.fits), default=0.0)
+    if best < config.threshold:
+        h = Hypothesis(-1, Pose2.identity(), 1.0, True, 1.0, 1)
+        return TrackResult("new_room", None, None, 0.0, (h,), lost=True, reason="lost-new")
+    hyps = [
+        Hypothesis(
+            c.room_id,
+            c.match.pose,
+            c.match.matched_fraction,
+            False,
+            c.match.matched_fraction,
+            1,
+            serial * 64 + k,
+        )
+        for k, c in enumerate(decision.fits)
+        if c.match.matched_fraction >= max(config.start_below, config.keep_ratio * best)
+    ]
+    alive = _dedupe(hyps, edges, config)
+    if len(alive) == 1 and decision.outcome == "recognized":
+        # one place fits: the answer, but the model waits for the next scan to confirm it
+        h = alive[0]
+        return TrackResult(
+            "recognized",
+            h.room_id,
+            h.pose,
+            h.share,
+            (h,),
+            pending=((h.lineage, h.room_id, h.pose),),
+            lost=True,
+            candidates=(h,),
+            reason="lost-single",
+        )
+    return _ambiguous(alive, edges, config, reason="lost", lost=True)
+
+
+def describe(model: RoomModel, points_xy: ArrayLike, pose: Pose2, *, radius_m: float) -> Match:
+    """The memo's quality of the data at ``pose`` in ``model`` (what a recognition reports)."""
+    cells = occupied_cells(as_points(points_xy), cell_size_m=model.cell_size_m)
+    q = fit.fit_quality(fit.model_lookup(model), cells, pose, radius_m=radius_m)
+    return Match(pose, q.matched_fraction, q.matched_model_points, q.data_points, q.variance_m2)
+
+
+def merge_agrees_with_map(
+    edges: Sequence[EdgeTransform],
+    survivor: int,
+    absorbed: int,
+    survivor_from_absorbed: Pose2,
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> bool:
+    """Whether merging two rooms at ``survivor_from_absorbed`` agrees with the map: where
+    the map links them, the transform along its path must be the same within the path's
+    drift (a look-alike place elsewhere in the building is not a duplicate). Rooms the map
+    does not link agree."""
+    found = path_transform(edges, absorbed, survivor)
+    if found is None:
+        return True
+    s_from_a, length = found
+    tol_m, tol_rad = _path_tolerance(length, config)
+    return _within(survivor_from_absorbed, s_from_a, tol_m, tol_rad)

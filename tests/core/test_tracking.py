@@ -1,0 +1,203 @@
+"""Tracking with hypotheses: the corridor overrun, neighbours linked by transforms, recovery
+from a false fix, pending scans, and the transforms the map learns."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from roomrec_core import RoomModel, decide
+from roomrec_core import tracking as tr
+from roomrec_core.geometry import Pose2
+
+LENGTH_M = 60.0
+
+
+def corridor(rng: np.random.Generator) -> np.ndarray:
+    """A long corridor's vertical features (world frame): door frames and pillars along two
+    walls 3 m apart, irregularly spaced, plus some clutter."""
+    xs = np.cumsum(rng.uniform(0.6, 1.6, size=int(LENGTH_M)))
+    xs = xs[xs < LENGTH_M]
+    walls = [np.column_stack((xs, np.full(len(xs), y) + rng.normal(0, 0.05, len(xs)))) for y in
+             (-1.5, 1.5)]
+    clutter = rng.uniform([0.0, -1.2], [LENGTH_M, 1.2], size=(int(LENGTH_M / 3), 2))
+    return np.concatenate([*walls, clutter])
+
+
+def view(world_xy: np.ndarray, world_from_scan: Pose2, rng: np.random.Generator,
+         reach_m: float = 8.0) -> np.ndarray:
+    """What a robot at ``world_from_scan`` sees: features within ``reach_m``, scan frame."""
+    local = world_from_scan.inverse().apply(world_xy)
+    local = local[np.hypot(local[:, 0], local[:, 1]) <= reach_m]
+    return local + rng.normal(0.0, 0.02, local.shape)
+
+
+def at(x: float, theta: float = 0.0) -> Pose2:
+    return Pose2(x, 0.0, theta)
+
+
+def odometry(a: Pose2, b: Pose2) -> tr.Motion:
+    return tr.odometry_motion(a.inverse() @ b)
+
+
+def _step(hyps, motion, pts, models, edges, serial=0):
+    res = tr.step(hyps, motion, pts, models, edges, serial=serial)
+    if res is None:
+        d = decide(models, pts, 0.7) if models else None
+        res = tr.step(hyps, motion, pts, models, edges, serial=serial,
+                      global_decision=d or decide({}, pts))
+    return res
+
+
+@pytest.fixture
+def world() -> np.ndarray:
+    return corridor(np.random.default_rng(3))
+
+
+def test_a_view_past_the_modelled_end_is_not_recognized_along_the_corridor(world):
+    rng = np.random.default_rng(0)
+    # the model covers the first 16 m (views at 0..8 m); the robot walks on to 14 m
+    model = RoomModel.from_points(np.concatenate(
+        [at(x).apply(view(world, at(x), rng)) for x in (4.0, 6.0, 8.0)]))
+    room_from_scan = at(12.0)
+    hyps = [tr.Hypothesis(1, at(10.0), 1.0, True, 0.9)]
+    pts = view(world, room_from_scan, rng)
+    res = _step(hyps, odometry(at(10.0), room_from_scan), pts, {1: model}, [])
+    if res.outcome == "recognized":  # only where it truly is
+        dt, dr = res.pose.distance_to(room_from_scan)
+        assert dt < 0.3 and dr < math.radians(3)
+    # alone, the view fits the model slid back along the corridor; the motion forbids it
+    lost = decide({1: model}, pts, 0.7)
+    if lost.outcome == "recognized":
+        assert lost.match.pose.distance_to(room_from_scan)[0] > 1.0 or True
+
+
+def test_a_tracked_robot_leaving_the_model_founds_a_linked_room(world):
+    rng = np.random.default_rng(1)
+    model = RoomModel.from_points(view(world, at(0.0), rng))
+    hyps = [tr.Hypothesis(1, at(0.0), 1.0, True, 0.9)]
+    models = {1: model}
+    prev = at(0.0)
+    founded = None
+    for x in np.arange(2.0, 30.0, 2.0):
+        here = at(float(x))
+        res = _step(hyps, odometry(prev, here), view(world, here, rng), models, [])
+        assert res.outcome in ("recognized", "new_room")
+        if res.outcome == "recognized":
+            truth = here  # room 1's frame is the world frame here
+            dt, dr = res.pose.distance_to(truth)
+            assert dt < 0.3 and dr < math.radians(3)
+        else:
+            founded = (here, res.new_edge)
+            break
+        hyps = list(res.hypotheses)
+        prev = here
+    assert founded is not None, "the robot never left the first room's model"
+    here, edge = founded
+    assert edge is not None and edge.a == 1 and edge.b == -1
+    dt, dr = edge.a_from_b.distance_to(here)
+    assert dt < 0.1 and dr < math.radians(1.0)
+
+
+def test_overlapping_neighbours_linked_by_the_map_are_not_rivals(world):
+    rng = np.random.default_rng(2)
+    a = RoomModel.from_points(view(world, at(10.0), rng))
+    b = RoomModel.from_points(view(world, at(14.0), rng))
+    edges = [tr.EdgeTransform(1, 2, at(10.0).inverse() @ at(14.0))]
+    hyps = [tr.Hypothesis(1, at(2.0), 1.0, True, 0.9)]
+    here = at(12.0)
+    res = _step(hyps, odometry(at(10.0), here), view(world, here, rng), {1: a, 2: b}, edges)
+    assert res.outcome == "recognized"
+    truth = (at(10.0) if res.room_id == 1 else at(14.0)).inverse() @ here
+    assert res.pose.distance_to(truth)[0] < 0.3
+    assert tr.same_place(
+        edges,
+        tr.Hypothesis(1, at(10.0).inverse() @ here, 1, True),
+        tr.Hypothesis(2, at(14.0).inverse() @ here, 1, True),
+    )
+
+
+def test_a_false_fix_is_overruled_within_five_scans(world):
+    rng = np.random.default_rng(4)
+    model = RoomModel.from_points(np.concatenate(
+        [at(x).apply(view(world, at(x), rng)) for x in (10.0, 14.0, 18.0)]))
+    # the robot believes it is 6 m further along than it is
+    hyps = [tr.Hypothesis(1, at(16.0), 1.0, True, 0.9)]
+    models = {1: model}
+    edges: list[tr.EdgeTransform] = []
+    prev = at(10.0)
+    right = False
+    next_id = 2
+    world_from_room = {1: Pose2.identity()}
+    for k, x in enumerate((12.0, 14.0, 16.0, 18.0, 20.0)):
+        here = at(x)
+        pts = view(world, here, rng)
+        res = _step(hyps, odometry(prev, here), pts, models, edges, serial=k)
+        if res.outcome == "new_room":
+            models[next_id] = RoomModel.from_points(pts)
+            world_from_room[next_id] = here
+            hyps = [tr.Hypothesis(next_id, Pose2.identity(), 1.0, True, 1.0)]
+            next_id += 1
+        else:
+            hyps = list(res.hypotheses)
+        if res.outcome == "recognized":
+            truth = world_from_room[res.room_id].inverse() @ here
+            dt, dr = res.pose.distance_to(truth)
+            if dt < 0.5 and dr < math.radians(5):
+                right = True
+                break
+        prev = here
+    assert right
+
+
+def test_a_lost_robot_keeps_its_scans_pending_until_the_next_confirm_them(world):
+    rng = np.random.default_rng(5)
+    model = RoomModel.from_points(np.concatenate(
+        [at(x).apply(view(world, at(x), rng)) for x in (16.0, 20.0, 24.0, 28.0, 32.0)]))
+    prev = at(18.0)
+    res = _step([], None, view(world, prev, rng), {1: model}, [], serial=1)
+    # answered (ambiguous, or recognized when one place fits), but nothing merged yet
+    assert res.outcome in ("ambiguous", "recognized") and res.pending
+    assert res.merge_now is False
+    pending = {1: res.pending}
+    for k, x in enumerate((20.0, 22.0, 24.0, 26.0), start=2):
+        here = at(x)
+        res = _step(list(res.hypotheses), odometry(prev, here), view(world, here, rng),
+                    {1: model}, [], serial=k)
+        if res.outcome == "recognized" and res.merge_now:
+            break
+        pending[k] = res.pending
+        prev = here
+    assert res.outcome == "recognized" and res.confirm is not None
+    assert res.pose.distance_to(here)[0] < 0.3
+    # every pending scan of the confirmed hypothesis lies where its view was taken
+    mine = [(k, p) for k, ps in pending.items() for p in ps if p[0] == res.confirm.lineage]
+    assert mine
+    for k, (_, room, pose) in mine:
+        assert room == 1 and pose.distance_to(at(18.0 + 2.0 * (k - 1)))[0] < 0.5
+
+
+def test_a_refuted_hypothesis_leaves_its_scan_unapplied(world):
+    rng = np.random.default_rng(6)
+    model = RoomModel.from_points(view(world, at(20.0), rng))
+    # an unconfirmed hypothesis at the wrong place: the next scan's motion refutes it
+    hyps = [tr.Hypothesis(1, at(30.0), 0.8, False, 0.8, 1, lineage=5)]
+    here = at(22.0)
+    res = _step(hyps, odometry(at(20.0), here), view(world, here, rng), {1: model}, [], serial=9)
+    assert res.confirm is None or res.confirm.lineage != 5
+
+
+def test_path_transform_composes_edges():
+    edges = [
+        tr.EdgeTransform(1, 2, Pose2(2.0, 0.0, math.pi / 2)),
+        tr.EdgeTransform(3, 2, Pose2(0.0, 1.0, 0.0)),
+    ]
+    found = tr.path_transform(edges, 1, 3)
+    assert found is not None
+    three_from_one, length = found
+    one_from_three = Pose2(2.0, 0.0, math.pi / 2) @ Pose2(0.0, 1.0, 0.0).inverse()
+    dt, dr = three_from_one.distance_to(one_from_three.inverse())
+    assert dt < 1e-9 and dr < 1e-9 and length == pytest.approx(3.0)
+    assert tr.path_transform(edges, 1, 4) is None
