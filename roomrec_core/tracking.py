@@ -39,7 +39,7 @@ from roomrec_core import fit
 from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
-from roomrec_core.recognize import Decision, Match, decide, match_hypotheses
+from roomrec_core.recognize import Candidate, Decision, Match, decide, match_hypotheses
 
 Source = Literal["odometry", "scan", "bound"]
 
@@ -543,61 +543,95 @@ def _tracked(
     serial: int = 0,
 ) -> TrackResult | None:
     """A tracked robot: its own room or a neighbour where the motion puts it; a loop closure
-    the map agrees with; else a new room linked by the motion."""
+    the map agrees with; a stale fix; else a new room linked by the motion."""
     if own and own[0].share >= config.threshold:
-        best = own[0]
-        rivals = [
-            f
-            for f in own[1:]
-            if f.share >= best.share - _rival_margin(best.share, n_cells)
-            and not _within(f.pose, best.pose, config.gate_m, config.gate_rad)
-            and f.room_id == best.room_id
-        ]
-        if not rivals and math.hypot(best.pose.x, best.pose.y) > config.max_room_extent_m:
-            # recognized, but far out in its room: a room's model is only as exact as the
-            # chain of scans merged into it, so the robot goes on in a new room linked here
-            h = Hypothesis(
-                -1,
-                Pose2.identity(),
-                tracked.evidence + best.share,
-                True,
-                1.0,
-                tracked.scans + 1,
-                tracked.lineage,
-            )
-            return TrackResult(
-                "recognized",
-                best.room_id,
-                best.pose,
-                best.share,
-                (h,),
-                found=True,
-                new_edge=EdgeTransform(best.room_id, -1, best.pose),
-                candidates=(h,),
-                reason="tracked-far",
-            )
-        if not rivals:
-            h = _moved(tracked, best, confirmed=True)
-            return TrackResult(
-                "recognized",
-                best.room_id,
-                best.pose,
-                best.share,
-                (h,),
-                merge_now=True,
-                new_edge=_crossing(tracked, motion, best.room_id, best.pose),
-                candidates=(h,),
-                reason="tracked",
-            )
-        alive = [_moved(tracked, f, confirmed=False) for f in [best, *rivals]]
-        return _ambiguous(alive, edges, config, reason="tracked-rivals")
+        return _recognized_nearby(tracked, motion, n_cells, own, edges, config)
     if global_decision is None:
         return None
-    for c in global_decision.fits if motion.source != "bound" else ():  # a bound checks no jump
-        if c.match.matched_fraction < config.threshold:
+    if motion.source != "bound":  # a bound checks no jump
+        closed = _loop_closure(tracked, motion, global_decision, edges, config)
+        if closed is not None:
+            return closed
+    own_share = own[0].share if own else 0.0
+    hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
+    if hits and own_share < config.drop_below and motion.source != "bound":
+        return _stale(tracked, motion, own_share, hits, edges, config, serial)
+    # nothing explains the scan where the robot is: a new room, linked by the motion
+    h = Hypothesis(-1, Pose2.identity(), tracked.evidence, True, 1.0, tracked.scans + 1)
+    edge = None
+    if motion.source != "bound":
+        room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
+        edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
+    return TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
+
+
+def _recognized_nearby(
+    tracked: Hypothesis,
+    motion: Motion,
+    n_cells: int,
+    own: list[LocalFit],
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+) -> TrackResult:
+    """The motion's fit reaches the threshold: recognized, unless another pose of the room
+    fits as well (then ambiguous); far out in its room, the robot goes on in a new room."""
+    best = own[0]
+    rivals = [
+        f
+        for f in own[1:]
+        if f.share >= best.share - _rival_margin(best.share, n_cells)
+        and not _within(f.pose, best.pose, config.gate_m, config.gate_rad)
+        and f.room_id == best.room_id
+    ]
+    if rivals:
+        alive = [_moved(tracked, f, confirmed=False) for f in [best, *rivals]]
+        return _ambiguous(alive, edges, config, reason="tracked-rivals")
+    if math.hypot(best.pose.x, best.pose.y) > config.max_room_extent_m:
+        # a room's model is only as exact as the chain of scans merged into it, so the
+        # robot goes on in a new room linked here
+        evidence = tracked.evidence + best.share
+        h = Hypothesis(
+            -1, Pose2.identity(), evidence, True, 1.0, tracked.scans + 1, tracked.lineage
+        )
+        return TrackResult(
+            "recognized",
+            best.room_id,
+            best.pose,
+            best.share,
+            (h,),
+            found=True,
+            new_edge=EdgeTransform(best.room_id, -1, best.pose),
+            candidates=(h,),
+            reason="tracked-far",
+        )
+    h = _moved(tracked, best, confirmed=True)
+    return TrackResult(
+        "recognized",
+        best.room_id,
+        best.pose,
+        best.share,
+        (h,),
+        merge_now=True,
+        new_edge=_crossing(tracked, motion, best.room_id, best.pose),
+        candidates=(h,),
+        reason="tracked",
+    )
+
+
+def _loop_closure(
+    tracked: Hypothesis,
+    motion: Motion,
+    decision: Decision,
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+) -> TrackResult | None:
+    """A fit of the search of every room that the map's path from the robot's room agrees
+    with: recognized there (and the edge measured)."""
+    for c in decision.fits:
+        m = c.match
+        if m.matched_fraction < config.threshold:
             continue
-        if agrees_with_map(edges, tracked, c.room_id, c.match.pose, motion, config):
-            m = c.match
+        if agrees_with_map(edges, tracked, c.room_id, m.pose, motion, config):
             h = Hypothesis(
                 c.room_id,
                 m.pose,
@@ -617,36 +651,36 @@ def _tracked(
                 candidates=(h,),
                 reason="loop",
             )
-    own_share = own[0].share if own else 0.0
-    hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
-    if hits and own_share < config.drop_below and motion.source != "bound":
-        # the track explains nothing here but other places do: a stale or false fix; the
-        # next scans tell (the robot dead-reckons meanwhile)
-        predicted = tracked.pose @ motion.delta
-        dead = Hypothesis(
-            tracked.room_id, predicted, own_share, False, own_share, 1, tracked.lineage
+    return None
+
+
+def _stale(
+    tracked: Hypothesis,
+    motion: Motion,
+    own_share: float,
+    hits: Sequence[Candidate],
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+    serial: int,
+) -> TrackResult:
+    """The track explains nothing here but other places do: a stale or false fix. The next
+    scans tell which; the robot dead-reckons meanwhile."""
+    predicted = tracked.pose @ motion.delta
+    dead = Hypothesis(tracked.room_id, predicted, own_share, False, own_share, 1, tracked.lineage)
+    others = [
+        Hypothesis(
+            c.room_id,
+            c.match.pose,
+            c.match.matched_fraction,
+            False,
+            c.match.matched_fraction,
+            1,
+            serial * 64 + k,
         )
-        others = [
-            Hypothesis(
-                c.room_id,
-                c.match.pose,
-                c.match.matched_fraction,
-                False,
-                c.match.matched_fraction,
-                1,
-                serial * 64 + k,
-            )
-            for k, c in enumerate(hits[: config.max_hypotheses])
-        ]
-        res = _ambiguous([*others, dead], edges, config, reason="stale")
-        return replace(res, dead_reckoned=(tracked.room_id, predicted))
-    # nothing explains the scan where the robot is: a new room, linked by the motion
-    h = Hypothesis(-1, Pose2.identity(), tracked.evidence, True, 1.0, tracked.scans + 1)
-    edge = None
-    if motion.source != "bound":
-        room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
-        edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
-    return TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
+        for k, c in enumerate(hits[: config.max_hypotheses])
+    ]
+    res = _ambiguous([*others, dead], edges, config, reason="stale")
+    return replace(res, dead_reckoned=(tracked.room_id, predicted))
 
 
 def _ambiguous(

@@ -133,7 +133,8 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[Phas
     for name in SIM_VISITS:
         true_pose = sim.random_pose_in(rooms[name], rng)
         pts = sim.scan(rooms[name], true_pose, rng)
-        ans = post_scan(client, {"robot_id": "sim-robot", "points": pts.tolist()})
+        # carried from room to room (the rooms share no frame): lost, it says so
+        ans = post_scan(client, {"robot_id": "sim-robot", "hint": None, "points": pts.tolist()})
         _visit(ans, name, true_pose, len(pts), origin, report)
     # A room founded twice (a revisit not recognized) is found and merged by the job; the
     # merge's transform is checked against the truth like a pose.

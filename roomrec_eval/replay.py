@@ -14,7 +14,15 @@ With ``odometry=True`` each scan also carries the robot's motion since its previ
 *simulated* from the corrected poses with noise (``odometry_noise`` of the distance as a
 translation error per axis, ``odometry_noise_rad_per_m`` of heading error per metre, drawn
 from a seeded generator): the logs' own ``ODOM`` lines do not line up in time with their
-laser scans.
+laser scans. Each scan carries the log's own time as ``taken_at`` (shifted to the present),
+unless the log's clock cannot tell its scans apart (csail).
+
+With ``kidnap_every=N``, every N-th scan the robot is carried ``KIDNAP_M`` (20 m) or more
+along its log and sends that scan with ``hint: null`` and no odometry; the report counts the
+kidnaps after which its place was in the map and those after which it was recognized right
+again within ``RECOVER_SCANS`` (5) scans. A scan's place is *in the map* when one room's
+views cover 70 % of its cells under the corrected poses (:meth:`RoomFrames.in_map`); the
+report's recall is the share of those scans recognized right.
 """
 
 from __future__ import annotations
@@ -27,16 +35,18 @@ from collections import Counter
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
 import httpx
 import numpy as np
+from scipy.spatial import cKDTree
 
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.geometry import Pose2
 from roomrec_eval.launch import daemon_process
-from roomrec_eval.truth import error_is_wrong, pose_error
+from roomrec_eval.truth import TRUE_MATCH_COVERAGE, error_is_wrong, pose_error
 
 
 @dataclass(frozen=True)
@@ -67,15 +77,25 @@ class RoomFrames:
     A room's frame is the frame of the view that founded it, and a merge keeps the
     survivor's: the true pose of view ``v`` in room ``r`` is ``world_from_room[r]^-1 @
     world_from_scan(v)``, a merge's true transform ``world_from_room[survivor]^-1 @
-    world_from_room[absorbed]``.
+    world_from_room[absorbed]``. It also keeps the views each room holds (the view that
+    founded it, the views recognized in it, the rooms merged into it), so that it can tell
+    whether a view's place is already in the map (:meth:`in_map`).
 
     Attributes
     ----------
     world_from_room : dict of int to Pose2
         The corrected pose of each room's founding view, by room id.
+    views : dict of int to list of StationView
+        The views each room holds.
     """
 
     world_from_room: dict[int, Pose2] = field(default_factory=dict)
+    views: dict[int, list[StationView]] = field(default_factory=dict)
+    _trees: dict[int, cKDTree] = field(default_factory=dict)
+
+    def _add(self, room_id: int, view: StationView) -> None:
+        self.views.setdefault(room_id, []).append(view)
+        self._trees.pop(room_id, None)
 
     def check(self, answer: Mapping[str, Any], view: StationView) -> Recognition | None:
         """Note a new room's frame, or check a recognition; None for any other outcome.
@@ -89,19 +109,46 @@ class RoomFrames:
         """
         if answer["outcome"] == "new_room":
             self.world_from_room[answer["room_id"]] = view.world_from_scan
+            self._add(answer["room_id"], view)
             return None
+        if answer.get("founded_room_id") is not None:  # a recognition that also founded one
+            self.world_from_room[answer["founded_room_id"]] = view.world_from_scan
+            self._add(answer["founded_room_id"], view)
         if answer["outcome"] != "recognized":
             return None
         room_id = answer["room_id"]
         truth = self.world_from_room[room_id].inverse() @ view.world_from_scan
         error_m, error_rad = pose_error(api_pose(answer["pose"]), truth)
-        return Recognition(view.index, room_id, error_m, error_rad)
+        found = Recognition(view.index, room_id, error_m, error_rad)
+        if not found.wrong:
+            self._add(room_id, view)
+        return found
 
     def merge_error(self, merge: Mapping[str, Any]) -> tuple[float, float]:
         """How far a merge's transform (one item of ``GET /v1/admin/merges``) is off the truth."""
         survivor = self.world_from_room[merge["survivor"]]
         truth = survivor.inverse() @ self.world_from_room[merge["absorbed"]]
         return pose_error(api_pose(merge["transform"]), truth)
+
+    def merged(self, merge: Mapping[str, Any]) -> None:
+        """The absorbed room's views now belong to the survivor."""
+        for view in self.views.pop(merge["absorbed"], []):
+            self._add(merge["survivor"], view)
+        self._trees.pop(merge["absorbed"], None)
+
+    def in_map(self, view: StationView, *, radius_m: float = 0.3) -> bool:
+        """Whether one room's views cover ``TRUE_MATCH_COVERAGE`` (70 %) of the view's cells
+        under the corrected poses: its place is in the map, a recognition is due."""
+        world = view.world_from_scan.apply(view.points_xy)
+        for room_id, held in self.views.items():
+            tree = self._trees.get(room_id)
+            if tree is None:
+                pts = np.concatenate([v.world_from_scan.apply(v.points_xy) for v in held])
+                tree = self._trees[room_id] = cKDTree(pts)
+            d, _ = tree.query(world, distance_upper_bound=radius_m)
+            if float(np.mean(np.isfinite(d))) >= TRUE_MATCH_COVERAGE:
+                return True
+        return False
 
 
 @dataclass(frozen=True)
@@ -121,6 +168,13 @@ class ReplayReport:
         Merges by the job, and those whose transform is off by as much.
     rooms : int
         Active rooms at the end.
+    in_map, recognized_in_map : int
+        Scans whose place was already in the map when they were sent (one room's views
+        covered 70 % of their cells under the corrected poses), and how many of those were
+        recognized right.
+    kidnaps, recovered : int
+        Kidnaps after which the robot's place was in the map within 5 scans, and how many
+        of those were recognized right within 5 scans (with no wrong one before).
     """
 
     log: str
@@ -130,6 +184,15 @@ class ReplayReport:
     merges: int
     false_merges: int
     rooms: int
+    in_map: int = 0
+    recognized_in_map: int = 0
+    kidnaps: int = 0
+    recovered: int = 0
+
+    @property
+    def recall(self) -> float:
+        """Share of the scans whose place was in the map that were recognized right."""
+        return self.recognized_in_map / self.in_map if self.in_map else 0.0
 
 
 def api_pose(p: Mapping[str, Any]) -> Pose2:
@@ -181,6 +244,81 @@ def _fresh_daemon() -> Iterator[httpx.Client]:
         yield client
 
 
+KIDNAP_M = 20.0  # a kidnapped robot is carried at least this far along its log
+RECOVER_SCANS = 5  # and must be recognized right again within this many scans
+
+
+def robot_clock(views: list[StationView]) -> list[datetime] | None:
+    """Each view's ``taken_at`` from the log's clock, shifted to start now; ``None`` when the
+    clock cannot tell the scans apart (csail's prints 6 significant digits: the daemon then
+    bounds the motion between scans by distance alone)."""
+    t = np.array([v.t_s for v in views])
+    if len(t) < 2 or float(np.mean(np.diff(t) > 0)) < 0.9:
+        return None
+    start = datetime.now(UTC)
+    return [start + timedelta(seconds=float(x - t[0])) for x in t]
+
+
+def kidnap_target(views: list[StationView], i: int) -> int | None:
+    """The first view after ``i`` at least ``KIDNAP_M`` from view ``i`` (``None``: none)."""
+    here = views[i].world_from_scan
+    for j in range(i + 1, len(views)):
+        there = views[j].world_from_scan
+        if math.hypot(there.x - here.x, there.y - here.y) >= KIDNAP_M:
+            return j
+    return None
+
+
+@dataclass
+class _Tally:
+    """What the replay counts as it goes."""
+
+    outcomes: Counter[str] = field(default_factory=Counter)
+    wrong: list[Recognition] = field(default_factory=list)
+    recognitions: int = 0
+    in_map: int = 0
+    recognized_in_map: int = 0
+    kidnaps: list[dict[str, Any]] = field(default_factory=list)  # {at, in_map, ok}
+
+    def note(
+        self, ans: Mapping[str, Any], checked: Recognition | None, in_map: bool, k: int
+    ) -> None:
+        self.outcomes[ans["outcome"]] += 1
+        right = checked is not None and not checked.wrong
+        if checked is not None:
+            self.recognitions += 1
+            if checked.wrong:
+                self.wrong.append(checked)
+        self.in_map += in_map
+        self.recognized_in_map += in_map and right
+        last = self.kidnaps[-1] if self.kidnaps else None
+        if last is not None and k - last["at"] < RECOVER_SCANS:
+            last["in_map"] |= in_map
+            if last["ok"] is None and checked is not None:
+                last["ok"] = right
+
+
+def _body(
+    view: StationView,
+    previous: StationView | None,
+    *,
+    kidnapped: bool,
+    odometry: bool,
+    clock: list[datetime] | None,
+    rng: np.random.Generator,
+    noise: tuple[float, float],
+) -> dict[str, Any]:
+    """The scan of ``view`` as the robot sends it."""
+    body: dict[str, Any] = {"robot_id": "replay", "points": view.points_xy.tolist()}
+    if clock is not None:
+        body["taken_at"] = clock[view.index].isoformat()
+    if kidnapped:  # carried elsewhere: lost, and no odometry tells how
+        body["hint"] = None
+    elif odometry and previous is not None:
+        body["odometry"] = simulated_odometry(previous, view, rng, *noise)
+    return body
+
+
 def replay(
     log: str | Path,
     *,
@@ -188,48 +326,84 @@ def replay(
     odometry: bool = False,
     odometry_noise: float = 0.05,
     odometry_noise_rad_per_m: float = math.radians(1.0),
+    kidnap_every: int = 0,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> ReplayReport:
     """Replay ``log`` through a fresh daemon (see the module docstring)."""
     views = load_station_views(log)
-    rng = np.random.default_rng(seed)
-    frames = RoomFrames()
-    outcomes: Counter[str] = Counter()
-    wrong: list[Recognition] = []
-    recognitions = 0
+    frames, tally = RoomFrames(), _Tally()
+    options = {
+        "clock": robot_clock(views),
+        "rng": np.random.default_rng(seed),
+        "noise": (odometry_noise, odometry_noise_rad_per_m),
+        "odometry": odometry,
+    }
     with _fresh_daemon() as client:
-        for k, view in enumerate(views, start=1):
-            body: dict[str, Any] = {"robot_id": "replay", "points": view.points_xy.tolist()}
-            if odometry and k > 1:
-                body["odometry"] = simulated_odometry(
-                    views[k - 2], view, rng, odometry_noise, odometry_noise_rad_per_m
-                )
-            r = client.post("/v1/scans", json=body)
-            r.raise_for_status()
-            ans = r.json()
-            outcomes[ans["outcome"]] += 1
-            checked = frames.check(ans, view)
-            if checked is not None:
-                recognitions += 1
-                if checked.wrong:
-                    wrong.append(checked)
-            if k % merge_every == 0:
-                client.post("/v1/admin/jobs/merge-duplicates").raise_for_status()
-            if progress is not None and k % 20 == 0:
-                progress(f"{Path(log).name}: {k}/{len(views)} views, {len(wrong)} wrong")
+        _drive(client, views, frames, tally, merge_every, kidnap_every, options, progress, log)
         merges = client.get("/v1/admin/merges").json()["data"]
         false_merges = sum(error_is_wrong(*frames.merge_error(m)) for m in merges)
         rooms = client.get("/v1/rooms").json()["count"]
+    counted = [kd for kd in tally.kidnaps if kd["in_map"]]
     return ReplayReport(
         log=Path(log).name,
-        outcomes=dict(outcomes),
-        recognitions=recognitions,
-        wrong=tuple(wrong),
+        outcomes=dict(tally.outcomes),
+        recognitions=tally.recognitions,
+        wrong=tuple(tally.wrong),
         merges=len(merges),
         false_merges=false_merges,
         rooms=rooms,
+        in_map=tally.in_map,
+        recognized_in_map=tally.recognized_in_map,
+        kidnaps=len(counted),
+        recovered=sum(1 for kd in counted if kd["ok"]),
     )
+
+
+def _drive(
+    client: httpx.Client,
+    views: list[StationView],
+    frames: RoomFrames,
+    tally: _Tally,
+    merge_every: int,
+    kidnap_every: int,
+    options: dict[str, Any],
+    progress: Callable[[str], None] | None,
+    log: str | Path,
+) -> None:
+    """Send the views in driving order (kidnapping the robot every ``kidnap_every`` scans)."""
+    i, k, previous, merges_seen = 0, 0, None, 0
+    while i < len(views):
+        k += 1
+        kidnapped = bool(kidnap_every) and k % kidnap_every == 0 and previous is not None
+        if kidnapped:
+            assert previous is not None
+            j = kidnap_target(views, previous.index)
+            if j is None:
+                break
+            i = j
+            tally.kidnaps.append({"at": k, "in_map": False, "ok": None})
+        view = views[i]
+        body = _body(view, previous, kidnapped=kidnapped, **options)
+        in_map = frames.in_map(view)
+        r = client.post("/v1/scans", json=body)
+        r.raise_for_status()
+        ans = r.json()
+        tally.note(ans, frames.check(ans, view), in_map, k)
+        if k % merge_every == 0:
+            merges_seen = _merge_job(client, frames, merges_seen)
+        if progress is not None and k % 20 == 0:
+            progress(f"{Path(log).name}: {k} scans, {len(tally.wrong)} wrong")
+        previous, i = view, i + 1
+
+
+def _merge_job(client: httpx.Client, frames: RoomFrames, seen: int) -> int:
+    """Run the merge job; the merges it made hand their views to the survivors."""
+    client.post("/v1/admin/jobs/merge-duplicates").raise_for_status()
+    merges = client.get("/v1/admin/merges").json()["data"]
+    for m in merges[seen:]:
+        frames.merged(m)
+    return len(merges)
 
 
 def format_report(r: ReplayReport) -> str:
@@ -239,6 +413,10 @@ def format_report(r: ReplayReport) -> str:
         f"log                          {r.log}",
         f"scans                        {sum(r.outcomes.values())} ({counts})",
         f"wrong recognitions           {len(r.wrong)} of {r.recognitions}",
+        f"place in the map             {r.in_map} scans, {r.recognized_in_map} recognized right "
+        f"(recall {r.recall:.2f})",
+        f"kidnaps (place in the map)   {r.kidnaps}, recognized right again within "
+        f"{RECOVER_SCANS} scans: {r.recovered}",
         f"merges                       {r.merges} ({r.false_merges} false)",
         f"rooms at the end             {r.rooms}",
     ]
@@ -258,6 +436,13 @@ def add_parser(sub: Any) -> None:
         help="send the motion between scans, simulated from the corrected poses with noise",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise")
+    p.add_argument(
+        "--kidnap-every",
+        type=int,
+        default=0,
+        help=f"every N scans carry the robot {KIDNAP_M:.0f} m or more along its log and send "
+        "that scan with hint null and no odometry (0: never)",
+    )
     p.set_defaults(func=run)
 
 
@@ -266,6 +451,7 @@ def run(args: argparse.Namespace) -> int:
         args.log,
         merge_every=args.merge_every,
         odometry=args.odometry,
+        kidnap_every=args.kidnap_every,
         seed=args.seed,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )

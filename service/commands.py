@@ -74,4 +74,3 @@ def _export_openapi(args: argparse.Namespace) -> int:
 def add_export_openapi(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser("export-openapi", help="print the OpenAPI document")
     p.set_defaults(func=_export_openapi)
-

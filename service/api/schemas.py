@@ -125,6 +125,12 @@ class ScanOut(BaseModel):
         description="(ambiguous only) where, in the scan frame, the candidates differ: "
         "distinct cells, nearest first."
     )
+    founded_room_id: int | None = Field(
+        None,
+        description="(recognized only) a room this scan also founded, its frame the scan's: "
+        "the robot was recognized far out in its room and goes on in a new room linked to it "
+        "(GET /v1/map has the edge's transform).",
+    )
     pending: bool = Field(
         False,
         description="The recognition is not merged yet: it waits for the robot's next scans "

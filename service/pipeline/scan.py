@@ -65,6 +65,7 @@ class ScanResult:
     annotations: tuple[AnnotationRecord, ...] = ()
     discriminating: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
     pending: bool = False  # a recognition whose merge waits for the next scans
+    founded_room_id: int | None = None  # a room a recognition also founded
 
 
 def match_record(m: Match | None) -> MatchRecord | None:

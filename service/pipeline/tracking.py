@@ -16,26 +16,17 @@ from dataclasses import replace
 
 import numpy as np
 
-from roomrec_core import Candidate, Decision, Match, Pose2, RoomModel, occupied_cells
-from roomrec_core import model as core_model
+from roomrec_core import Candidate, Decision, Match, Pose2, occupied_cells
 from roomrec_core import tracking as tr
-from roomrec_core.features import project_segments
 from roomrec_core.geometry import FloatArray
 from roomrec_core.recognize import differences
-from service.pipeline.outcomes import Outcomes, came_from
+from service.pipeline.outcomes import Outcomes
 from service.pipeline.scan import ScanInput, ScanResult, match_record
+from service.pipeline.track_writes import NOTHING_WRITTEN, Tracked, TrackWrites, describe
 from service.settings import Settings
 from service.store import (
-    ModelUpdate,
-    NewRoom,
-    PendingScan,
-    RobotDeadReckoned,
-    RobotFixed,
-    ScanOutcome,
     SearchContext,
     Store,
-    TrackState,
-    VersionConflict,
     VersionedModel,
 )
 from service.workers import Workers
@@ -54,6 +45,7 @@ class TrackingLocalizer:
         self.settings = settings
         self.outcomes = outcomes
         self.config = settings.tracking_config()
+        self.writes = TrackWrites(store=store, outcomes=outcomes, settings=settings)
 
     def once(
         self,
@@ -78,7 +70,9 @@ class TrackingLocalizer:
         assert scan_id is not None
         t = time.perf_counter()
         try:
-            written = self._write(scan, scan_id, points, cells, res, models, ctx, searched)
+            written = self.writes.apply(
+                Tracked(scan, scan_id, points, cells, res, models, ctx, searched)
+            )
         finally:
             timings["update_ms"] = (time.perf_counter() - t) * 1000.0
         if written is None:
@@ -150,176 +144,6 @@ class TrackingLocalizer:
             return ctx.keys_of(ids)
         return list(ctx.keys)
 
-    # ---- writing ----------------------------------------------------------------------
-
-    def _track(
-        self,
-        res: tr.TrackResult,
-        ctx: SearchContext,
-        cells: FloatArray,
-        scan: ScanInput,
-        scan_id: int | None,
-    ) -> TrackState:
-        """The robot's tracker state after this scan."""
-        pending: tuple[PendingScan, ...] = ()
-        if res.outcome in ("ambiguous", "recognized") and not res.merge_now:
-            keep = () if res.lost else ctx.track.pending
-            new: tuple[PendingScan, ...] = ()
-            if scan_id is not None:
-                new = tuple(PendingScan(scan_id, lin, rid, p) for lin, rid, p in res.pending)
-            pending = (*keep, *new)[-4 * self.config.max_hypotheses :]
-        return TrackState(tuple(res.hypotheses), pending, cells, scan.robot_time)
-
-    def _write(
-        self,
-        scan: ScanInput,
-        scan_id: int,
-        points: FloatArray,
-        cells: FloatArray,
-        res: tr.TrackResult,
-        models: dict[int, VersionedModel],
-        ctx: SearchContext,
-        searched: str,
-    ) -> int | None | bool:
-        """Hand the outcome to the store; the room written (``None`` on a version conflict;
-        ``True`` when no room was written)."""
-        track = self._track(res, ctx, cells, scan, scan_id)
-        old = tuple(p.scan_id for p in ctx.track.pending)
-        now_s = scan.taken_at.timestamp()
-        if res.outcome == "recognized" and res.merge_now:
-            assert res.room_id is not None and res.pose is not None
-            state = models[res.room_id]
-            applied = self._confirmed_pending(res, ctx)
-            model = state.model
-            for p, feats in applied:
-                model = core_model.merge_scan(
-                    model, feats, p.pose, now_s=now_s, config=self.outcomes.config
-                )
-            model = core_model.merge_scan(
-                model, points, res.pose, now_s=now_s, config=self.outcomes.config
-            )
-            applied_ids = tuple(p.scan_id for p, _ in applied)
-            outcome = ScanOutcome(
-                scan_id,
-                scan.robot_id,
-                "recognized",
-                searched,
-                res.room_id,
-                res.pose,
-                match_record(_match(state.model, cells, res.pose, self.config)),
-                ModelUpdate(res.room_id, state.version, model),
-                # a lost robot confirmed in a room crossed no edge to get there
-                RobotFixed(
-                    came_from=None if res.confirm else came_from(ctx.robot_room_id, res.room_id)
-                ),
-                track=track,
-                edge=res.new_edge,
-                applied=applied_ids,
-                discarded=tuple(i for i in old if i not in applied_ids),
-            )
-            try:
-                with self.outcomes.locks.hold(res.room_id):
-                    self.store.record_outcome(outcome)
-            except VersionConflict:
-                return None
-            return res.room_id
-        if res.outcome == "recognized" and res.found:
-            assert res.room_id is not None and res.pose is not None
-            m = _match(models[res.room_id].model, cells, res.pose, self.config)
-            return self.store.record_outcome(
-                ScanOutcome(
-                    scan_id,
-                    scan.robot_id,
-                    "recognized",
-                    searched,
-                    res.room_id,
-                    res.pose,
-                    match_record(m),
-                    NewRoom(RoomModel.from_points(points, seen_at_s=now_s)),
-                    RobotFixed(came_from=came_from(ctx.robot_room_id, None)),
-                    track=track,
-                    edge=res.new_edge,
-                    discarded=old,
-                )
-            )
-        if res.outcome == "new_room":
-            model = RoomModel.from_points(points, seen_at_s=now_s)
-            if len(model) < self.settings.min_scan_points:
-                self.store.record_outcome(
-                    ScanOutcome(
-                        scan_id,
-                        scan.robot_id,
-                        "unrecognized",
-                        searched,
-                        track=TrackState((), (), cells, scan.robot_time),
-                        discarded=old,
-                    )
-                )
-                return True
-            room_id = self.store.record_outcome(
-                ScanOutcome(
-                    scan_id,
-                    scan.robot_id,
-                    "new_room",
-                    searched,
-                    pose=Pose2(0.0, 0.0, 0.0),
-                    model=NewRoom(model),
-                    robot=RobotFixed(came_from=came_from(ctx.robot_room_id, None)),
-                    track=track,
-                    edge=res.new_edge,
-                    discarded=old,
-                )
-            )
-            return room_id
-        # ambiguous, or recognized with its merge pending (the robot is placed there; it was
-        # lost, so it crossed no edge to get there)
-        pending = track.pending
-        robot: RobotFixed | RobotDeadReckoned | None = None
-        if recognized_now := res.outcome == "recognized":
-            robot = RobotFixed(came_from=None)
-        if res.dead_reckoned is not None:
-            room, at = res.dead_reckoned
-            robot = RobotDeadReckoned(room, at, ctx.robot_travel_m + _travel(scan))
-        kept = {p.scan_id for p in pending}
-        recognized = recognized_now
-        self.store.record_outcome(
-            ScanOutcome(
-                scan_id,
-                scan.robot_id,
-                res.outcome,
-                searched,
-                room_id=res.room_id if recognized else None,
-                pose=res.pose if recognized else None,
-                match=(
-                    match_record(_match(models[res.room_id].model, cells, res.pose, self.config))
-                    if recognized and res.room_id in models and res.pose is not None
-                    else None
-                ),
-                robot=robot,
-                track=track,
-                merge_state="pending" if any(p.scan_id == scan_id for p in pending) else None,
-                discarded=tuple(i for i in old if i not in kept),
-            )
-        )
-        return True
-
-    def _confirmed_pending(
-        self, res: tr.TrackResult, ctx: SearchContext
-    ) -> list[tuple[PendingScan, FloatArray]]:
-        """The pending scan a confirmation applies: the latest of the confirmed hypothesis's
-        line (earlier ones are discarded: only the last is checked by this scan's motion)."""
-        if res.confirm is None:
-            return []
-        mine = [p for p in ctx.track.pending if p.lineage == res.confirm.lineage]
-        if not mine or mine[-1].room_id != res.room_id:
-            return []
-        latest = mine[-1]
-        feats = self.store.scan_features([latest.scan_id]).get(latest.scan_id)
-        if feats is None:
-            return []
-        kind, arr = feats
-        return [(latest, project_segments(arr) if kind == "segments" else arr)]
-
     # ---- the answer -----------------------------------------------------------------------
 
     def _answer(
@@ -329,7 +153,7 @@ class TrackingLocalizer:
         cells: FloatArray,
         models: dict[int, VersionedModel],
         searched: str,
-        written: int | None | bool = True,
+        written: int = NOTHING_WRITTEN,
     ) -> ScanResult:
         candidates = tuple(
             Candidate(h.room_id, Match(h.pose, h.share, 0, len(cells), math.nan))
@@ -339,13 +163,13 @@ class TrackingLocalizer:
         if res.outcome == "unrecognized":
             return ScanResult(scan_id, "unrecognized", None, None, None, candidates, searched)
         if res.outcome == "new_room":
-            room_id = written if isinstance(written, int) and written is not True else None
+            room_id = None if written == NOTHING_WRITTEN else written
             return ScanResult(
                 scan_id, "new_room", room_id, Pose2(0.0, 0.0, 0.0), None, (), searched
             )
         if res.outcome == "recognized":
             assert res.room_id is not None and res.pose is not None
-            m = _match(models[res.room_id].model, cells, res.pose, self.config)
+            m = describe(models[res.room_id].model, cells, res.pose, self.config)
             return self.outcomes.annotated(
                 ScanResult(
                     scan_id,
@@ -356,6 +180,7 @@ class TrackingLocalizer:
                     candidates,
                     searched,
                     pending=not res.merge_now and not res.found,
+                    founded_room_id=written if res.found and written != NOTHING_WRITTEN else None,
                 )
             )
         places = _discriminating(res.candidates, models, cells, self.config.radius_m)
@@ -376,22 +201,12 @@ def _hinted(res: tr.TrackResult, scan: ScanInput, ctx: SearchContext) -> tr.Trac
     return replace(res, hypotheses=(h,), merge_now=True, pending=(), candidates=(h,))
 
 
-def _travel(scan: ScanInput) -> float:
-    """Distance the scan's odometry reports, m (0 without odometry)."""
-    return 0.0 if scan.odometry is None else math.hypot(scan.odometry.x, scan.odometry.y)
-
-
 def _rooms_near(hyps: list[tr.Hypothesis], ctx: SearchContext) -> list[int]:
     """The rooms of the hypotheses and the rooms the map links to them."""
     ids = {h.room_id for h in hyps}
     for h in hyps:
         ids.update(nb for nb, _ in tr.neighbours(ctx.transforms, h.room_id))
     return sorted(ids)
-
-
-def _match(model: RoomModel, cells: FloatArray, pose: Pose2, config: tr.TrackingConfig) -> Match:
-    """The memo's quality of the scan at ``pose`` in ``model``."""
-    return tr.describe(model, cells, pose, radius_m=config.radius_m)
 
 
 def _discriminating(

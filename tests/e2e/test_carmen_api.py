@@ -133,7 +133,9 @@ def replay(intel_log: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterato
 def test_exploring_founds_rooms_and_merges_views_into_them(replay: Replay) -> None:
     out = replay.outcomes["explore"]
     assert out["new_room"] >= 1 and out["recognized"] >= 1, out
-    assert replay.rooms_after_explore == out["new_room"]
+    # rooms founded: by new_room answers, and by recognitions far out in their room
+    founded = sum(a.get("founded_room_id") is not None for a in replay.answers["explore"])
+    assert replay.rooms_after_explore == out["new_room"] + founded
     assert sum(out.values()) == EXPLORE_VIEWS
 
 
@@ -165,7 +167,8 @@ def test_lost_queries_search_every_room_and_store_nothing(replay: Replay) -> Non
 def test_tracking_moves_the_robot_to_the_room_it_is_recognized_in(replay: Replay) -> None:
     for ans, robot in zip(replay.answers["track"], replay.robot_after_track, strict=True):
         if ans["outcome"] in ("recognized", "new_room"):
-            assert robot["room_id"] == ans["room_id"]
+            # a recognition far out in its room moves the robot on into the room it founded
+            assert robot["room_id"] == (ans.get("founded_room_id") or ans["room_id"])
             assert robot["last_scan_id"] == ans["scan_id"]
     assert replay.outcomes["track"]["recognized"] >= 1, replay.outcomes["track"]
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import roomrec_core
-from roomrec_core import Pose2, RecognitionConfig
+from roomrec_core import Pose2, RecognitionConfig, tracking
 from roomrec_core import model as core_model
 from roomrec_core.model import MaintenanceConfig
 from roomrec_core.odometry import OdometryTolerance
@@ -52,17 +52,23 @@ def _spy(monkeypatch: pytest.MonkeyPatch, module: Any, name: str) -> list[dict[s
     return calls
 
 
-def _scans(client: Any, *, mode: str = "localize") -> None:
-    """Found a room, then send another view of it (``mode``); both must succeed."""
+def _scans(client: Any, *, mode: str = "localize", lost: bool = False) -> None:
+    """Found a room, then send another view of it (``mode``; ``lost``: with hint null, so
+    that every room is searched by ``decide`` rather than the robot tracked); both must
+    succeed."""
     pts = room_points(np.random.default_rng(7))
     first = client.post("/v1/scans", json=body(pts, mode="new_room"))
     assert first.status_code == 201, first.text
-    extra = {"hint": {"room_id": first.json()["room_id"]}} if mode == "extend_room" else {}
+    extra: dict[str, Any] = {"hint": None} if lost else {}
+    if mode == "extend_room":
+        extra = {"hint": {"room_id": first.json()["room_id"]}}
     again = client.post(
         "/v1/scans", json=body(seen_from(pts[:50], Pose2(0.3, 0.1, 0.2)), mode=mode, **extra)
     )
     assert again.status_code == 201, again.text
-    assert again.json()["outcome"] == "recognized"
+    # a lost robot in a room of random points may be told it is ambiguous: what counts here is
+    # the configuration its search got
+    assert again.json()["outcome"] in (("recognized", "ambiguous") if lost else ("recognized",))
 
 
 @pytest.mark.parametrize("how", ["arguments", "environment"])
@@ -74,10 +80,16 @@ def test_the_threshold_and_the_match_radius_reach_decide(
         for name, value in options.items():
             monkeypatch.setenv(f"ROOMREC_{name.upper()}", str(value))
     calls = _spy(monkeypatch, roomrec_core, "decide")
-    with make_client(tmp_path, **(options if how == "arguments" else {})) as c:
-        _scans(c)
+    steps = _spy(monkeypatch, tracking, "step")
+    for lost in (True, False):
+        with make_client(tmp_path / str(lost), **(options if how == "arguments" else {})) as c:
+            _scans(c, lost=lost)
     assert calls, "the scan never reached roomrec_core.decide"
     assert all(call["config"] == RecognitionConfig(0.9, radius_m=0.5) for call in calls), calls
+    assert steps, "the scan never reached the tracker"
+    assert all(
+        (call["config"].threshold, call["config"].radius_m) == (0.9, 0.5) for call in steps
+    )
 
 
 def test_the_match_radius_reaches_match_in_extend_room(
@@ -106,8 +118,10 @@ def test_at_the_defaults_each_stage_gets_the_cores_default(
     before ROOMREC_MATCH_RADIUS_M reached recognition."""
     decides = _spy(monkeypatch, roomrec_core, "decide")
     merges = _spy(monkeypatch, core_model, "merge_scan")
-    with make_client(tmp_path) as c:
-        _scans(c)
+    with make_client(tmp_path / "tracked") as c:
+        _scans(c)  # tracked: merged at once
+    with make_client(tmp_path / "lost") as c:
+        _scans(c, lost=True)  # lost: decided over every room, its merge pending
     assert decides and all(call["config"] == RecognitionConfig() for call in decides)
     assert decides[0]["config"].radius_m == 0.3
     assert [call["config"].match_radius_m for call in merges] == [0.3048]

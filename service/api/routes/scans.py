@@ -107,6 +107,7 @@ def answer(result: ScanResult, response: Response) -> s.ScanOut:
         annotations=[convert.annotation(a) for a in result.annotations],
         discriminating=result.discriminating.tolist(),
         pending=result.pending,
+        founded_room_id=result.founded_room_id,
     )
 
 
