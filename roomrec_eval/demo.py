@@ -31,7 +31,9 @@ import httpx
 import numpy as np
 
 from roomrec_core import Pose2
+from roomrec_core.datasets.carmen import StationView
 from roomrec_eval.launch import Daemon, daemon_process
+from roomrec_eval.replay import RoomFrames
 from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_error
 
 DEFAULT_LOG = Path(__file__).resolve().parents[1] / "examples" / "intel-corrected.log.gz"
@@ -244,25 +246,20 @@ def log_part(
     )
     explore = views[:explore_views]
     later = views[explore_views : explore_views + lost_views]
-    world_from_room: dict[int, Pose2] = {}
+    frames = RoomFrames()
 
-    def truth_error(ans: dict[str, Any], world_from_scan: Pose2) -> tuple[float, float] | None:
-        rid = ans["room_id"]
-        if ans["outcome"] != "recognized":
-            return None
-        if rid not in world_from_room:  # one of the simulated rooms: surely the wrong place
-            return (math.inf, math.inf)
-        truth = world_from_room[rid].inverse() @ world_from_scan
-        return pose_error(pose_of(ans), truth)
+    def truth_error(ans: dict[str, Any], view: StationView) -> tuple[float, float] | None:
+        if ans["outcome"] == "recognized" and ans["room_id"] not in frames.world_from_room:
+            return (math.inf, math.inf)  # one of the simulated rooms: surely the wrong place
+        checked = frames.check(ans, view)  # notes a new room's frame too
+        return None if checked is None else (checked.error_m, checked.error_rad)
 
     def feed(phase: PhaseReport, batch: list[Any], hint: dict[str, Any]) -> None:
         t = time.perf_counter()
         for k, view in enumerate(batch, start=1):
             body = {"robot_id": "intel-robot", "points": view.points_xy.tolist(), **hint}
             ans = post_scan(client, body)
-            if ans["outcome"] == "new_room":
-                world_from_room[ans["room_id"]] = view.world_from_scan
-            phase.add(ans["outcome"], truth_error(ans, view.world_from_scan))
+            phase.add(ans["outcome"], truth_error(ans, view))
             if k % 10 == 0 or k == len(batch):
                 counts = ", ".join(f"{n} {o}" for o, n in sorted(phase.outcomes.items()))
                 say(f"   ... {k}/{len(batch)} views ({time.perf_counter() - t:.1f} s): {counts}")
