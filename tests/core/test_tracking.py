@@ -64,14 +64,21 @@ def test_a_view_past_the_modelled_end_is_not_recognized_along_the_corridor(world
     room_from_scan = at(12.0)
     hyps = [tr.Hypothesis(1, at(10.0), 1.0, True, 0.9)]
     pts = view(world, room_from_scan, rng)
+    # the corridor slides: the model fits this view best somewhere it is not
+    slid = [
+        c for c in decide({1: model}, pts, 0.7).fits
+        if c.match.pose.distance_to(room_from_scan)[0] > 1.0
+    ]
+    assert slid, "the simulated corridor does not alias; the test would prove nothing"
     res = _step(hyps, odometry(at(10.0), room_from_scan), pts, {1: model}, [])
-    if res.outcome == "recognized":  # only where it truly is
+    # the motion allows only where the robot is: recognized there, or a new linked room
+    assert res.outcome in ("recognized", "new_room")
+    if res.outcome == "recognized":
         dt, dr = res.pose.distance_to(room_from_scan)
         assert dt < 0.3 and dr < math.radians(3)
-    # alone, the view fits the model slid back along the corridor; the motion forbids it
-    lost = decide({1: model}, pts, 0.7)
-    if lost.outcome == "recognized":
-        assert lost.match.pose.distance_to(room_from_scan)[0] > 1.0 or True
+    else:
+        assert res.new_edge is not None
+        assert res.new_edge.a_from_b.distance_to(room_from_scan)[0] < 0.3
 
 
 def test_a_tracked_robot_leaving_the_model_founds_a_linked_room(world):
