@@ -346,7 +346,7 @@ class ScanStore(StoreBase):
                 },
             )
             return
-        edge_id, tx, ty, ttheta, n = row
+        edge_id, tx, ty, ttheta, n, disagreements = row
         old = pose(tx, ty, ttheta)
         values: dict[str, Any]
         if old is None:
@@ -355,7 +355,7 @@ class ScanStore(StoreBase):
             mean = _running_mean(old, a_from_b, n)
             values = {**pose_columns(mean, prefix="t"), "observations": n + 1}
         else:
-            values = {"disagreements": t.Edge.disagreements + 1}
+            values = {"disagreements": (disagreements or 0) + 1}
         conn.execute(self._sql.edge_transform, {"b_edge_id": edge_id, "updated_at": now, **values})
 
 

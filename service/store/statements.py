@@ -50,9 +50,9 @@ class ScanStatements:
         self.edges = select(
             edge.a, edge.b, edge.tx, edge.ty, edge.ttheta, edge.sigma_m, edge.sigma_rad
         )
-        self.edge_of = select(edge.id, edge.tx, edge.ty, edge.ttheta, edge.observations).where(
-            edge.a == bindparam("a"), edge.b == bindparam("b"), edge.kind == bindparam("kind")
-        )
+        self.edge_of = select(
+            edge.id, edge.tx, edge.ty, edge.ttheta, edge.observations, edge.disagreements
+        ).where(edge.a == bindparam("a"), edge.b == bindparam("b"), edge.kind == bindparam("kind"))
         self.scan_features = select(t.Scan.id, t.Scan.feature_kind, t.Scan.features).where(
             t.Scan.id.in_(bindparam("scan_ids", expanding=True))
         )
