@@ -1,4 +1,10 @@
-"""A robot living in a real building: every view of a log through the daemon's API (slow)."""
+"""A robot living in a real building: every view of a log through the daemon's API (slow).
+
+The targets of issue 9 on the four real logs: no wrong recognition, no false merge, and at
+least 90 % of the scans whose place is already in the map recognized right; after a kidnap
+(every 25 scans, 20 m or more along the log, hint null, no odometry) the robot is recognized
+right again within 5 scans in at least 90 % of the kidnaps.
+"""
 
 from __future__ import annotations
 
@@ -9,30 +15,50 @@ import pytest
 
 from roomrec_eval.replay import replay
 
+BUILDINGS = ["intel", "aces", "csail", "freiburg-101"]
+RECALL = 0.9
+
+# Measured (README, Results): without odometry the robot's motion comes from its own scans'
+# overlap, which ACES's long featureless corridors often leave ambiguous; the tracker then
+# founds a room rather than guess (0 wrong), and a place it knows under another room is found
+# only when the merge job joins the two.
+ACES_WITHOUT_ODOMETRY = pytest.mark.xfail(
+    reason="measured recall 0.80 (120 of 150) in ACES without odometry: the scans' overlap "
+    "leaves the motion along its corridors ambiguous (README, Results)",
+    strict=True,
+)
+
+
+def _cases(kidnap: bool) -> list[object]:
+    out: list[object] = []
+    for name in BUILDINGS:
+        for odometry in (False, True):
+            if kidnap and odometry:
+                continue  # the hardest case only: no odometry at all
+            marks = [ACES_WITHOUT_ODOMETRY] if name == "aces" and not odometry else []
+            ident = f"{name}-{'odometry' if odometry else 'views'}"
+            out.append(pytest.param(name, odometry, marks=marks, id=ident))
+    return out
+
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name",
-    [
-        "csail",
-        "freiburg-101",
-        pytest.param(
-            "aces",
-            marks=pytest.mark.xfail(
-                reason="known limit (README, Results): ACES is a cross of corridors round a "
-                "hall that looks the same turned 180 degrees; the replay recognizes 8 of 79 "
-                "views in the mirrored arm (5 of 75 with odometry: the rest are first fixes "
-                "after a room change, which the odometry cannot check)",
-                strict=False,
-            ),
-        ),
-    ],
-)  # intel: tests/e2e/test_carmen_api.py
-@pytest.mark.parametrize("odometry", [False, True], ids=["views", "views+odometry"])
-def test_no_recognition_of_a_whole_log_is_off_the_truth(
+@pytest.mark.parametrize(("name", "odometry"), _cases(kidnap=False))
+def test_a_whole_log_is_recognized_and_never_wrong(
     carmen_log: Callable[[str], Path], name: str, odometry: bool
 ) -> None:
     report = replay(carmen_log(name), odometry=odometry)
-    assert report.recognitions > 0.5 * sum(report.outcomes.values())
     assert not report.wrong, [str(w) for w in report.wrong]
     assert report.false_merges == 0
+    assert report.recall >= RECALL, (report.recognized_in_map, report.in_map)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", BUILDINGS)
+def test_a_kidnapped_robot_is_recognized_again(
+    carmen_log: Callable[[str], Path], name: str
+) -> None:
+    report = replay(carmen_log(name), kidnap_every=25)
+    assert not report.wrong, [str(w) for w in report.wrong]
+    assert report.false_merges == 0
+    assert report.kidnaps > 0
+    assert report.recovered >= RECALL * report.kidnaps, (report.recovered, report.kidnaps)
