@@ -167,3 +167,20 @@ def test_the_migration_keeps_what_an_older_database_holds(tmp_path: Path) -> Non
         assert edges[0]["traversals"] == 4 and edges[0]["transform"] is None
         assert c.get("/v1/robots/r1").json()["hypotheses"] == []
     create_engine(url).dispose()
+
+
+def test_an_ambiguous_answer_names_its_rivals_and_distinct_places_nearest_first(
+    tmp_path: Path,
+) -> None:
+    from tests.support import room_points
+
+    with make_client(tmp_path) as c:
+        c.post("/v1/scans", json=body(room_points(np.random.default_rng(7)), mode="new_room"))
+        few = [[1.0, 2.0], [3.0, -1.0], [-2.0, 0.5]]  # three points fit a room anywhere
+        ans = c.post("/v1/scans", json=body(few, mode="query", hint=None, robot_id="r2")).json()
+        assert ans["outcome"] == "ambiguous"
+        assert len(ans["candidates"]) >= 2
+        places = [tuple(p) for p in ans["discriminating"]]
+        assert places and len(set(places)) == len(places)
+        ranges = [math.hypot(x, y) for x, y in places]
+        assert ranges == sorted(ranges)
