@@ -625,12 +625,13 @@ def _loop_closure(
     edges: Sequence[EdgeTransform],
     config: TrackingConfig,
 ) -> TrackResult | None:
-    """A fit of the search of every room that the map's path from the robot's room agrees
-    with: recognized there (and the edge measured)."""
-    for c in decision.fits:
+    """The search of every room recognized a place (pinned: no rival, no corridor slide) that
+    the map's path from the robot's room agrees with: recognized there (and the edge
+    measured)."""
+    if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
+        return None
+    for c in (Candidate(decision.room_id, decision.match),):
         m = c.match
-        if m.matched_fraction < config.threshold:
-            continue
         if agrees_with_map(edges, tracked, c.room_id, m.pose, motion, config):
             h = Hypothesis(
                 c.room_id,
