@@ -113,7 +113,7 @@ def test_overlapping_neighbours_linked_by_the_map_are_not_rivals(world):
     a = RoomModel.from_points(view(world, at(10.0), rng))
     b = RoomModel.from_points(view(world, at(14.0), rng))
     edges = [tr.EdgeTransform(1, 2, at(10.0).inverse() @ at(14.0))]
-    hyps = [tr.Hypothesis(1, at(2.0), 1.0, True, 0.9)]
+    hyps = [tr.Hypothesis(1, Pose2.identity(), 1.0, True, 0.9)]  # at world x = 10: its origin
     here = at(12.0)
     res = _step(hyps, odometry(at(10.0), here), view(world, here, rng), {1: a, 2: b}, edges)
     assert res.outcome == "recognized"
