@@ -166,6 +166,52 @@ class Settings(BaseSettings):
         False, description="Keep the uploaded stereo images in the database."
     )
 
+    # Limits and health.
+    max_image_pixels: int = Field(
+        2_097_152,
+        ge=256,
+        description="Largest width x height of one stereo image (a 1920x1080 frame fits), "
+        "pixels; read from the image's header before it is decoded.",
+    )
+    max_stereo_pixels: int = Field(
+        36 * 2 * 1280 * 960,
+        ge=256,
+        description="Most pixels in all the images of one stereo scan together (36 views of "
+        "1280x960 pairs), checked from the headers before any image is decoded.",
+    )
+    max_stereo_edges: int = Field(
+        50_000,
+        ge=100,
+        description="Most edge pixels in one stereo image (a room has a few thousand at "
+        "640x480); busier images (noise, stripes) are refused, since matching them takes "
+        "memory and time in proportion.",
+    )
+    max_render_pixels: int = Field(
+        16_777_216,
+        ge=1024,
+        description="Largest PNG picture of a room (width x height), pixels; lower "
+        "`px_per_m` for a larger room.",
+    )
+    max_clock_skew_s: float = Field(
+        86400.0,
+        gt=0,
+        description="A scan's `taken_at` may lie at most this far from the daemon's clock "
+        "(422 beyond), seconds; time decay runs on these times.",
+    )
+    recovery_grace_s: float = Field(
+        60.0,
+        ge=0,
+        description="At start-up, scans stored but never processed (the daemon stopped) are "
+        "processed; those received in the last this-many seconds before the start are left "
+        "that long to another daemon sharing the database, seconds.",
+    )
+    retry_after_s: int = Field(
+        5,
+        ge=1,
+        description="`Retry-After` of 503 answers (database unreachable or full, not ready), "
+        "and how often an unreachable database is tried again at start-up, seconds.",
+    )
+
     # Background jobs.
     merge_interval_s: float = Field(
         300.0, ge=0, description="Period of the duplicate-merge job, seconds (0: off)."

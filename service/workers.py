@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 from collections.abc import Mapping
-from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from typing import Literal
 
 import numpy as np
@@ -37,9 +37,21 @@ class Workers:
             if kind == "process"
             else ThreadPoolExecutor(max_workers=count, thread_name_prefix="roomrec-recognize")
         )
-        if kind == "thread":  # a process loads them in its initializer
-            # load the compiled kernels now (seconds on a new machine), not on the first scan
-            self._pool.submit(kernels.warm_up)
+        # Load the compiled kernels now (seconds on a new machine), not on the first scan: one
+        # call serves every thread; each process also loads them in its initializer.
+        self._warm_ups: list[Future[None]] = [
+            self._pool.submit(kernels.warm_up) for _ in range(count if kind == "process" else 1)
+        ]
+
+    @property
+    def ready(self) -> bool:
+        """Every kernel is compiled or loaded (the warm-up finished without an error)."""
+        return all(f.done() and f.exception() is None for f in self._warm_ups)
+
+    def wait_ready(self, timeout_s: float | None = None) -> bool:
+        """Wait for the warm-up; :attr:`ready` afterwards."""
+        wait(self._warm_ups, timeout=timeout_s)
+        return self.ready
 
     def decide(
         self, models: Mapping[int, RoomModel], points_xy: np.ndarray, config: RecognitionConfig
@@ -53,12 +65,15 @@ class Workers:
         """``roomrec_core.match`` of ``model`` to the data at match radius ``radius_m``."""
         return self._pool.submit(roomrec_core.match, model, points_xy, radius_m=radius_m).result()
 
-    def extract_segments(self, views: list[StereoView], camera: Camera) -> np.ndarray:
+    def extract_segments(
+        self, views: list[StereoView], camera: Camera, *, max_edges: int | None = None
+    ) -> np.ndarray:
         """Every fitted segment, unfiltered: the stored scan keeps them all so that a later,
-        better filter can be re-run; the pipeline applies the memo's filter when projecting."""
+        better filter can be re-run; the pipeline applies the memo's filter when projecting.
+        ``ValueError`` for an image with more than ``max_edges`` edge pixels."""
         from roomrec_core import stereo
 
-        unfiltered = stereo.StereoConfig(limits=None)
+        unfiltered = stereo.StereoConfig(limits=None, max_edges=max_edges)
         return self._pool.submit(stereo.extract_segments, views, camera, config=unfiltered).result()
 
     def shutdown(self) -> None:

@@ -41,6 +41,13 @@ def view_segments(
     fb = camera.fx * camera.baseline_m
     left = detect_edges(view.left, config=config)
     right = detect_edges(view.right, config=config)
+    busiest = max(len(left), len(right))
+    if config.max_edges is not None and busiest > config.max_edges:
+        raise ValueError(
+            f"a view's image has {busiest} edge pixels, at most {config.max_edges} can be "
+            "matched; the image is too busy (noise or fine texture): send the camera's "
+            "plain frames"
+        )
     matches = match_edges(
         left,
         right,

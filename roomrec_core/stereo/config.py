@@ -52,6 +52,10 @@ class StereoConfig:
         Pieces of one straight edge with at most this many rows between them are joined.
     limits : SegmentFilter or None
         The memo's filter applied to the output; ``None`` returns every fitted segment.
+    max_edges : int or None
+        Most edge pixels in one image; a busier image (noise, fine stripes) raises
+        ``ValueError`` before matching, whose memory and time grow with the edge count times
+        ``max_candidates``. ``None``: no limit.
     """
 
     min_depth_m: float = 0.5
@@ -74,6 +78,7 @@ class StereoConfig:
     max_line_residual_px: float = 1.0
     max_merge_gap_rows: int = 12
     limits: SegmentFilter | None = field(default_factory=SegmentFilter)
+    max_edges: int | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.min_depth_m < self.max_depth_m:

@@ -6,12 +6,15 @@ import hmac
 from dataclasses import dataclass
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request
+from fastapi import Depends, HTTPException, Path, Request
 from sqlalchemy import Engine
 
+from service.api.schemas import MAX_ID
+from service.health import Readiness
 from service.jobs import Jobs
 from service.metrics import Metrics
 from service.pipeline import Pipeline
+from service.recovery import Recovery
 from service.settings import Settings
 from service.store import Store
 from service.workers import Workers
@@ -28,12 +31,20 @@ class AppState:
     metrics: Metrics
     pipeline: Pipeline
     jobs: Jobs
+    recovery: Recovery
+    readiness: Readiness
 
 
 def get_state(request: Request) -> AppState:
+    """The app's state; 503 while it is starting or stopping, or its database is not
+    migrated (unreachable since the start)."""
     state: AppState | None = getattr(request.app.state, "roomrec", None)
     if state is None:
-        raise HTTPException(503, detail="the daemon is starting or stopping; retry shortly")
+        raise HTTPException(503, detail="the daemon is starting or stopping")
+    if not state.readiness.migrated:
+        raise HTTPException(
+            503, detail="the database has been unreachable since the start (not migrated yet)"
+        )
     return state
 
 
@@ -63,6 +74,8 @@ async def get_jobs(state: StateDep) -> Jobs:
 
 
 StoreDep = Annotated[Store, Depends(get_store)]
+# A path id: bounded by what the database holds (422 beyond, not an overflow in SQL).
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID, description="An id, 1 to 2^31 - 1.")]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 PipelineDep = Annotated[Pipeline, Depends(get_pipeline)]
 JobsDep = Annotated[Jobs, Depends(get_jobs)]

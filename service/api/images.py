@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import io
+import math
 from xml.sax.saxutils import escape
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 from roomrec_core.geometry import FloatArray
+from service.store import Invalid
 
 MARGIN_M = 0.5
 
@@ -59,11 +61,26 @@ def room_svg(
 
 
 def room_png(
-    points_xy: FloatArray, weights: FloatArray, *, cell_size_m: float, px_per_m: float = 40.0
+    points_xy: FloatArray,
+    weights: FloatArray,
+    *,
+    cell_size_m: float,
+    px_per_m: float = 40.0,
+    max_pixels: int | None = None,
 ) -> bytes:
-    """A PNG of the model: one square per point, y up, ``px_per_m`` pixels per metre."""
+    """A PNG of the model: one square per point, y up, ``px_per_m`` pixels per metre.
+
+    ``Invalid`` (nothing drawn) when the picture would hold more than ``max_pixels``.
+    """
     x0, y0, w, h = _frame(points_xy, cell_size_m)
     width, height = max(int(w * px_per_m), 1), max(int(h * px_per_m), 1)
+    if max_pixels is not None and width * height > max_pixels:
+        fits = int(math.sqrt(max_pixels / (w * h)) * 100) / 100
+        raise Invalid(
+            f"the picture of this {w:.0f} x {h:.0f} m room at px_per_m={px_per_m:g} would be "
+            f"{width}x{height} pixels, at most {max_pixels} are drawn "
+            f"(ROOMREC_MAX_RENDER_PIXELS); ask for px_per_m={fits:g} or less, or the SVG"
+        )
     img = Image.new("L", (width, height), 255)
     draw = ImageDraw.Draw(img)
     half = cell_size_m / 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
@@ -9,6 +10,11 @@ from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
 from service.domain import Mode
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+# The largest id the database holds: an Integer column is 32 bits on PostgreSQL (SQLite's
+# 64), so 2^31 - 1 is one bound for both. Larger ids are answered 422, never sent to SQL.
+MAX_ID = 2**31 - 1
+DbId = Annotated[int, Field(ge=1, le=MAX_ID, description="An id (1 to 2^31 - 1).")]
 
 
 class ErrorOut(BaseModel):
@@ -27,7 +33,9 @@ class Pose(BaseModel):
 
 
 class RoomHint(BaseModel):
-    room_id: int = Field(description="The room the robot believes it is in.")
+    room_id: int = Field(
+        ge=1, le=MAX_ID, description="The room the robot believes it is in (1 to 2^31 - 1)."
+    )
 
 
 class OdometryIn(BaseModel):
@@ -36,7 +44,9 @@ class OdometryIn(BaseModel):
 
     x: Finite = Field(description="metres, forward")
     y: Finite = Field(description="metres, left")
-    theta: Finite = Field(description="radians, counter-clockwise")
+    theta: Finite = Field(
+        ge=-2 * math.pi, le=2 * math.pi, description="radians, counter-clockwise, |theta| <= 2 pi"
+    )
 
 
 class ScanMeta(BaseModel):
@@ -201,8 +211,8 @@ class MapOut(BaseModel):
 
 
 class EdgeIn(BaseModel):
-    a: int
-    b: int
+    a: DbId
+    b: DbId
     kind: str = Field("door", min_length=1, max_length=50)
 
 
@@ -252,5 +262,12 @@ class StatsOut(BaseModel):
 
 
 class HealthOut(BaseModel):
-    status: Literal["ok"]
-    database: Literal["ok"]
+    status: Literal["ok"] = Field(description="The process serves (liveness).")
+
+
+class ReadyOut(BaseModel):
+    status: Literal["ready"]
+    checks: dict[str, str] = Field(
+        description="Each readiness check (migrations, kernels, recovery, database) and "
+        '"ok".'
+    )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,8 @@ def test_new_room_founds_a_room_in_the_scan_frame(client: TestClient) -> None:
 
 def test_stored_scan_keeps_the_features_as_uploaded(client: TestClient) -> None:
     pts = _room()
-    taken = "2026-01-05T08:00:00Z"
+    taken = (datetime.now(UTC) - timedelta(hours=1)).replace(microsecond=0)
+    taken = taken.isoformat().replace("+00:00", "Z")
     out = client.post("/v1/scans", json=body(pts, mode="new_room", taken_at=taken)).json()
     scan = client.get(f"/v1/scans/{out['scan_id']}").json()
     assert_allclose(scan["points"], pts)

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Response
 
 from service.api import convert
 from service.api import schemas as s
-from service.api.deps import StoreDep
+from service.api.deps import IdPath, StoreDep
 from service.api.errors import ERRORS
 
 router = APIRouter(prefix="/v1/map", tags=["map"], responses=ERRORS)
@@ -29,7 +29,7 @@ def create_edge(body: s.EdgeIn, store: StoreDep) -> s.EdgeOut:
 
 
 @router.delete("/edges/{edge_id}", status_code=204)
-def delete_edge(edge_id: int, store: StoreDep) -> Response:
+def delete_edge(edge_id: IdPath, store: StoreDep) -> Response:
     """Remove a connection."""
     store.delete_edge(edge_id)
     return Response(status_code=204)

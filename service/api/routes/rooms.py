@@ -8,8 +8,9 @@ from fastapi import APIRouter, Query, Response
 from roomrec_core import model as core_model
 from service.api import convert, images
 from service.api import schemas as s
-from service.api.deps import AdminDep, SettingsDep, StoreDep
+from service.api.deps import AdminDep, IdPath, SettingsDep, StoreDep
 from service.api.errors import ADMIN_ERRORS, ERRORS
+from service.api.inputs import check_point, scan_limits
 from service.settings import Settings
 from service.store import RoomState, Store
 
@@ -38,7 +39,7 @@ def list_rooms(
 
 
 @router.get("/{room_id}")
-def get_room(room_id: int, store: StoreDep, settings: SettingsDep) -> s.RoomDetail:
+def get_room(room_id: IdPath, store: StoreDep, settings: SettingsDep) -> s.RoomDetail:
     """A room with its model points ``[x, y, weight]`` (current weights) and annotations."""
     state, weights = _current_weights(store, settings, room_id)
     pts = np.column_stack([state.model.points_xy, weights]).tolist()
@@ -50,13 +51,13 @@ def get_room(room_id: int, store: StoreDep, settings: SettingsDep) -> s.RoomDeta
 
 
 @router.patch("/{room_id}")
-def update_room(room_id: int, body: s.RoomPatch, store: StoreDep) -> s.RoomOut:
+def update_room(room_id: IdPath, body: s.RoomPatch, store: StoreDep) -> s.RoomOut:
     """Rename a room."""
     return convert.room(store.rename_room(room_id, body.name))
 
 
 @router.delete("/{room_id}", status_code=204, dependencies=[AdminDep], responses=ADMIN_ERRORS)
-def delete_room(room_id: int, store: StoreDep) -> Response:
+def delete_room(room_id: IdPath, store: StoreDep) -> Response:
     """Delete a room, its annotations and its edges (scans keep their data, room unset)."""
     store.delete_room(room_id)
     return Response(status_code=204)
@@ -67,7 +68,7 @@ def delete_room(room_id: int, store: StoreDep) -> Response:
     response_class=Response,
     responses={200: {"content": {"image/svg+xml": {}}, "description": "the model, SVG"}},
 )
-def room_image_svg(room_id: int, store: StoreDep, settings: SettingsDep) -> Response:
+def room_image_svg(room_id: IdPath, store: StoreDep, settings: SettingsDep) -> Response:
     """The weighted model as SVG, darker = heavier."""
     state, weights = _current_weights(store, settings, room_id)
     svg = images.room_svg(
@@ -85,7 +86,7 @@ def room_image_svg(room_id: int, store: StoreDep, settings: SettingsDep) -> Resp
     responses={200: {"content": {"image/png": {}}, "description": "the model, PNG"}},
 )
 def room_image_png(
-    room_id: int,
+    room_id: IdPath,
     store: StoreDep,
     settings: SettingsDep,
     px_per_m: float = Query(40.0, gt=0, le=400, description="Pixels per metre."),
@@ -93,21 +94,28 @@ def room_image_png(
     """The weighted model as PNG, darker = heavier."""
     state, weights = _current_weights(store, settings, room_id)
     png = images.room_png(
-        state.model.points_xy, weights, cell_size_m=state.model.cell_size_m, px_per_m=px_per_m
+        state.model.points_xy,
+        weights,
+        cell_size_m=state.model.cell_size_m,
+        px_per_m=px_per_m,
+        max_pixels=settings.max_render_pixels,
     )
     return Response(png, media_type="image/png")
 
 
 @router.post("/{room_id}/annotations", status_code=201)
-def create_annotation(room_id: int, body: s.AnnotationIn, store: StoreDep) -> s.AnnotationOut:
+def create_annotation(
+    room_id: IdPath, body: s.AnnotationIn, store: StoreDep, settings: SettingsDep
+) -> s.AnnotationOut:
     """Mark a place in the room (room frame): a door, a charger, a shelf."""
+    check_point("the annotation (x, y)", body.x, body.y, limits=scan_limits(settings))
     return convert.annotation(
         store.add_annotation(room_id, kind=body.kind, label=body.label, x=body.x, y=body.y)
     )
 
 
 @router.delete("/{room_id}/annotations/{annotation_id}", status_code=204)
-def delete_annotation(room_id: int, annotation_id: int, store: StoreDep) -> Response:
+def delete_annotation(room_id: IdPath, annotation_id: IdPath, store: StoreDep) -> Response:
     """Remove an annotation."""
     store.delete_annotation(room_id, annotation_id)
     return Response(status_code=204)

@@ -14,9 +14,16 @@ from starlette.datastructures import UploadFile
 from roomrec_core import Pose2
 from service.api import convert
 from service.api import schemas as s
-from service.api.deps import PipelineDep, SettingsDep, StoreDep
+from service.api.deps import IdPath, PipelineDep, SettingsDep, StoreDep
 from service.api.errors import ERRORS, validation_detail
-from service.api.inputs import ScanLimits, parse_features, parse_stereo
+from service.api.inputs import (
+    ScanLimits,
+    check_odometry,
+    check_taken_at,
+    parse_features,
+    parse_stereo,
+)
+from service.api.inputs import scan_limits as limits
 from service.domain import ABSENT, LOST, FeatureKind, Hint
 from service.pipeline import Pipeline, ScanInput, ScanResult
 from service.settings import Settings
@@ -53,15 +60,6 @@ STEREO_BODY: dict[str, Any] = {
 }
 
 
-def limits(settings: Settings) -> ScanLimits:
-    return ScanLimits(
-        max_points=settings.max_points,
-        max_coordinate_m=settings.max_coordinate_m,
-        max_stereo_views=settings.max_stereo_views,
-        max_image_side_px=settings.max_image_side_px,
-    )
-
-
 def hint_of(meta: s.ScanMeta) -> Hint:
     """The hint as uploaded: absent (the field not sent), ``null`` (lost) or a room."""
     if "hint" not in meta.model_fields_set:
@@ -73,13 +71,20 @@ def scan_input(
     meta: s.ScanMeta,
     *,
     now: datetime,
+    limits: ScanLimits,
     feature_kind: FeatureKind,
     features: np.ndarray,
     images: tuple[tuple[str, bytes], ...] = (),
 ) -> ScanInput:
+    """The pipeline's input: the meta checked (taken_at near the clock, odometry bounded)."""
+    if meta.odometry is not None:
+        check_odometry(meta.odometry.x, meta.odometry.y, limits=limits)
+    taken_at = now
+    if meta.taken_at is not None:
+        taken_at = check_taken_at(meta.taken_at, now=now, limits=limits)
     return ScanInput(
         robot_id=meta.robot_id,
-        taken_at=meta.taken_at or now,
+        taken_at=taken_at,
         mode=meta.mode,
         hint=hint_of(meta),
         feature_kind=feature_kind,
@@ -128,6 +133,7 @@ def _scan(pipeline: Pipeline, settings: Settings, body: s.ScanIn) -> ScanResult:
     scan = scan_input(
         body,
         now=pipeline.store.clock(),
+        limits=limits(settings),
         feature_kind=kind,
         features=features,
     )
@@ -154,11 +160,7 @@ async def create_stereo_scan(
         raw_meta = form.get("meta")
         if raw_meta is None:
             raise Invalid("part 'meta' is missing; send the scan's fields as JSON in part 'meta'")
-        meta_text = (
-            (await raw_meta.read()).decode("utf-8", "replace")
-            if isinstance(raw_meta, UploadFile)
-            else raw_meta
-        )
+        meta_text = await _text(raw_meta)
         try:
             meta = s.StereoMeta.model_validate_json(meta_text)
         except ValidationError as exc:
@@ -173,6 +175,16 @@ async def create_stereo_scan(
     return answer(result, response)
 
 
+async def _text(part: UploadFile | str) -> str:
+    """The ``meta`` part as text (UTF-8, as JSON is)."""
+    if not isinstance(part, UploadFile):
+        return part
+    try:
+        return (await part.read()).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise Invalid(f"part 'meta' is not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+
+
 def _stereo(
     pipeline: Pipeline,
     settings: Settings,
@@ -181,7 +193,9 @@ def _stereo(
 ) -> ScanResult:
     views, camera = parse_stereo(meta.views, meta.camera, parts, limits=limits(settings))
     try:
-        segments = pipeline.workers.extract_segments(views, camera)
+        segments = pipeline.workers.extract_segments(
+            views, camera, max_edges=settings.max_stereo_edges
+        )
     except ValueError as exc:
         raise Invalid(f"the stereo views cannot be used: {exc}") from exc
     kind, features = parse_features(None, np.asarray(segments).tolist(), limits=limits(settings))
@@ -191,6 +205,7 @@ def _stereo(
     scan = scan_input(
         meta,
         now=pipeline.store.clock(),
+        limits=limits(settings),
         feature_kind=kind,
         features=features,
         images=images,
@@ -199,7 +214,7 @@ def _stereo(
 
 
 @router.get("/{scan_id}")
-def get_scan(scan_id: int, store: StoreDep) -> s.ScanDetail:
+def get_scan(scan_id: IdPath, store: StoreDep) -> s.ScanDetail:
     """A stored scan: its features as uploaded and its outcome."""
     scan = store.get_scan(scan_id)
     feats = scan.features.tolist()
