@@ -67,7 +67,7 @@ def daemon_process(
         ``ROOMREC_*`` variables for the daemon. Any ``ROOMREC_*`` variable of this process is
         not passed on, so the daemon runs with the defaults plus these.
     startup_timeout_s : float
-        How long to wait for ``GET /healthz`` to answer.
+        How long to wait for ``GET /readyz`` to answer 200 (migrated, kernels loaded).
 
     Yields
     ------
@@ -114,12 +114,12 @@ def _wait_healthy(
                 + _log_tail(log_path)
             )
         try:
-            if httpx.get(base_url + "/healthz", timeout=1.0).status_code == 200:
+            if httpx.get(base_url + "/readyz", timeout=2.0).status_code == 200:
                 return
         except httpx.TransportError:
             pass
         time.sleep(0.1)
     raise RuntimeError(
-        f"the daemon did not answer {base_url}/healthz within {timeout_s:.0f} s; its log:\n"
+        f"the daemon was not ready ({base_url}/readyz) within {timeout_s:.0f} s; its log:\n"
         + _log_tail(log_path)
     )

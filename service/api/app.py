@@ -4,23 +4,27 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
+from starlette.concurrency import run_in_threadpool
 
-from service import db
+from service import db, health
 from service.api import errors
 from service.api.body_limit import BodySizeLimit
 from service.api.deps import AppState
 from service.api.routes import ROUTERS
 from service.api.schemas import StereoMeta
+from service.health import Readiness
 from service.jobs import Jobs
 from service.metrics import Metrics
 from service.pipeline import Pipeline
+from service.recovery import Recovery
 from service.settings import Settings
 from service.store import Clock, Store, utc_now
 from service.workers import Workers
@@ -41,13 +45,13 @@ def operation_id(route: APIRoute) -> str:
 
 
 def build_state(settings: Settings, *, clock: Clock = utc_now) -> AppState:
-    """Connect to the database, migrate it, and build what the routes use."""
+    """Build what the routes use over a new engine (nothing connects yet; the lifespan
+    migrates)."""
     engine = db.make_engine(
         settings.db_url,
         busy_timeout_ms=settings.sqlite_busy_timeout_ms,
         synchronous=settings.sqlite_synchronous,
     )
-    db.upgrade(engine)
     store = Store(engine, clock=clock)
     metrics = Metrics(count_rooms=store.count_active_rooms)
     workers = Workers(count=settings.workers, kind=settings.worker_kind)
@@ -61,6 +65,31 @@ def build_state(settings: Settings, *, clock: Clock = utc_now) -> AppState:
         metrics=metrics,
         pipeline=pipeline,
         jobs=jobs,
+        recovery=Recovery(store=store, pipeline=pipeline),
+        readiness=Readiness(store=store, workers=workers, holder=jobs.holder),
+    )
+
+
+def _start_up(state: AppState) -> asyncio.Task[None]:
+    """The background start-up (see :func:`service.health.start_up`) and the job loops."""
+    settings = state.settings
+    loops: list[Callable[[], Awaitable[Any]]] = [
+        functools.partial(state.jobs.every, interval_s, job)
+        for interval_s, job in (
+            (settings.merge_interval_s, state.jobs.merge_duplicates),
+            (settings.decay_interval_s, state.jobs.decay),
+        )
+        if interval_s > 0
+    ]
+    return asyncio.create_task(
+        health.start_up(
+            state.readiness,
+            state.engine,
+            state.recovery,
+            retry_s=settings.retry_after_s,
+            grace_s=settings.recovery_grace_s,
+            jobs=loops,
+        )
     )
 
 
@@ -75,23 +104,18 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         state = build_state(settings, clock=clock)
+        # The first try before serving: routes find the schema they expect, or answer 503
+        # while the start-up tries again in the background.
+        state.readiness.migrated = await run_in_threadpool(health.try_migrate, state.engine)
         app.state.roomrec = state
-        tasks = []
-        for interval_s, job in (
-            (settings.merge_interval_s, state.jobs.merge_duplicates),
-            (settings.decay_interval_s, state.jobs.decay),
-        ):
-            if interval_s > 0:
-                tasks.append(asyncio.create_task(state.jobs.every(interval_s, job)))
+        task = _start_up(state)
         log.info("roomrec up on %s", state.engine.url.render_as_string(hide_password=True))
         try:
             yield
         finally:
-            for task in tasks:
-                task.cancel()
-            for task in tasks:
-                with contextlib.suppress(asyncio.CancelledError):
-                    await task
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
             app.state.roomrec = None
             state.workers.shutdown()
             state.engine.dispose()
@@ -103,6 +127,7 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
         lifespan=lifespan,
         generate_unique_id_function=operation_id,
     )
+    app.state.retry_after_s = settings.retry_after_s
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     errors.install(app)
     for router in ROUTERS:

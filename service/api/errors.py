@@ -11,8 +11,11 @@ from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from sqlalchemy import exc as sa
+from starlette.exceptions import HTTPException
 
 from service.api.schemas import ErrorOut
 from service.jobs import JobFailed
@@ -20,11 +23,28 @@ from service.store import Conflict, Invalid, NotFound, VersionConflict
 
 log = logging.getLogger("roomrec.errors")
 
+# The default of Retry-After when the app has no settings at hand.
+RETRY_AFTER_S = 5
+
+UNAVAILABLE: dict[int | str, dict[str, Any]] = {
+    503: {
+        "model": ErrorOut,
+        "description": "The database is unreachable or full, or the daemon is starting: retry",
+        "headers": {
+            "Retry-After": {"description": "seconds", "schema": {"type": "integer"}},
+        },
+    },
+}
 ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"model": ErrorOut, "description": "Unknown id"},
     409: {"model": ErrorOut, "description": "Conflict with what is stored"},
     413: {"model": ErrorOut, "description": "Request body too large"},
-    422: {"model": ErrorOut, "description": "Invalid input; `detail` says how to fix it"},
+    422: {
+        "model": ErrorOut,
+        "description": "Invalid input (also a body that is not UTF-8 JSON); `detail` says how "
+        "to fix it",
+    },
+    **UNAVAILABLE,
 }
 ADMIN_ERRORS: dict[int | str, dict[str, Any]] = {
     **ERRORS,
@@ -65,8 +85,67 @@ def _detail_handler(status: int) -> Callable[[Request, Exception], Awaitable[JSO
     return handle
 
 
+def retry_after(request: Request) -> int:
+    """The app's ``Retry-After`` for 503 answers, seconds."""
+    return int(getattr(request.app.state, "retry_after_s", RETRY_AFTER_S))
+
+
+def unavailable(request: Request, detail: str) -> JSONResponse:
+    """503 with ``Retry-After`` and a ``detail``."""
+    seconds = retry_after(request)
+    return JSONResponse(
+        status_code=503,
+        content={"detail": f"{detail}; retry in {seconds} s"},
+        headers={"Retry-After": str(seconds)},
+    )
+
+
+def _database_error(exc: sa.DBAPIError) -> str:
+    """The first line of the driver's message (``database or disk is full``, ``connection
+    refused``), at most 200 characters."""
+    text = str(exc.orig).strip().splitlines()
+    return text[0][:200] if text else type(exc.orig).__name__
+
+
+def _install_database(app: FastAPI) -> None:
+    """The database's errors: unavailable (503) or a value it cannot hold (422)."""
+
+    @app.exception_handler(sa.OperationalError)
+    @app.exception_handler(sa.InterfaceError)
+    async def _unavailable(request: Request, exc: sa.DBAPIError) -> JSONResponse:
+        log.warning("database unavailable on %s: %s", request.url.path, _database_error(exc))
+        return unavailable(request, f"the database is unavailable ({_database_error(exc)})")
+
+    @app.exception_handler(sa.TimeoutError)
+    async def _busy(request: Request, _: Exception) -> JSONResponse:
+        return unavailable(request, "every database connection is busy")
+
+    @app.exception_handler(sa.DataError)
+    async def _data(_: Request, exc: sa.DataError) -> JSONResponse:
+        return JSONResponse(
+            status_code=422,
+            content={"detail": f"a value cannot be stored: {_database_error(exc)}; fix it"},
+        )
+
+    @app.exception_handler(HTTPException)
+    async def _http(request: Request, exc: HTTPException) -> Response:
+        # FastAPI answers a body it cannot decode (not UTF-8) 400 with no hint
+        if exc.status_code == 400 and isinstance(exc.__cause__, ValueError):
+            return JSONResponse(
+                status_code=422,
+                content={
+                    "detail": f"the body cannot be read as JSON ({exc.__cause__}); send UTF-8 "
+                    "JSON with the header Content-Type: application/json"
+                },
+            )
+        if exc.status_code == 503:
+            return unavailable(request, str(exc.detail))
+        return await http_exception_handler(request, exc)
+
+
 def install(app: FastAPI) -> None:
     """Register the handlers that turn exceptions into JSON answers."""
+    _install_database(app)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -81,6 +81,8 @@ class Pipeline:
             )
         if scan.mode == "query":
             return None, (None if hinted is None else self.store.resolve_room_id(hinted))
+        if scan.stored_id is not None:  # recovery: stored before a restart, processed now
+            return scan.stored_id, (None if hinted is None else self.store.resolve_room_id(hinted))
         return self.store.receive_scan(scan.new_scan())
 
     def handle(self, scan: ScanInput) -> ScanResult:
@@ -115,7 +117,7 @@ class Pipeline:
                     scan, scan_id, points, hint_room, n_cells, timings
                 )
         except (Invalid, VersionConflict):
-            if scan_id is not None:
+            if scan_id is not None and scan.stored_id is None:  # recovery marks it failed
                 self.store.discard_scan(scan_id)
             raise
 

@@ -29,6 +29,8 @@ class ScanInput:
     features: FloatArray
     images: tuple[tuple[str, bytes], ...] = ()
     odometry: Pose2 | None = None
+    # Recovery (service.recovery): the id of a scan stored before a restart, processed now.
+    stored_id: int | None = None
 
     def new_scan(self) -> NewScan:
         """The scan as the store keeps it."""

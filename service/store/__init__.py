@@ -1,8 +1,9 @@
 """The only code that queries or commits: one :class:`Store` facade over the aggregates.
 
 ``scans`` (the per-scan fast path), ``rooms`` (rooms and annotations), ``map`` (edges and
-robots) and ``maintenance`` (merges, leases, job runs, statistics) share one engine, one
-model cache and one set of prebuilt statements (``base``).
+robots), ``maintenance`` (merges, leases, job runs, statistics) and ``recovery`` (pending
+scans, the write check) share one engine, one model cache and one set of prebuilt statements
+(``base``).
 """
 
 from __future__ import annotations
@@ -32,11 +33,12 @@ from service.store.records import (
     VersionedModel,
     utc_now,
 )
+from service.store.recovery import FAILED, RecoveryStore
 from service.store.rooms import RoomStore
 from service.store.scans import ScanStore
 
 
-class Store(ScanStore, RoomStore, MapStore, MaintenanceStore):
+class Store(ScanStore, RoomStore, MapStore, MaintenanceStore, RecoveryStore):
     """Persistence of the world model over one SQLAlchemy engine: every public method is
     one transaction (see the aggregates for what each holds).
 
@@ -53,6 +55,7 @@ __all__ = [
     "MODEL_CACHE_ROOMS",
     "AnnotationRecord",
     "Clock",
+    "FAILED",
     "Conflict",
     "EdgeRecord",
     "Invalid",

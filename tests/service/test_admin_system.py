@@ -48,12 +48,10 @@ def test_stats_count_what_is_stored(client: TestClient) -> None:
     assert stats["last_job_runs"]["decay"]["status"] == "ok"
 
 
-def test_healthz_checks_the_database(client: TestClient) -> None:
-    assert client.get("/healthz").json() == {"status": "ok", "database": "ok"}
-    client.app.state.roomrec.engine.dispose()  # type: ignore[attr-defined]
+def test_healthz_is_liveness_and_does_not_ask_the_database(client: TestClient) -> None:
+    assert client.get("/healthz").json() == {"status": "ok"}
     client.app.state.roomrec.store.ping = _fail  # type: ignore[attr-defined]
-    r = client.get("/healthz")
-    assert r.status_code == 503 and "database" in r.json()["detail"]
+    assert client.get("/healthz").status_code == 200
 
 
 def _fail() -> None:

@@ -8,8 +8,9 @@ from fastapi import APIRouter
 from fastapi.responses import HTMLResponse
 
 from service.api.deps import StoreDep
+from service.api.errors import UNAVAILABLE
 
-router = APIRouter(tags=["dashboard"])
+router = APIRouter(tags=["dashboard"], responses=UNAVAILABLE)
 
 STYLE = """
 body { font-family: sans-serif; margin: 2em; color: #222 }

@@ -1,30 +1,49 @@
-"""Liveness and metrics."""
+"""Liveness, readiness and metrics."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response
+from fastapi import APIRouter, HTTPException, Request, Response
 from prometheus_client import CONTENT_TYPE_LATEST
 
 from service.api import schemas as s
-from service.api.deps import StateDep
+from service.api.deps import AppState, StateDep
+from service.api.errors import UNAVAILABLE
 
 router = APIRouter(tags=["system"])
 
+CHECKS = ("migrations", "kernels", "recovery", "database")
 
-@router.get("/healthz", responses={503: {"model": s.ErrorOut}})
-def healthz(state: StateDep) -> s.HealthOut:
-    """``ok`` when the daemon and its database answer."""
-    try:
-        state.store.ping()
-    except Exception as exc:
-        raise HTTPException(503, detail=f"database does not answer: {type(exc).__name__}") from exc
-    return s.HealthOut(status="ok", database="ok")
+
+@router.get("/healthz")
+async def healthz() -> s.HealthOut:
+    """Liveness: ``ok`` while the process serves (the database is not asked; see
+    ``/readyz``)."""
+    return s.HealthOut(status="ok")
+
+
+@router.get("/readyz", responses=UNAVAILABLE)
+def readyz(request: Request) -> s.ReadyOut:
+    """Readiness: 200 when the migrations are applied, every recognition kernel is loaded,
+    the scans left pending by a stop are processed and the database takes a write; 503 with
+    ``Retry-After`` and what is not ready otherwise."""
+    state: AppState | None = getattr(request.app.state, "roomrec", None)
+    if state is None:
+        raise HTTPException(503, detail="not ready: the daemon is starting or stopping")
+    problems = state.readiness.problems()
+    if problems:
+        raise HTTPException(
+            503, detail="not ready: " + "; ".join(f"{k}: {v}" for k, v in problems.items())
+        )
+    return s.ReadyOut(status="ready", checks=dict.fromkeys(CHECKS, "ok"))
 
 
 @router.get(
     "/metrics",
     response_class=Response,
-    responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text"}},
+    responses={
+        200: {"content": {"text/plain": {}}, "description": "Prometheus text"},
+        **UNAVAILABLE,
+    },
 )
 def metrics(state: StateDep) -> Response:
     """Prometheus metrics: scans by outcome, recognition latency, rooms, job runs."""
