@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-MODULES = ["bench.core_match", "bench.core_lost", "bench.stereo", "bench.service"]
+MODULES = ["bench.core_match", "bench.core_lost", "bench.stereo", "bench.service", "bench.warmup"]
 
 
 def main(argv: list[str]) -> int:

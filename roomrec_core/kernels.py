@@ -350,6 +350,32 @@ def warm_up() -> None:
     pair_line_votes(x, y, 0.5, 60, 0.3)
     band_line_fits(x, y, np.zeros(2), np.zeros(2), 0.2)
     translation_votes(x, y, x, y, np.zeros(2), 0.4, 2)
+    nearest_within(x, y, x, y, 0.5)
+    line_pairs(np.array([0.0, 1.0]), np.zeros((2, 2)), 0.3)
+    _warm_up_paths()
+
+
+def _warm_up_paths() -> None:
+    """Run recognition, a merge and the duplicate search once on a small known room, so
+    that every kernel is compiled for the argument types those paths pass (a kernel called
+    with other types compiles again, seconds, on the first scan)."""
+    # imported here: these modules import this one
+    from roomrec_core.duplicates import find_duplicates
+    from roomrec_core.geometry import Pose2
+    from roomrec_core.model import RoomModel, merge_scan
+    from roomrec_core.recognize import decide, match
+
+    rng = np.random.default_rng(0)
+    room = rng.uniform([0.0, 0.0], [10.0, 7.0], size=(150, 2))
+    data = Pose2(1.2, 0.4, 0.5).inverse().apply(room[:120])
+    models = {1: RoomModel.from_points(room)}
+    for rid in (2, 3):
+        models[rid] = RoomModel.from_points(rng.uniform([0.0, 0.0], [10.0, 7.0], size=(150, 2)))
+    decide(models, data)
+    found = match(models[1], data)
+    if found is not None:
+        merge_scan(models[1], data, found.pose, now_s=0.0)
+    find_duplicates(models)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

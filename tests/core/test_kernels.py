@@ -144,3 +144,35 @@ def test_translation_votes_find_a_pure_translation() -> None:
         2,
     )
     assert_allclose(poses[0], [1.3, -0.7, 0.0], atol=0.05)
+
+
+def test_warm_up_compiles_every_kernel_for_the_types_recognition_passes() -> None:
+    """After ``warm_up`` no kernel compiles again on a recognition, a merge or the duplicate
+    search (a compile on the first scan is seconds)."""
+    from numba.core.registry import CPUDispatcher
+
+    from roomrec_core import RoomModel, decide, match
+    from roomrec_core.duplicates import find_duplicates
+    from roomrec_core.model import merge_scan
+
+    def signatures() -> dict[str, int]:
+        return {
+            name: len(obj.signatures)
+            for name, obj in vars(kernels).items()
+            if isinstance(obj, CPUDispatcher) and not name.startswith("_")
+        }
+
+    kernels.warm_up()
+    before = signatures()
+    assert all(before.values()), [name for name, n in before.items() if n == 0]
+    rng = np.random.default_rng(11)
+    room = rng.uniform([0.0, 0.0], [12.0, 8.0], size=(200, 2))
+    data = Pose2(-0.7, 1.1, 2.0).inverse().apply(room[:150])
+    models = {i: RoomModel.from_points(_scatter(rng, 180)) for i in range(2, 7)}
+    models[1] = RoomModel.from_points(room)
+    decide(models, data)
+    found = match(models[1], data)
+    assert found is not None
+    merge_scan(models[1], data, found.pose, now_s=5.0)
+    find_duplicates(models)
+    assert signatures() == before
