@@ -356,13 +356,13 @@ def warm_up() -> None:
 
 
 def _warm_up_paths() -> None:
-    """Run recognition, a merge and the duplicate search once on a small known room, so
-    that every kernel is compiled for the argument types those paths pass (a kernel called
-    with other types compiles again, seconds, on the first scan)."""
+    """Run recognition and the duplicate search once on a small known room, so that every
+    kernel is compiled for the argument types those paths pass (a kernel called with other
+    types compiles again, seconds, on the first scan); a merge uses no other kernel."""
     # imported here: these modules import this one
     from roomrec_core.duplicates import find_duplicates
     from roomrec_core.geometry import Pose2
-    from roomrec_core.model import RoomModel, merge_scan
+    from roomrec_core.model import RoomModel
     from roomrec_core.recognize import decide, match
 
     rng = np.random.default_rng(0)
@@ -372,9 +372,7 @@ def _warm_up_paths() -> None:
     for rid in (2, 3):
         models[rid] = RoomModel.from_points(rng.uniform([0.0, 0.0], [10.0, 7.0], size=(150, 2)))
     decide(models, data)
-    found = match(models[1], data)
-    if found is not None:
-        merge_scan(models[1], data, found.pose, now_s=0.0)
+    match(models[1], data)
     find_duplicates(models)
 
 

@@ -144,7 +144,11 @@ def test_roomrec_serve_subprocess_answers_healthz_and_a_scan(tmp_path: Path) -> 
             except httpx.TransportError:
                 assert time.monotonic() < deadline, "roomrec serve did not come up"
                 time.sleep(0.1)
-        assert health.json() == {"status": "ok", "database": "ok"}
+        assert health.json() == {"status": "ok"}
+        while (ready := httpx.get(f"{url}/readyz", timeout=5)).status_code != 200:
+            assert time.monotonic() < deadline + 60, ready.text
+            time.sleep(0.1)
+        assert ready.json()["status"] == "ready"
         pts = separated_points(np.random.default_rng(1), 20).tolist()
         r = httpx.post(f"{url}/v1/scans", json={"robot_id": "r1", "points": pts}, timeout=30)
         assert r.status_code == 201
