@@ -11,6 +11,7 @@ MODULES = [
     "bench.stereo",
     "bench.service",
     "bench.tracking",
+    "bench.warmup",
 ]
 
 
