@@ -315,6 +315,5 @@ class HealthOut(BaseModel):
 class ReadyOut(BaseModel):
     status: Literal["ready"]
     checks: dict[str, str] = Field(
-        description="Each readiness check (migrations, kernels, recovery, database) and "
-        '"ok".'
+        description='Each readiness check (migrations, kernels, recovery, database) and "ok".'
     )

@@ -36,6 +36,7 @@ class ScanInput:
     def robot_time(self) -> datetime | None:
         """When the robot says it took the scan (``None``: it did not say)."""
         return self.taken_at if self.clock_from_robot else None
+
     # Recovery (service.recovery): the id of a scan stored before a restart, processed now.
     stored_id: int | None = None
 

@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from roomrec_core import Candidate, Decision, Match, Pose2, occupied_cells
+from roomrec_core import Candidate, Decision, Match, Pose2, occupied_cells, world
 from roomrec_core import tracking as tr
 from roomrec_core.geometry import FloatArray
 from roomrec_core.recognize import differences
@@ -118,31 +118,45 @@ class TrackingLocalizer:
         )
         if res is not None:
             return res
-        every = self.store.models_at(self._search_keys(scan, ctx))
-        models.update(every)
-        decision = UNRECOGNIZED
-        if every and len(occupied_cells(points)) >= 3:
-            decision = self.workers.decide(
-                {rid: vm.model for rid, vm in every.items()},
-                points,
-                self.settings.recognition_config(),
-            )
+        decision = self._search(scan, ctx, points, models)
         res = self.workers.track(
             hyps, motion, points, plain, ctx.transforms, decision, serial, self.config
         )
         assert res is not None
         return res
 
-    def _search_keys(self, scan: ScanInput, ctx: SearchContext) -> list:
-        """Every room, or the hinted room and its neighbours."""
+    def _search(
+        self,
+        scan: ScanInput,
+        ctx: SearchContext,
+        points: FloatArray,
+        models: dict[int, VersionedModel],
+    ) -> Decision:
+        """``decide`` over the hinted room and its neighbours, then (when nothing fits there
+        and ``search_all_when_unrecognized``) over every room; over every room without a
+        hint. The models read are added to ``models``."""
+        searches = [list(ctx.keys)]
         if scan.hint.kind == "room" and scan.hint.room_id in ctx.room_ids:
-            from roomrec_core import world
-
             ids, _ = world.rooms_to_search(
                 hint_room_id=scan.hint.room_id, all_room_ids=ctx.room_ids, edges=ctx.edges
             )
-            return ctx.keys_of(ids)
-        return list(ctx.keys)
+            searches.insert(0, ctx.keys_of(ids))
+            if not self.settings.search_all_when_unrecognized or len(ids) == len(ctx.keys):
+                searches = searches[:1]
+        decision = UNRECOGNIZED
+        for keys in searches:
+            found = self.store.models_at(keys)
+            models.update(found)
+            if not found or len(occupied_cells(points)) < 3:
+                continue
+            decision = self.workers.decide(
+                {rid: vm.model for rid, vm in found.items()},
+                points,
+                self.settings.recognition_config(),
+            )
+            if decision.outcome != "unrecognized":
+                break
+        return decision
 
     # ---- the answer -----------------------------------------------------------------------
 
