@@ -1,4 +1,4 @@
-"""The words of the domain that every layer shares: scan modes and the hint.
+"""The words of the domain that every layer shares: scan modes, the hint, the access roles.
 
 One spelling each, from the request to the database and back.
 """
@@ -11,6 +11,10 @@ from typing import Literal
 Mode = Literal["localize", "query", "new_room", "extend_room"]
 FeatureKind = Literal["points", "segments"]
 HintKind = Literal["absent", "lost", "room"]
+# What an API key may do: ``robot`` sends scans and reads the world model, ``viewer`` reads
+# everything (the dashboard, the docs, the statistics), ``admin`` does everything.
+Role = Literal["robot", "viewer", "admin"]
+ROLES: tuple[Role, ...] = ("robot", "viewer", "admin")
 
 
 @dataclass(frozen=True)

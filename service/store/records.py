@@ -10,7 +10,7 @@ from typing import NamedTuple
 from roomrec_core import Pose2, RoomModel
 from roomrec_core.geometry import FloatArray
 from roomrec_core.tracking import EdgeTransform, Hypothesis
-from service.domain import FeatureKind, Hint, Mode
+from service.domain import FeatureKind, Hint, Mode, Role
 
 Clock = Callable[[], datetime]
 
@@ -141,6 +141,19 @@ class NewScan:
     feature_kind: FeatureKind
     features: FloatArray
     images: tuple[tuple[str, bytes], ...] = ()
+
+
+@dataclass(frozen=True)
+class KeyRecord:
+    """An API key as listed: never its secret nor its hash."""
+
+    id: int
+    name: str
+    role: Role
+    prefix: str
+    created_at: datetime
+    last_used_at: datetime | None
+    revoked_at: datetime | None
 
 
 @dataclass(frozen=True)
