@@ -1,4 +1,5 @@
-"""The ``roomrec`` command: the daemon, the OpenAPI export, the demo and the evaluations."""
+"""The ``roomrec`` command: the daemon, the OpenAPI export, the demo, the API keys and the
+evaluations."""
 
 from __future__ import annotations
 
@@ -10,10 +11,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="roomrec", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    from service import commands
+    from service import commands, keys
 
     commands.add_serve(sub)
     commands.add_export_openapi(sub)
+    keys.add_parser(sub)
     # The demo and the evaluations are not the daemon: they live in roomrec_eval, the one
     # place the service names it. An install without it (the daemon's image) still serves.
     try:

@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+log = logging.getLogger("roomrec")
+
 
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
@@ -29,6 +31,8 @@ def _serve(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s"
     )
+    if not _may_serve(settings, insecure=args.insecure):
+        return 2
     uvicorn.run(
         create_app(settings),
         host=settings.host,
@@ -37,6 +41,26 @@ def _serve(args: argparse.Namespace) -> int:
         log_config=None,  # keep the root logging set up above (uvicorn's would replace it)
     )
     return 0
+
+
+def _may_serve(settings: Any, *, insecure: bool) -> bool:
+    """Protected mode: an open daemon (no key, no admin token) serves on loopback only,
+    unless ``--insecure`` (then with a warning)."""
+    from service.access import exposure_problem, is_loopback
+    from service.keys import opened_store
+
+    def has_keys() -> bool:
+        with opened_store(settings.db_url) as store:
+            found: bool = store.has_keys()
+            return found
+
+    problem = exposure_problem(settings, insecure=insecure, has_keys=has_keys)
+    if problem is not None:
+        print(f"roomrec serve: {problem}", file=sys.stderr)
+        return False
+    if insecure and not is_loopback(settings.host):
+        log.warning("--insecure: serving on %s whatever the credentials", settings.host)
+    return True
 
 
 def add_serve(sub: Any) -> None:
@@ -54,6 +78,12 @@ def add_serve(sub: Any) -> None:
     p.add_argument("--db-url", default=None, help="any SQLAlchemy URL, e.g. PostgreSQL")
     p.add_argument("--host", default=None, help="listen address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="listen port (default 8080)")
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="serve on a non-loopback address even with no API key and no admin token "
+        "(anyone who can reach the port may then change the world model)",
+    )
     p.set_defaults(func=_serve)
 
 

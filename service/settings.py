@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from roomrec_core.model import MaintenanceConfig
@@ -243,9 +243,32 @@ class Settings(BaseSettings):
     # Access.
     admin_token: SecretStr | None = Field(
         None,
-        description="Bearer token required by the admin endpoints and room deletion "
-        "(unset: no authentication).",
+        description="A bearer token that is an admin credential, beside the API keys "
+        "(`roomrec keys`); set, the daemon is protected (unset or empty: none).",
     )
+
+    # Access (API keys).
+    allowed_hosts: str = Field(
+        "",
+        description="Comma-separated Host names accepted besides localhost, 127.0.0.1 and "
+        "[::1] when the daemon listens on loopback (e.g. the name a reverse proxy on the "
+        "same machine passes on); other Hosts get 400 (DNS rebinding).",
+    )
+    key_recheck_s: float = Field(
+        1.0,
+        ge=0,
+        description="How long the daemon trusts an API key it checked before reading it "
+        "again: a revoked key stops working within this time, seconds.",
+    )
+
+    @field_validator("admin_token")
+    @classmethod
+    def _empty_token_is_none(cls, value: SecretStr | None) -> SecretStr | None:
+        return None if value is None or not value.get_secret_value() else value
+
+    def allowed_host_names(self) -> frozenset[str]:
+        """The extra Host names of ``allowed_hosts``, lower case."""
+        return frozenset(h.strip().lower() for h in self.allowed_hosts.split(",") if h.strip())
 
     def tracking_config(self) -> TrackingConfig:
         """The core's tracker configuration."""

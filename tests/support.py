@@ -60,7 +60,10 @@ def make_client(
     options.update(settings)
     kwargs = {"clock": clock} if clock is not None else {}
     app = create_app(Settings(**options), **kwargs)
-    with TestClient(app, raise_server_exceptions=raise_server_exceptions) as client:
+    # a loopback daemon answers loopback Host names only (DNS rebinding)
+    with TestClient(
+        app, base_url="http://localhost", raise_server_exceptions=raise_server_exceptions
+    ) as client:
         yield client
 
 

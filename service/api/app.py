@@ -12,12 +12,15 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
+from sqlalchemy.exc import SQLAlchemyError
 from starlette.concurrency import run_in_threadpool
 
 from service import db, health
+from service.access import LOOPBACK_NAMES, Access, is_loopback
 from service.api import errors
 from service.api.body_limit import BodySizeLimit
 from service.api.deps import AppState
+from service.api.guards import HostCheck, KeyToCookie, SecurityHeaders, redact_access_log
 from service.api.routes import ROUTERS
 from service.api.schemas import StereoMeta
 from service.health import Readiness
@@ -57,6 +60,12 @@ def build_state(settings: Settings, *, clock: Clock = utc_now) -> AppState:
     workers = Workers(count=settings.workers, kind=settings.worker_kind)
     pipeline = Pipeline(store=store, settings=settings, workers=workers, metrics=metrics)
     jobs = Jobs(store=store, settings=settings, metrics=metrics)
+    token = settings.admin_token
+    access = Access(
+        store,
+        admin_token=None if token is None else token.get_secret_value(),
+        recheck_s=settings.key_recheck_s,
+    )
     return AppState(
         settings=settings,
         engine=engine,
@@ -67,6 +76,7 @@ def build_state(settings: Settings, *, clock: Clock = utc_now) -> AppState:
         jobs=jobs,
         recovery=Recovery(store=store, pipeline=pipeline),
         readiness=Readiness(store=store, workers=workers, holder=jobs.holder),
+        access=access,
     )
 
 
@@ -110,6 +120,7 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
         app.state.roomrec = state
         task = _start_up(state)
         log.info("roomrec up on %s", state.engine.url.render_as_string(hide_password=True))
+        await run_in_threadpool(_log_access_mode, state)
         try:
             yield
         finally:
@@ -126,14 +137,54 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
         description=DESCRIPTION,
         lifespan=lifespan,
         generate_unique_id_function=operation_id,
+        # served by service.api.routes.docs, behind the viewer role
+        docs_url=None,
+        redoc_url=None,
+        openapi_url=None,
     )
     app.state.retry_after_s = settings.retry_after_s
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    _add_guards(app, settings)
     errors.install(app)
     for router in ROUTERS:
         app.include_router(router)
     _document_stereo_meta(app)
     return app
+
+
+def _add_guards(app: FastAPI, settings: Settings) -> None:
+    """The middleware, innermost first: the body limit, ``?key=`` to a cookie, the Host
+    check (on loopback), the security headers (outermost: on every answer)."""
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(KeyToCookie, pages=("/dashboard", "/docs"))
+    if is_loopback(settings.host):
+        app.add_middleware(HostCheck, allowed=LOOPBACK_NAMES | settings.allowed_host_names())
+    app.add_middleware(SecurityHeaders)
+    redact_access_log()
+
+
+def _log_access_mode(state: AppState) -> None:
+    """Log whether the daemon is open or protected (once the database is reachable: whether
+    it has a key is not known before)."""
+    settings = state.settings
+    if settings.admin_token is None and not state.readiness.migrated:
+        log.info("access: open or protected (API keys) is known once the database is reachable")
+        return
+    try:
+        protected = state.access.protected()
+    except SQLAlchemyError:
+        log.info("access: open or protected (API keys) is known once the database is reachable")
+        return
+    if protected:
+        how = "an admin token" if settings.admin_token is not None else "API keys"
+        log.info("access: protected (%s); requests need a credential", how)
+    elif is_loopback(settings.host):
+        log.info("access: open (no API key, no admin token), on loopback only")
+    else:
+        log.warning(
+            "access: OPEN on %s: no API key and no admin token, anyone who can reach the port "
+            "can change the world model (roomrec keys create makes a key)",
+            settings.host,
+        )
 
 
 def _document_stereo_meta(app: FastAPI) -> None:

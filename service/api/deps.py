@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import hmac
 from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Path, Request
 from sqlalchemy import Engine
 
+from service.access import Access
 from service.api.schemas import MAX_ID
 from service.health import Readiness
 from service.jobs import Jobs
@@ -33,6 +33,7 @@ class AppState:
     jobs: Jobs
     recovery: Recovery
     readiness: Readiness
+    access: Access
 
 
 def get_state(request: Request) -> AppState:
@@ -79,22 +80,3 @@ IdPath = Annotated[int, Path(ge=1, le=MAX_ID, description="An id, 1 to 2^31 - 1.
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 PipelineDep = Annotated[Pipeline, Depends(get_pipeline)]
 JobsDep = Annotated[Jobs, Depends(get_jobs)]
-
-
-async def require_admin(request: Request, settings: SettingsDep) -> None:
-    """When ``admin_token`` is set, require ``Authorization: Bearer <token>``."""
-    if settings.admin_token is None:
-        return
-    header = request.headers.get("authorization", "")
-    scheme, _, token = header.partition(" ")
-    if scheme.lower() != "bearer" or not token:
-        raise HTTPException(
-            401,
-            detail="this endpoint needs the admin token: send 'Authorization: Bearer <token>'",
-            headers={"WWW-Authenticate": "Bearer"},
-        )
-    if not hmac.compare_digest(token.encode(), settings.admin_token.get_secret_value().encode()):
-        raise HTTPException(403, detail="the admin token is wrong")
-
-
-AdminDep = Depends(require_admin)

@@ -35,7 +35,12 @@ UNAVAILABLE: dict[int | str, dict[str, Any]] = {
         },
     },
 }
+AUTH_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorOut, "description": "No credential, or not a valid one (protected daemon)"},
+    403: {"model": ErrorOut, "description": "The credential's role may not do this"},
+}
 ERRORS: dict[int | str, dict[str, Any]] = {
+    **AUTH_ERRORS,
     404: {"model": ErrorOut, "description": "Unknown id"},
     409: {"model": ErrorOut, "description": "Conflict with what is stored"},
     413: {"model": ErrorOut, "description": "Request body too large"},
@@ -45,11 +50,6 @@ ERRORS: dict[int | str, dict[str, Any]] = {
         "to fix it",
     },
     **UNAVAILABLE,
-}
-ADMIN_ERRORS: dict[int | str, dict[str, Any]] = {
-    **ERRORS,
-    401: {"model": ErrorOut, "description": "Admin token missing"},
-    403: {"model": ErrorOut, "description": "Admin token wrong"},
 }
 
 

@@ -29,10 +29,10 @@ def test_admin_endpoints_need_the_token_when_set(tmp_path: Path) -> None:
             r = c.request(method, path)
             assert r.status_code == 401 and "Bearer" in r.json()["detail"]
             r = c.request(method, path, headers={"Authorization": "Bearer wrong"})
-            assert r.status_code == 403
+            assert r.status_code == 401 and "not valid" in r.json()["detail"]
             r = c.request(method, path, headers={"Authorization": "Bearer tok"})
             assert r.status_code == 200
-        assert c.get("/v1/rooms").status_code == 200  # robots need no token
+        assert c.get("/v1/rooms").status_code == 401  # a protected daemon: everything but health
 
 
 def test_stats_count_what_is_stored(client: TestClient) -> None:

@@ -64,8 +64,9 @@ def test_a_full_disk_is_503_with_retry_after_not_500(
 
 
 def _every_route(client: TestClient) -> list[tuple[str, str]]:
-    """(method, path) of every operation but the health ones, with ids filled in."""
-    doc = client.get("/openapi.json").json()
+    """(method, path) of every operation but the health ones, with ids filled in (from the
+    app's document: ``/openapi.json`` is a viewer's route, 503 with the database)."""
+    doc = client.app.openapi()  # type: ignore[attr-defined]
     out = []
     for path, ops in doc["paths"].items():
         if path in ("/healthz", "/readyz"):
@@ -83,7 +84,9 @@ def test_a_refused_postgresql_gives_503_everywhere_and_readyz_503(tmp_path: Path
         r = client.get("/readyz")
         assert r.status_code == 503 and r.headers["retry-after"] == "7"
         assert "migrations" in r.json()["detail"]
-        for method, path in _every_route(client):
+        # /openapi.json and /docs (not in the document) need the viewer role: whether the
+        # daemon is protected is in the database, so they too answer 503
+        for method, path in [*_every_route(client), ("GET", "/openapi.json"), ("GET", "/docs")]:
             r = client.request(method, path, json={})
             assert r.status_code == 503, (method, path, r.text)
             assert r.headers["retry-after"] == "7" and r.json()["detail"]

@@ -50,11 +50,12 @@ def test_rename_and_delete_room(client: TestClient) -> None:
 
 def test_delete_room_needs_the_admin_token_when_one_is_set(tmp_path: Path) -> None:
     with make_client(tmp_path, admin_token="s3cret") as c:
-        room = _new_room(c, 1)
+        good = {"Authorization": "Bearer s3cret"}
+        pts = room_points(np.random.default_rng(1))
+        room = c.post("/v1/scans", json=body(pts, mode="new_room"), headers=good).json()["room_id"]
         assert c.delete(f"/v1/rooms/{room}").status_code == 401
         bad = {"Authorization": "Bearer nope"}
-        assert c.delete(f"/v1/rooms/{room}", headers=bad).status_code == 403
-        good = {"Authorization": "Bearer s3cret"}
+        assert c.delete(f"/v1/rooms/{room}", headers=bad).status_code == 401  # not a credential
         assert c.delete(f"/v1/rooms/{room}", headers=good).status_code == 204
 
 

@@ -39,13 +39,16 @@ CHECKS = [
 # document at collection; the fixture below runs the lifespan on a database in a temp dir.
 TMP = Path(tempfile.mkdtemp(prefix="roomrec-schemathesis-"))
 APP = create_app(Settings(db_url=sqlite_url(TMP), merge_interval_s=0, decay_interval_s=0))
-schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
+# A loopback daemon answers loopback Host names only (DNS rebinding), not schemathesis's
+# default "testserver"; the app is open (no key, no admin token), so no credential is needed.
+BASE_URL = "http://localhost"
+schema = schemathesis.openapi.from_asgi("/openapi.json", APP, headers={"Host": "localhost"})
 
 
 @pytest.fixture(scope="module", autouse=True)
 def seeded() -> Iterator[TestClient]:
     """The app up, with two rooms, an edge and an annotation (ids 1 exist)."""
-    with TestClient(APP, raise_server_exceptions=False) as client:
+    with TestClient(APP, base_url=BASE_URL, raise_server_exceptions=False) as client:
         rng = np.random.default_rng(0)
         for _ in range(2):
             client.post("/v1/scans", json=body(room_points(rng), mode="new_room"))
@@ -64,4 +67,4 @@ def seeded() -> Iterator[TestClient]:
     derandomize=True,
 )
 def test_no_server_error_and_every_answer_fits_the_schema(case: Any) -> None:
-    case.call_and_validate(checks=CHECKS)
+    case.call_and_validate(base_url=BASE_URL, checks=CHECKS)

@@ -2,7 +2,7 @@
 
 from fastapi import APIRouter
 
-from service.api.routes import admin, dashboard, map, robots, rooms, scans, system
+from service.api.routes import admin, dashboard, docs, map, robots, rooms, scans, system
 
 ROUTERS: tuple[APIRouter, ...] = (
     scans.router,
@@ -12,6 +12,7 @@ ROUTERS: tuple[APIRouter, ...] = (
     admin.router,
     system.router,
     dashboard.router,
+    docs.router,
 )
 
 __all__ = ["ROUTERS"]

@@ -7,27 +7,26 @@ from starlette.concurrency import run_in_threadpool
 
 from service.api import convert
 from service.api import schemas as s
-from service.api.deps import AdminDep, JobsDep, StoreDep
-from service.api.errors import ADMIN_ERRORS
+from service.api.auth import ADMIN, VIEWER
+from service.api.deps import JobsDep, StoreDep
+from service.api.errors import ERRORS
 
-router = APIRouter(
-    prefix="/v1/admin", tags=["admin"], dependencies=[AdminDep], responses=ADMIN_ERRORS
-)
+router = APIRouter(prefix="/v1/admin", tags=["admin"], responses=ERRORS)
 
 
-@router.post("/jobs/merge-duplicates")
+@router.post("/jobs/merge-duplicates", dependencies=[ADMIN])
 async def run_merge_duplicates(jobs: JobsDep) -> s.MergeJobOut:
     """Run the duplicate merge now and answer when it is done."""
     return s.MergeJobOut(**await run_in_threadpool(jobs.merge_duplicates, trigger="admin"))
 
 
-@router.post("/jobs/decay")
+@router.post("/jobs/decay", dependencies=[ADMIN])
 async def run_decay(jobs: JobsDep) -> s.DecayJobOut:
     """Apply time decay and low-weight pruning now."""
     return s.DecayJobOut(**await run_in_threadpool(jobs.decay, trigger="admin"))
 
 
-@router.get("/merges")
+@router.get("/merges", dependencies=[VIEWER])
 def list_merges(store: StoreDep) -> s.MergeList:
     """Every merge of duplicate rooms, oldest first; ``transform`` maps absorbed -> survivor."""
     merges = [
@@ -44,7 +43,7 @@ def list_merges(store: StoreDep) -> s.MergeList:
     return s.MergeList(data=merges, count=len(merges))
 
 
-@router.get("/stats")
+@router.get("/stats", dependencies=[VIEWER])
 def get_stats(store: StoreDep) -> s.StatsOut:
     """Counts of rooms, points, scans by outcome, robots, edges, merges; last job runs."""
     return s.StatsOut(**store.stats())

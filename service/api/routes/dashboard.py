@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import base64
+import hashlib
 from html import escape
 
 from fastapi import APIRouter
 from fastapi.responses import HTMLResponse
 
+from service.api.auth import VIEWER
 from service.api.deps import StoreDep
-from service.api.errors import UNAVAILABLE
+from service.api.errors import AUTH_ERRORS, UNAVAILABLE
 
-router = APIRouter(tags=["dashboard"], responses=UNAVAILABLE)
+router = APIRouter(
+    tags=["dashboard"], dependencies=[VIEWER], responses={**AUTH_ERRORS, **UNAVAILABLE}
+)
 
 STYLE = """
 body { font-family: sans-serif; margin: 2em; color: #222 }
@@ -20,6 +25,12 @@ td, th { border: 1px solid #ccc; padding: 4px 8px; text-align: left }
 .room { border: 1px solid #ccc; padding: 0.5em }
 .room img { max-width: 260px; max-height: 260px; display: block }
 """
+# Nothing but this page's own style and pictures from this daemon.
+CSP = (
+    "default-src 'none'; img-src 'self'; "
+    f"style-src 'sha256-{base64.b64encode(hashlib.sha256(STYLE.encode()).digest()).decode()}'; "
+    "base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
 
 
 @router.get("/dashboard", response_class=HTMLResponse)
@@ -61,4 +72,4 @@ points, {stats["scans"]} scans, {stats["robots"]} robots, {stats["merges"]} merg
 <table><tr><th>scan</th><th>robot</th><th>taken at</th><th>mode</th><th>outcome</th>
 <th>room</th><th>features</th></tr>{scan_rows}</table>
 </body></html>"""
-    return HTMLResponse(page)
+    return HTMLResponse(page, headers={"Content-Security-Policy": CSP})

@@ -6,13 +6,14 @@ from fastapi import APIRouter
 
 from service.api import convert
 from service.api import schemas as s
+from service.api.auth import READER
 from service.api.deps import StoreDep
 from service.api.errors import ERRORS
 
 router = APIRouter(prefix="/v1/robots", tags=["robots"], responses=ERRORS)
 
 
-@router.get("/{robot_id}")
+@router.get("/{robot_id}", dependencies=[READER])
 def get_robot(robot_id: str, store: StoreDep) -> s.RobotOut:
     """The robot's current room and pose in it, and its last scan."""
     r = store.get_robot(robot_id)

@@ -8,8 +8,9 @@ from fastapi import APIRouter, Query, Response
 from roomrec_core import model as core_model
 from service.api import convert, images
 from service.api import schemas as s
-from service.api.deps import AdminDep, IdPath, SettingsDep, StoreDep
-from service.api.errors import ADMIN_ERRORS, ERRORS
+from service.api.auth import ADMIN, READER
+from service.api.deps import IdPath, SettingsDep, StoreDep
+from service.api.errors import ERRORS
 from service.api.inputs import check_point, scan_limits
 from service.settings import Settings
 from service.store import RoomState, Store
@@ -28,7 +29,7 @@ def _current_weights(
     return state, weights
 
 
-@router.get("")
+@router.get("", dependencies=[READER])
 def list_rooms(
     store: StoreDep,
     include_merged: bool = Query(False, description="Also list rooms absorbed by a merge."),
@@ -38,7 +39,7 @@ def list_rooms(
     return s.RoomList(data=rooms, count=len(rooms))
 
 
-@router.get("/{room_id}")
+@router.get("/{room_id}", dependencies=[READER])
 def get_room(room_id: IdPath, store: StoreDep, settings: SettingsDep) -> s.RoomDetail:
     """A room with its model points ``[x, y, weight]`` (current weights) and annotations."""
     state, weights = _current_weights(store, settings, room_id)
@@ -50,13 +51,13 @@ def get_room(room_id: IdPath, store: StoreDep, settings: SettingsDep) -> s.RoomD
     )
 
 
-@router.patch("/{room_id}")
+@router.patch("/{room_id}", dependencies=[ADMIN])
 def update_room(room_id: IdPath, body: s.RoomPatch, store: StoreDep) -> s.RoomOut:
     """Rename a room."""
     return convert.room(store.rename_room(room_id, body.name))
 
 
-@router.delete("/{room_id}", status_code=204, dependencies=[AdminDep], responses=ADMIN_ERRORS)
+@router.delete("/{room_id}", status_code=204, dependencies=[ADMIN])
 def delete_room(room_id: IdPath, store: StoreDep) -> Response:
     """Delete a room, its annotations and its edges (scans keep their data, room unset)."""
     store.delete_room(room_id)
@@ -65,6 +66,7 @@ def delete_room(room_id: IdPath, store: StoreDep) -> Response:
 
 @router.get(
     "/{room_id}/image.svg",
+    dependencies=[READER],
     response_class=Response,
     responses={200: {"content": {"image/svg+xml": {}}, "description": "the model, SVG"}},
 )
@@ -82,6 +84,7 @@ def room_image_svg(room_id: IdPath, store: StoreDep, settings: SettingsDep) -> R
 
 @router.get(
     "/{room_id}/image.png",
+    dependencies=[READER],
     response_class=Response,
     responses={200: {"content": {"image/png": {}}, "description": "the model, PNG"}},
 )
@@ -103,7 +106,7 @@ def room_image_png(
     return Response(png, media_type="image/png")
 
 
-@router.post("/{room_id}/annotations", status_code=201)
+@router.post("/{room_id}/annotations", status_code=201, dependencies=[ADMIN])
 def create_annotation(
     room_id: IdPath, body: s.AnnotationIn, store: StoreDep, settings: SettingsDep
 ) -> s.AnnotationOut:
@@ -114,7 +117,7 @@ def create_annotation(
     )
 
 
-@router.delete("/{room_id}/annotations/{annotation_id}", status_code=204)
+@router.delete("/{room_id}/annotations/{annotation_id}", status_code=204, dependencies=[ADMIN])
 def delete_annotation(room_id: IdPath, annotation_id: IdPath, store: StoreDep) -> Response:
     """Remove an annotation."""
     store.delete_annotation(room_id, annotation_id)

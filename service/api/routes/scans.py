@@ -14,6 +14,7 @@ from starlette.datastructures import UploadFile
 from roomrec_core import Pose2
 from service.api import convert
 from service.api import schemas as s
+from service.api.auth import READER, ROBOT
 from service.api.deps import IdPath, PipelineDep, SettingsDep, StoreDep
 from service.api.errors import ERRORS, validation_detail
 from service.api.inputs import (
@@ -119,6 +120,7 @@ def answer(result: ScanResult, response: Response) -> s.ScanOut:
 @router.post(
     "",
     status_code=201,
+    dependencies=[ROBOT],
     responses={200: {"model": s.ScanOut, "description": "mode query: nothing stored"}},
 )
 async def create_scan(
@@ -146,6 +148,7 @@ def _scan(pipeline: Pipeline, settings: Settings, body: s.ScanIn) -> ScanResult:
 @router.post(
     "/stereo",
     status_code=201,
+    dependencies=[ROBOT],
     responses={200: {"model": s.ScanOut, "description": "mode query: nothing stored"}},
     openapi_extra=STEREO_BODY,
 )
@@ -216,7 +219,7 @@ def _stereo(
     return pipeline.handle(scan)
 
 
-@router.get("/{scan_id}")
+@router.get("/{scan_id}", dependencies=[READER])
 def get_scan(scan_id: IdPath, store: StoreDep) -> s.ScanDetail:
     """A stored scan: its features as uploaded and its outcome."""
     scan = store.get_scan(scan_id)

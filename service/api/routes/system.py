@@ -6,22 +6,23 @@ from fastapi import APIRouter, HTTPException, Request, Response
 from prometheus_client import CONTENT_TYPE_LATEST
 
 from service.api import schemas as s
+from service.api.auth import OPEN, VIEWER
 from service.api.deps import AppState, StateDep
-from service.api.errors import UNAVAILABLE
+from service.api.errors import AUTH_ERRORS, UNAVAILABLE
 
 router = APIRouter(tags=["system"])
 
 CHECKS = ("migrations", "kernels", "recovery", "database")
 
 
-@router.get("/healthz")
+@router.get("/healthz", dependencies=[OPEN])
 async def healthz() -> s.HealthOut:
     """Liveness: ``ok`` while the process serves (the database is not asked; see
     ``/readyz``)."""
     return s.HealthOut(status="ok")
 
 
-@router.get("/readyz", responses=UNAVAILABLE)
+@router.get("/readyz", dependencies=[OPEN], responses=UNAVAILABLE)
 def readyz(request: Request) -> s.ReadyOut:
     """Readiness: 200 when the migrations are applied, every recognition kernel is loaded,
     the scans left pending by a stop are processed and the database takes a write; 503 with
@@ -39,8 +40,10 @@ def readyz(request: Request) -> s.ReadyOut:
 
 @router.get(
     "/metrics",
+    dependencies=[VIEWER],
     response_class=Response,
     responses={
+        **AUTH_ERRORS,
         200: {"content": {"text/plain": {}}, "description": "Prometheus text"},
         **UNAVAILABLE,
     },
