@@ -34,4 +34,7 @@ EXPOSE 8080
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
     CMD ["python", "-c", "import urllib.request,sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:8080/healthz', timeout=4).status != 200)"]
 
+# Listening on 0.0.0.0, the daemon starts only protected: an API key in the database
+# (docker run ... roomrec keys create --db /data/roomrec.db --role admin --name ops) or
+# ROOMREC_ADMIN_TOKEN; otherwise it exits saying so (append --insecure to serve openly).
 CMD ["roomrec", "serve", "--db", "/data/roomrec.db", "--host", "0.0.0.0", "--port", "8080"]

@@ -1,5 +1,11 @@
 # docker compose -f docker/compose.yaml up                      one daemon, SQLite on a volume
 # docker compose -f docker/compose.yaml --profile fleet up      two daemons sharing PostgreSQL
+#
+# The daemons listen on 0.0.0.0, so they start only protected: create a key first,
+#   docker compose -f docker/compose.yaml run --rm roomrec \
+#       roomrec keys create --db /data/roomrec.db --role admin --name ops
+# (the fleet: --db-url postgresql+psycopg://roomrec:roomrec@postgres:5432/roomrec), or set
+# ROOMREC_ADMIN_TOKEN in the environment of `docker compose up`. Otherwise they exit saying so.
 services:
   roomrec:
     build:
@@ -7,6 +13,8 @@ services:
       dockerfile: docker/Dockerfile
     ports:
       - "8080:8080"
+    environment:
+      ROOMREC_ADMIN_TOKEN: ${ROOMREC_ADMIN_TOKEN:-}
     volumes:
       - roomrec-data:/data
     restart: unless-stopped
@@ -34,6 +42,8 @@ services:
     command: ["roomrec", "serve", "--db-url",
               "postgresql+psycopg://roomrec:roomrec@postgres:5432/roomrec",
               "--host", "0.0.0.0", "--port", "8080"]
+    environment:
+      ROOMREC_ADMIN_TOKEN: ${ROOMREC_ADMIN_TOKEN:-}
     ports:
       - "8081:8080"
     depends_on:

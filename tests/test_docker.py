@@ -57,3 +57,13 @@ def test_dockerfile_installs_the_wheel_with_its_migrations_not_the_source_tree()
     assert "pip install -e" not in runs and "--editable" not in runs
     assert any(parts[0] == "migrations" for parts in copies)
     assert "roomrec_migrations" in runs  # the link the wheel's package comes through
+
+
+def test_the_container_serves_protected_unless_told_otherwise() -> None:
+    rows = dict(dockerfile_instructions())
+    assert "--insecure" not in rows["CMD"]
+    compose = yaml.safe_load((DOCKER / "compose.yaml").read_text())
+    for name, service in compose["services"].items():
+        if name.startswith("roomrec"):
+            assert "--insecure" not in service.get("command", [])
+            assert "ROOMREC_ADMIN_TOKEN" in service["environment"], name
