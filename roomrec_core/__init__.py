@@ -15,18 +15,23 @@ from roomrec_core.recognize import (
     decide,
     match,
 )
+from roomrec_core.stations import LaserScan2D, StationView, interpolate_poses, station_views
 
 __all__ = [
     "CELL_SIZE_M",
     "Candidate",
     "Decision",
+    "LaserScan2D",
     "Match",
     "Pose2",
     "RecognitionConfig",
     "RoomModel",
     "SegmentFilter",
+    "StationView",
     "decide",
+    "interpolate_poses",
     "match",
     "occupied_cells",
     "project_segments",
+    "station_views",
 ]

@@ -27,8 +27,10 @@ from typing import Literal
 
 import numpy as np
 
+from roomrec_core import stations
 from roomrec_core.geometry import FloatArray, Pose2
-from roomrec_core.grid import CELL_SIZE_M, occupied_cells
+from roomrec_core.grid import CELL_SIZE_M
+from roomrec_core.stations import LaserScan2D, StationView
 
 BeamConvention = Literal["fixed_step", "endpoints", "centred"]
 BEAM_CONVENTIONS: tuple[BeamConvention, ...] = ("fixed_step", "endpoints", "centred")
@@ -51,28 +53,6 @@ class LaserScan:
     ranges_m: FloatArray
     world_from_scan: Pose2
     t_s: float
-
-
-@dataclass(frozen=True, eq=False)
-class StationView:
-    """Laser points around one station of the trajectory, in the station's own frame.
-
-    Attributes
-    ----------
-    points_xy : ndarray, shape (N, 2)
-        Groundplane points (metres) in the station frame (REP-103: x forward, y left).
-    world_from_scan : Pose2
-        True (corrected) pose of the station frame in the world frame.
-    t_s : float
-        Timestamp of the station's scan, seconds.
-    index : int
-        Position of the station along the log (0, 1, 2, ...).
-    """
-
-    points_xy: FloatArray
-    world_from_scan: Pose2
-    t_s: float
-    index: int
 
 
 def beam_angles_rad(n_beams: int, *, convention: BeamConvention = "fixed_step") -> FloatArray:
@@ -171,45 +151,33 @@ def station_views(
 ) -> list[StationView]:
     """Cut a trajectory into station views with their true poses.
 
-    Stations are placed every ``spacing_m`` of travel along the trajectory (at the scan
-    nearest that arc length). A view pastes together the scans taken within ``window_m`` of
-    travel before or after the station (a turn on the spot costs no travel, so all of its scans
-    count), expressed in the station frame and limited to ``view_range_m`` around the station,
-    then reduced to occupied cells. The default range of 16 m (the lasers reach 50 m or more)
-    and the 3 m window give views of ~100-280 cells (median ~150): far walls are sampled
-    sparsely, so the count grows slowly with range, while corridor segments cut at 8 m or
-    pasted from 2 m of travel look alike far more often (measured on the four buildings:
-    about three times as many wrong best fits at 8 m).
+    The cut is :func:`roomrec_core.stations.station_views` (the one every reader uses) on the
+    scans' beam end points (:func:`scan_points`) and corrected poses: a station every
+    ``spacing_m`` of travel, the scans within ``window_m`` of travel pasted in the station
+    frame, limited to ``view_range_m``, reduced to occupied cells. The default range of 16 m
+    (the lasers reach 50 m or more) and the 3 m window give views of ~100-280 cells (median
+    ~150): far walls are sampled sparsely, so the count grows slowly with range, while
+    corridor segments cut at 8 m or pasted from 2 m of travel look alike far more often
+    (measured on the four buildings: about three times as many wrong best fits at 8 m).
 
     Returns
     -------
     list of StationView
-        One view per station, in trajectory order; ``points_xy`` are occupied-cell points.
+        One view per station, in trajectory order; ``points_xy`` are occupied-cell points,
+        ``odometry`` the true motion between stations.
     """
-    if spacing_m <= 0 or window_m < 0 or view_range_m <= 0:
-        raise ValueError("spacing_m and view_range_m must be positive and window_m >= 0")
-    poses = np.array([[s.world_from_scan.x, s.world_from_scan.y] for s in scans])
-    step = np.hypot(*np.diff(poses, axis=0).T) if len(scans) > 1 else np.zeros(0)
-    arc_m = np.concatenate(([0.0], np.cumsum(step)))
-    local = [scan_points(s, max_range_m=max_range_m, convention=convention) for s in scans]
-
-    views: list[StationView] = []
-    targets = np.arange(0.0, arc_m[-1] + 1e-9, spacing_m)
-    station_ids = np.unique(np.searchsorted(arc_m, targets).clip(0, len(scans) - 1))
-    for k, i in enumerate(station_ids):
-        station = scans[int(i)].world_from_scan
-        station_from_world = station.inverse()
-        near = np.flatnonzero(np.abs(arc_m - arc_m[i]) <= window_m)
-        chunks = []
-        for j in near:
-            world = scans[int(j)].world_from_scan.apply(local[int(j)])
-            chunks.append(station_from_world.apply(world))
-        pts = np.concatenate(chunks) if chunks else np.empty((0, 2))
-        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= view_range_m]
-        cells = occupied_cells(pts, cell_size_m=cell_size_m)
-        cells.setflags(write=False)
-        views.append(StationView(cells, station, scans[int(i)].t_s, k))
-    return views
+    stream = [
+        LaserScan2D(s.t_s, points_xy=scan_points(s, max_range_m=max_range_m, convention=convention))
+        for s in scans
+    ]
+    return stations.station_views(
+        stream,
+        [s.world_from_scan for s in scans],
+        spacing_m=spacing_m,
+        window_m=window_m,
+        view_range_m=view_range_m,
+        cell_size_m=cell_size_m,
+    )
 
 
 def load_station_views(
