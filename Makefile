@@ -25,7 +25,7 @@ run: $(VENV)/.installed
 	$(BIN)/roomrec serve
 
 lint: $(STAMP)
-	$(BIN)/ruff check roomrec_core service roomrec_eval tests bench
+	$(BIN)/ruff check roomrec_core service roomrec_eval roomrec_client tests bench examples
 	$(BIN)/mypy
 
 # The fast loop: lint and the core and service tests.

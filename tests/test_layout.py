@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("roomrec_core", "service", "roomrec_eval")
+PACKAGES = ("roomrec_core", "service", "roomrec_eval", "roomrec_client")
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 60
 LONG_FUNCTIONS_ALLOWED = {

@@ -24,7 +24,7 @@ import pytest
 from roomrec_eval.launch import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ("roomrec_core", "service", "roomrec_eval")
+SHIPPED = ("roomrec_core", "service", "roomrec_eval", "roomrec_client")
 
 
 def _imported_modules() -> set[str]:
@@ -64,8 +64,8 @@ def _installed_with(roots: set[str]) -> set[str]:
 def test_every_third_party_import_of_the_shipped_code_is_installed_by_make_install() -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     installed = _installed_with({_distribution(r) for r in project["dependencies"]})
-    # the postgres and open3d extras are imported only where they are asked for
-    extras = {"psycopg", "open3d"}
+    # the postgres, open3d and bags extras are imported only where they are asked for
+    extras = {"psycopg", "open3d", "rosbags"}
     of_module = md.packages_distributions()
     missing = {
         module: dists
