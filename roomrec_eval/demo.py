@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import httpx
 import numpy as np
 
+from roomrec_client import ABSENT, ApiError, Client
 from roomrec_core import Pose2
 from roomrec_core.datasets.carmen import StationView
 from roomrec_eval.launch import Daemon, daemon_process
@@ -96,31 +96,26 @@ def fmt_pose(p: Pose2) -> str:
     return f"({p.x:+.2f} m, {p.y:+.2f} m, {math.degrees(p.theta):+.1f} deg)"
 
 
-def post_scan(client: httpx.Client, body: dict[str, Any]) -> dict[str, Any]:
-    r = client.post("/v1/scans", json=body)
-    if r.status_code >= 400:
-        raise RuntimeError(f"POST /v1/scans answered {r.status_code}: {r.text}")
-    answer: dict[str, Any] = r.json()
-    return answer
+def post_scan(client: Client, robot_id: str, points: Any, **fields: Any) -> dict[str, Any]:
+    """Send a scan (``Client.send_scan``); the answer as a dict."""
+    return client.send_scan(robot_id, points=points, **fields).model_dump()
 
 
-def run_merge_job(client: httpx.Client) -> int:
+def run_merge_job(client: Client) -> int:
     """Run the duplicate merge now and print what it did; the number of rooms merged."""
-    # On its own connection: a daemon that fails a request may close the connection.
-    base_url = str(client.base_url).rstrip("/")
-    r = httpx.post(f"{base_url}/v1/admin/jobs/merge-duplicates", timeout=120.0)
-    if r.status_code != 200:
-        say(f"   duplicate-merge job failed ({r.status_code}): {r.text[:200]}")
+    try:
+        job = client.run_merge_job()
+    except ApiError as exc:
+        say(f"   duplicate-merge job failed ({exc.status_code}): {exc.detail[:200]}")
         return 0
-    merged = int(r.json()["merged"])
-    say(f"   duplicate-merge job: {merged} merged, {r.json()['compared']} compared")
-    return merged
+    say(f"   duplicate-merge job: {job.merged} merged, {job.compared} compared")
+    return job.merged
 
 
 # ---- 1. simulated rooms ----------------------------------------------------------------
 
 
-def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[PhaseReport, int]:
+def simulated_part(client: Client, rng: np.random.Generator) -> tuple[PhaseReport, int]:
     """A robot explores three simulated rooms, revisits them, then gets lost in one."""
     from roomrec_core import sim
 
@@ -136,7 +131,7 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[Phas
         true_pose = sim.random_pose_in(rooms[name], rng)
         pts = sim.scan(rooms[name], true_pose, rng)
         # carried from room to room (the rooms share no frame): lost, it says so
-        ans = post_scan(client, {"robot_id": "sim-robot", "hint": None, "points": pts.tolist()})
+        ans = post_scan(client, "sim-robot", pts, hint=None)
         _visit(ans, name, true_pose, len(pts), origin, report)
     # A room founded twice (a revisit not recognized) is found and merged by the job; the
     # merge's transform is checked against the truth like a pose.
@@ -145,9 +140,7 @@ def simulated_part(client: httpx.Client, rng: np.random.Generator) -> tuple[Phas
     # The robot is switched off and on again somewhere in the office: lost, nothing stored.
     true_pose = sim.random_pose_in(rooms["office"], rng)
     pts = sim.scan(rooms["office"], true_pose, rng)
-    ans = post_scan(
-        client, {"robot_id": "sim-robot", "mode": "query", "hint": None, "points": pts.tolist()}
-    )
+    ans = post_scan(client, "sim-robot", pts, mode="query", hint=None)
     _lost_in_the_office(ans, true_pose, origin, report)
     return report, merged
 
@@ -188,20 +181,20 @@ def _visit(
 
 
 def _check_merges(
-    client: httpx.Client, origin: dict[int, tuple[str, Pose2]], report: PhaseReport
+    client: Client, origin: dict[int, tuple[str, Pose2]], report: PhaseReport
 ) -> None:
     """Check every merge of two simulated rooms against the truth, and print it."""
-    for m in client.get("/v1/admin/merges").json()["data"]:
-        if m["survivor"] in origin and m["absorbed"] in origin:
-            (s_name, s_pose), (a_name, a_pose) = origin[m["survivor"]], origin[m["absorbed"]]
-            t = m["transform"]
-            got = Pose2(float(t["x"]), float(t["y"]), float(t["theta"]))
+    for m in client.merges().data:
+        if m.survivor in origin and m.absorbed in origin:
+            (s_name, s_pose), (a_name, a_pose) = origin[m.survivor], origin[m.absorbed]
+            t = m.transform
+            got = Pose2(float(t.x), float(t.y), float(t.theta))
             same = s_name == a_name
             merge_err = pose_error(got, s_pose.inverse() @ a_pose) if same else (math.inf, 0.0)
             report.add("merge", merge_err)
             verdict = f"off by {merge_err[0]:.2f} m" if same else "WRONG: different rooms"
             say(
-                f"   room {m['absorbed']} ({a_name}) merged into room {m['survivor']} "
+                f"   room {m.absorbed} ({a_name}) merged into room {m.survivor} "
                 f"({s_name}), transform {fmt_pose(got)}: {verdict}"
             )
 
@@ -231,7 +224,7 @@ def _lost_in_the_office(
 
 
 def log_part(
-    client: httpx.Client, log_path: Path, *, explore_views: int, lost_views: int
+    client: Client, log_path: Path, *, explore_views: int, lost_views: int
 ) -> tuple[PhaseReport, PhaseReport, int]:
     """Build the map from the log's first views, merge duplicates, localize later views."""
     from roomrec_core.datasets import load_station_views
@@ -254,11 +247,10 @@ def log_part(
         checked = frames.check(ans, view)  # notes a new room's frame too
         return None if checked is None else (checked.error_m, checked.error_rad)
 
-    def feed(phase: PhaseReport, batch: list[Any], hint: dict[str, Any]) -> None:
+    def feed(phase: PhaseReport, batch: list[Any], hint: Any) -> None:
         t = time.perf_counter()
         for k, view in enumerate(batch, start=1):
-            body = {"robot_id": "intel-robot", "points": view.points_xy.tolist(), **hint}
-            ans = post_scan(client, body)
+            ans = post_scan(client, "intel-robot", view.points_xy, hint=hint)
             phase.add(ans["outcome"], truth_error(ans, view))
             if k % 10 == 0 or k == len(batch):
                 counts = ", ".join(f"{n} {o}" for o, n in sorted(phase.outcomes.items()))
@@ -266,7 +258,7 @@ def log_part(
 
     building = PhaseReport("real log, exploring")
     say(f"   exploring: views 0-{len(explore) - 1}, the robot tracked (hint absent)")
-    feed(building, explore, {})
+    feed(building, explore, ABSENT)
     merged = run_merge_job(client)
     lost = PhaseReport("real log, lost robot")
     if later:
@@ -274,7 +266,7 @@ def log_part(
             f"   lost robot: views {explore_views}-{explore_views + len(later) - 1} "
             "sent with hint null (every room searched)"
         )
-        feed(lost, later, {"hint": None})
+        feed(lost, later, None)
     return building, lost, merged
 
 
@@ -302,7 +294,7 @@ def run_demo(
     ) as daemon:
         say(f"daemon up at {daemon.base_url}")
         say()
-        with httpx.Client(base_url=daemon.base_url, timeout=120.0) as client:
+        with Client(daemon.base_url, timeout_s=120.0) as client:
             simulated, report.merged = simulated_part(client, np.random.default_rng(seed))
             report.phases.append(simulated)
             if explore_views > 0:
@@ -311,8 +303,8 @@ def run_demo(
                 )
                 report.phases += [building, lost]
                 report.merged += merged
-            world = client.get("/v1/map").json()
-            report.rooms, report.edges = len(world["rooms"]), len(world["edges"])
+            world = client.map()
+            report.rooms, report.edges = len(world.rooms), len(world.edges)
         summarize(report, daemon, keep_running=keep_running)
         if keep_running:
             wait_for_interrupt(daemon)

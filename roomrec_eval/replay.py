@@ -39,10 +39,10 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-import httpx
 import numpy as np
 from scipy.spatial import cKDTree
 
+from roomrec_client import ABSENT, Client
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.geometry import Pose2
 from roomrec_eval.launch import daemon_process
@@ -229,7 +229,7 @@ def simulated_odometry(
 
 
 @contextmanager
-def _fresh_daemon() -> Iterator[httpx.Client]:
+def _fresh_daemon() -> Iterator[Client]:
     """A client of a fresh daemon on SQLite in a temporary directory, its jobs off."""
     jobs_off = {"ROOMREC_MERGE_INTERVAL_S": "0", "ROOMREC_DECAY_INTERVAL_S": "0"}
     with (
@@ -239,7 +239,7 @@ def _fresh_daemon() -> Iterator[httpx.Client]:
             log_path=Path(work) / "daemon.log",
             settings_env={**jobs_off, "ROOMREC_LOG_LEVEL": "warning"},
         ) as daemon,
-        httpx.Client(base_url=daemon.base_url, timeout=120.0) as client,
+        Client(daemon.base_url, timeout_s=120.0) as client,
     ):
         yield client
 
@@ -308,10 +308,10 @@ def _body(
     rng: np.random.Generator,
     noise: tuple[float, float],
 ) -> dict[str, Any]:
-    """The scan of ``view`` as the robot sends it."""
-    body: dict[str, Any] = {"robot_id": "replay", "points": view.points_xy.tolist()}
+    """The scan of ``view`` as the robot sends it: the arguments of ``Client.send_scan``."""
+    body: dict[str, Any] = {"points": view.points_xy, "hint": ABSENT}
     if clock is not None:
-        body["taken_at"] = clock[view.index].isoformat()
+        body["taken_at"] = clock[view.index]
     if kidnapped:  # carried elsewhere: lost, and no odometry tells how
         body["hint"] = None
     elif odometry and previous is not None:
@@ -341,9 +341,9 @@ def replay(
     }
     with _fresh_daemon() as client:
         _drive(client, views, frames, tally, merge_every, kidnap_every, options, progress, log)
-        merges = client.get("/v1/admin/merges").json()["data"]
+        merges = [m.model_dump() for m in client.merges().data]
         false_merges = sum(error_is_wrong(*frames.merge_error(m)) for m in merges)
-        rooms = client.get("/v1/rooms").json()["count"]
+        rooms = client.rooms().count
     counted = [kd for kd in tally.kidnaps if kd["in_map"]]
     return ReplayReport(
         log=Path(log).name,
@@ -361,7 +361,7 @@ def replay(
 
 
 def _drive(
-    client: httpx.Client,
+    client: Client,
     views: list[StationView],
     frames: RoomFrames,
     tally: _Tally,
@@ -386,9 +386,7 @@ def _drive(
         view = views[i]
         body = _body(view, previous, kidnapped=kidnapped, **options)
         in_map = frames.in_map(view)
-        r = client.post("/v1/scans", json=body)
-        r.raise_for_status()
-        ans = r.json()
+        ans = client.send_scan("replay", **body).model_dump()
         tally.note(ans, frames.check(ans, view), in_map, k)
         if k % merge_every == 0:
             merges_seen = _merge_job(client, frames, merges_seen)
@@ -397,12 +395,12 @@ def _drive(
         previous, i = view, i + 1
 
 
-def _merge_job(client: httpx.Client, frames: RoomFrames, seen: int) -> int:
+def _merge_job(client: Client, frames: RoomFrames, seen: int) -> int:
     """Run the merge job; the merges it made hand their views to the survivors."""
-    client.post("/v1/admin/jobs/merge-duplicates").raise_for_status()
-    merges = client.get("/v1/admin/merges").json()["data"]
+    client.run_merge_job()
+    merges = client.merges().data
     for m in merges[seen:]:
-        frames.merged(m)
+        frames.merged(m.model_dump())
     return len(merges)
 
 
