@@ -1,5 +1,6 @@
-"""The ``roomrec`` sub-commands that live here: ``demo`` and ``eval carmen|replay|duplicates|
-paper``. ``service.cli`` mounts them on its parser with :func:`add_subcommands`."""
+"""The ``roomrec`` sub-commands that live here: ``demo``, ``eval carmen|replay|duplicates|
+paper`` and ``import bag``. ``service.cli`` mounts them on its parser with
+:func:`add_subcommands`."""
 
 from __future__ import annotations
 
@@ -7,14 +8,15 @@ from typing import Any
 
 
 def add_subcommands(sub: Any) -> None:
-    """Register ``demo`` and ``eval`` (with its four evaluations) on the sub-parsers ``sub``.
+    """Register ``demo``, ``eval`` (with its four evaluations) and ``import`` (``bag``) on the
+    sub-parsers ``sub``.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
         What ``ArgumentParser.add_subparsers`` returned for the ``roomrec`` command.
     """
-    from roomrec_eval import carmen, demo, duplicates, paper, replay
+    from roomrec_eval import bag, carmen, demo, duplicates, paper, replay
 
     demo.add_parser(sub)
     ev = sub.add_parser("eval", help="evaluate recognition on real logs or the memo's experiment")
@@ -23,3 +25,4 @@ def add_subcommands(sub: Any) -> None:
     duplicates.add_parser(ev_sub)
     paper.add_parser(ev_sub)
     replay.add_parser(ev_sub)
+    bag.add_parser(sub)

@@ -1,0 +1,192 @@
+"""``roomrec import bag``: real bags (rosbag1, rosbag2 SQLite3 and MCAP, written with the rosbags
+writers from the committed intel log) give the log's station views, import with no wrong
+recognition, and bad bags are refused with exit code 2 before anything is sent."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from roomrec_client import Client
+from roomrec_core.datasets.carmen import LaserScan, read_scans
+from roomrec_core.geometry import wrap_angle
+from roomrec_core.stations import LaserScan2D, StationView, station_views
+from roomrec_eval import bag
+from roomrec_eval.carmen_bag import (
+    BAG_FORMATS,
+    RANGE_MAX_M,
+    RANGE_MIN_M,
+    BagFormat,
+    bag_times_s,
+    laser_message,
+    write_bag,
+)
+from roomrec_eval.replay import RoomFrames
+from service.cli import main
+from tests.support import make_client
+
+pytest.importorskip("rosbags")
+
+N_SCANS = 220  # the first 79 station views of the intel log
+
+
+@pytest.fixture(scope="module")
+def scans(intel_log: Path) -> list[LaserScan]:
+    return read_scans(intel_log)[:N_SCANS]
+
+
+def _bag_path(root: Path, fmt: BagFormat) -> Path:
+    return root / ("intel.bag" if fmt == "rosbag1" else f"intel-{fmt}")
+
+
+@pytest.fixture(scope="module")
+def bags(scans: list[LaserScan], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("bags")
+    return {fmt: write_bag(_bag_path(root, fmt), scans, fmt=fmt) for fmt in BAG_FORMATS}
+
+
+def _as_sent(scans: list[LaserScan]) -> list[StationView]:
+    """The log's views cut from what a LaserScan message carries (float32 fields)."""
+    f32: Callable[[float], float] = lambda v: float(np.float32(v))  # noqa: E731
+    stream = [
+        LaserScan2D(
+            t,
+            ranges_m=s.ranges_m.astype(np.float32).astype(np.float64),
+            angle_min_rad=f32(-math.pi / 2),
+            angle_increment_rad=f32(math.pi / 180),
+            range_min_m=f32(RANGE_MIN_M),
+            range_max_m=f32(RANGE_MAX_M),
+        )
+        for s, t in zip(scans, bag_times_s(scans), strict=True)
+    ]
+    return station_views(stream, [s.world_from_scan for s in scans])
+
+
+def _views(path: Path) -> list[StationView]:
+    return bag.bag_views(bag.read_bag(path, scan_topic="/scan", odom_topic="/odom"))
+
+
+@pytest.mark.parametrize("fmt", BAG_FORMATS)
+def test_a_bag_gives_the_logs_station_views_and_poses(
+    fmt: str, bags: dict[str, Path], scans: list[LaserScan]
+) -> None:
+    got, want = _views(bags[fmt]), _as_sent(scans)
+    assert len(got) == len(want) > 60
+    for g, w in zip(got, want, strict=True):
+        assert g.points_xy.shape == w.points_xy.shape
+        assert_allclose(g.points_xy, w.points_xy, atol=1e-9, rtol=0)
+        assert_allclose(
+            [g.world_from_scan.x, g.world_from_scan.y],
+            [w.world_from_scan.x, w.world_from_scan.y],
+            atol=1e-9,
+            rtol=0,
+        )
+        assert abs(wrap_angle(g.world_from_scan.theta - w.world_from_scan.theta)) < 1e-9
+        assert g.t_s == pytest.approx(w.t_s, abs=1e-6)
+    assert got[0].odometry is None and all(v.odometry is not None for v in got[1:])
+
+
+def test_the_import_recognizes_as_the_logs_views_do_and_never_wrongly(
+    bags: dict[str, Path], scans: list[LaserScan], tmp_path: Path
+) -> None:
+    views, outcomes = _views(bags["mcap"]), []
+    for name, batch in (("bag", views), ("log", _as_sent(scans))):
+        frames = RoomFrames()
+        with make_client(tmp_path / name) as app:
+            report = bag.send_views(Client(http=app), batch, robot_id="r1")
+        checked = [frames.check(a, v) for a, v in zip(report.answers, batch, strict=True)]
+        assert [c for c in checked if c is not None and c.wrong] == []
+        outcomes.append([(a["outcome"], a["room_id"]) for a in report.answers])
+    assert outcomes[0] == outcomes[1]
+    assert sum(o == "recognized" for o, _ in outcomes[0]) >= len(views) // 2
+
+
+def _import(*args: str) -> int:
+    # nothing listens on port 9: a bag that sent anything would fail with a connection error
+    return main(["import", "bag", *args, "--url", "http://127.0.0.1:9"])
+
+
+def test_dry_run_writes_the_views_as_json_lines(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _import(str(bags["rosbag1"]), "--dry-run") == 0
+    lines = capsys.readouterr().out.splitlines()
+    records = [json.loads(line) for line in lines]
+    views = _views(bags["rosbag1"])
+    assert len(records) == len(views)
+    assert records[1]["odometry"] is not None and len(records[1]["points"]) > 50
+
+
+def test_a_missing_topic_lists_the_bags_topics(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _import(str(bags["sqlite3"]), "--scan-topic", "/base_scan") == 2
+    err = capsys.readouterr().err
+    assert "no topic /base_scan" in err
+    assert "/scan (sensor_msgs/msg/LaserScan)" in err and "/odom (nav_msgs/msg/Odometry)" in err
+
+
+def test_a_wrong_message_type_is_refused(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _import(str(bags["mcap"]), "--scan-topic", "/odom") == 2
+    assert "carries nav_msgs/msg/Odometry, not sensor_msgs/msg/LaserScan" in capsys.readouterr().err
+
+
+def _truncate(path: Path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+@pytest.mark.parametrize("fmt", BAG_FORMATS)
+def test_a_truncated_bag_is_refused(
+    fmt: BagFormat, scans: list[LaserScan], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_bag(_bag_path(tmp_path, fmt), scans[:40], fmt=fmt)
+    storage = path if fmt == "rosbag1" else next(p for p in path.iterdir() if p.suffix != ".yaml")
+    _truncate(storage)
+    assert _import(str(path)) == 2
+    assert "cannot be read as a ROS bag" in capsys.readouterr().err
+
+
+def test_scans_with_every_range_invalid_are_refused(
+    scans: list[LaserScan], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def blind(types: dict[str, Any], scan: LaserScan, t_s: float, *, ros1: bool) -> Any:
+        msg = laser_message(types, scan, t_s, ros1=ros1)
+        msg.ranges = np.where(np.arange(len(msg.ranges)) % 2, np.nan, np.inf).astype(np.float32)
+        return msg
+
+    path = write_bag(tmp_path / "blind.bag", scans[:40], fmt="rosbag1", laser=blind)
+    assert _import(str(path)) == 2
+    assert "every range of the 40 scans is invalid" in capsys.readouterr().err
+
+
+def test_a_missing_bag_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _import(str(tmp_path / "nowhere.bag")) == 2
+    assert "no bag at" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_command_imports_a_bag_into_a_live_daemon(
+    bags: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from roomrec_eval.launch import daemon_process
+
+    with daemon_process(db_path=tmp_path / "r.db", log_path=tmp_path / "d.log") as daemon:
+        code = main(
+            ["import", "bag", str(bags["rosbag1"]), "--url", daemon.base_url, "--robot-id", "intel"]
+        )
+        assert code == 0
+        rooms = Client(daemon.base_url).rooms().count
+    out = capsys.readouterr()
+    assert "79 views sent" in out.out and "recognized" in out.out
+    assert "views:" in out.err  # progress lines
+    assert 1 <= rooms < 79
