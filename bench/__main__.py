@@ -12,6 +12,7 @@ MODULES = [
     "bench.service",
     "bench.tracking",
     "bench.warmup",
+    "bench.bag_import",
 ]
 
 
