@@ -190,3 +190,12 @@ def test_the_command_imports_a_bag_into_a_live_daemon(
     assert "79 views sent" in out.out and "recognized" in out.out
     assert "views:" in out.err  # progress lines
     assert 1 <= rooms < 79
+
+
+def test_the_ros2_bridge_imports_without_ros_and_says_what_it_needs() -> None:
+    import runpy
+
+    bridge = runpy.run_path(str(Path(__file__).resolve().parents[2] / "examples/ros2_bridge.py"))
+    if bridge["rclpy"] is None:
+        with pytest.raises(SystemExit, match="needs ROS 2"):
+            bridge["main"]()
