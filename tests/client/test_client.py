@@ -79,8 +79,17 @@ def test_each_schema_has_a_model_with_its_fields_and_their_optionality(name: str
 
 @pytest.fixture
 def app(tmp_path: Path) -> Iterator[TestClient]:
-    with make_client(tmp_path, admin_token=ADMIN, max_body_bytes=1_000_000) as c:
+    """An open daemon (no key, no admin token): every request allowed."""
+    with make_client(tmp_path, max_body_bytes=1_000_000) as c:
         yield c
+
+
+@pytest.fixture
+def protected(tmp_path: Path) -> Iterator[tuple[TestClient, str]]:
+    """A protected daemon (the admin token set) and a viewer key of it."""
+    with make_client(tmp_path, admin_token=ADMIN, key_recheck_s=0) as c:
+        store: Any = c.app.state.roomrec.store  # type: ignore[attr-defined]
+        yield c, store.create_key("the-viewer", "viewer")[1]
 
 
 def _scan(name: str) -> dict[str, Any]:
@@ -88,8 +97,8 @@ def _scan(name: str) -> dict[str, Any]:
     return body
 
 
-def test_the_client_drives_scans_rooms_and_the_map(app: TestClient) -> None:
-    rr = Client(http=app, api_key=ADMIN)
+def test_the_client_drives_scans_rooms_and_the_map(protected: tuple[TestClient, str]) -> None:
+    rr = Client(http=protected[0], api_key=ADMIN)
     first, again = _scan("office-first"), _scan("office-again")
     founded = rr.send_scan("r1", points=first["points"], mode="new_room")
     assert founded.outcome == "new_room" and founded.scan_id is not None
@@ -150,12 +159,22 @@ def test_4xx_answers_raise_typed_errors_with_the_servers_detail(app: TestClient)
     assert not_found.value.status_code == 404 and "99" in not_found.value.detail
     with pytest.raises(Invalid):
         Client(http=app).send_scan("r1", points=[[float("1e9"), 0.0]])
-    with pytest.raises(Unauthorized):
-        Client(http=app).stats()
-    with pytest.raises(Forbidden):
-        Client(http=app, api_key="wrong").stats()
     with pytest.raises(TooLarge):
         Client(http=app).send_scan("r1", points=[[0.5, 0.25]] * 100_000)
+
+
+def test_credentials_missing_wrong_or_short_of_the_role_raise_their_errors(
+    protected: tuple[TestClient, str],
+) -> None:
+    app, viewer = protected
+    with pytest.raises(Unauthorized):
+        Client(http=app).stats()
+    with pytest.raises(Unauthorized):
+        Client(http=app, api_key="not-a-key").stats()
+    assert Client(http=app, api_key=viewer).stats().rooms == 0
+    with pytest.raises(Forbidden) as caught:
+        Client(http=app, api_key=viewer).run_merge_job()
+    assert caught.value.status_code == 403 and caught.value.detail
 
 
 def test_503_raises_server_unavailable_with_retry_after() -> None:
@@ -187,8 +206,8 @@ def test_the_async_client_answers_like_the_sync_one(app: TestClient) -> None:
     async def drive() -> tuple[str, int]:
         transport = httpx.ASGITransport(app=app.app)
         async with (
-            httpx.AsyncClient(transport=transport, base_url="http://roomrec") as http,
-            AsyncClient(http=http, api_key=ADMIN) as rr,
+            httpx.AsyncClient(transport=transport, base_url="http://localhost") as http,
+            AsyncClient(http=http) as rr,
         ):
             answer = await rr.send_scan("a1", points=pts, mode="new_room")
             with pytest.raises(NotFound):
