@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,11 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", APP, headers={"Host": "
 def seeded() -> Iterator[TestClient]:
     """The app up, with two rooms, an edge and an annotation (ids 1 exist)."""
     with TestClient(APP, base_url=BASE_URL, raise_server_exceptions=False) as client:
+        # the claim is about a ready daemon: before /readyz says so, 503 is the right answer
+        deadline = time.monotonic() + 120.0
+        while client.get("/readyz").status_code != 200:
+            assert time.monotonic() < deadline, client.get("/readyz").json()
+            time.sleep(0.1)
         rng = np.random.default_rng(0)
         for _ in range(2):
             client.post("/v1/scans", json=body(room_points(rng), mode="new_room"))
