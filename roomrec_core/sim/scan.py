@@ -200,11 +200,54 @@ def scan_segments(
     ndarray, shape (N, 6)
         ``x1, y1, z1, x2, y2, z2`` in the scan frame, metres, in random order.
     """
+    _check_scan_options(blind_spot_prob, max_range_m, range_noise_m, hallucinations)
+    room = move_objects(room, rng, moved_objects)
+    sight = (max_range_m, camera_height_m, vertical_fov_rad, blind_spot_prob)
+    noise = (range_noise_m, bearing_noise_rad, tilt_noise_m)
+    segs = _seen_segments(room, robot_pose, rng, sight, noise)
+    segs += _spurious_segments(rng, hallucinations, distractors, room.height_m, max_range_m)
+    out = _break(np.vstack(segs), rng, break_prob)
+    return out[rng.permutation(len(out))]
+
+
+def _check_scan_options(
+    blind_spot_prob: float, max_range_m: float, range_noise_m: float, hallucinations: float
+) -> None:
+    """Raise ``ValueError`` for options :func:`scan_segments` cannot simulate."""
     if not 0.0 <= blind_spot_prob <= 1.0:
         raise ValueError(f"blind_spot_prob must be in [0, 1], got {blind_spot_prob}")
     if max_range_m <= 0 or range_noise_m < 0 or hallucinations < 0:
         raise ValueError("max_range_m must be positive, range_noise_m and hallucinations >= 0")
-    room = move_objects(room, rng, moved_objects)
+
+
+def _seen_segments(
+    room: SimRoom,
+    robot_pose: Pose2,
+    rng: np.random.Generator,
+    sight: tuple[float, float, float, float],
+    noise: tuple[float, float, float],
+) -> list[FloatArray]:
+    """The segments of the room's edges that the scan sees (none or one array).
+
+    Parameters
+    ----------
+    room : SimRoom
+        The room (furniture already moved).
+    robot_pose : Pose2
+        ``room_from_scan``.
+    rng : numpy.random.Generator
+        Blind spots first, then the noise of :func:`_edge_segments`.
+    sight : tuple of float
+        ``max_range_m, camera_height_m, vertical_fov_rad, blind_spot_prob``.
+    noise : tuple of float
+        ``range_noise_m, bearing_noise_rad, tilt_noise_m``.
+
+    Returns
+    -------
+    list of ndarray
+        One (N, 6) array of scan-frame segments, or nothing when no edge is seen.
+    """
+    max_range_m, camera_height_m, vertical_fov_rad, blind_spot_prob = sight
     robot_xy = np.array([robot_pose.x, robot_pose.y])
     scan_from_room = robot_pose.inverse()
     f = feature_array(room)
@@ -216,43 +259,79 @@ def scan_segments(
         vertical_fov_rad=vertical_fov_rad,
     )
     seen = (spans[:, 1] > spans[:, 0]) & (rng.random(len(f)) >= blind_spot_prob)
-    segs: list[FloatArray] = []
-
+    if not np.any(seen):
+        return []
     # Each seen edge, once per view that has it in its field of view.
-    if np.any(seen):
-        xy_scan = scan_from_room.apply(f[seen, :2])
-        rng_m = np.linalg.norm(xy_scan, axis=1)
-        bearing = np.arctan2(xy_scan[:, 1], xy_scan[:, 0])
-        headings = np.arange(0.0, 2 * math.pi - 1e-9, VIEW_STEP_RAD)
-        offsets = (bearing[:, None] - headings[None, :] + math.pi) % (2 * math.pi) - math.pi
-        n_views = np.maximum(np.sum(np.abs(offsets) < VIEW_FOV_RAD / 2, axis=1), 1)
-        which = np.repeat(np.arange(len(xy_scan)), n_views)
-        r = rng_m[which]
-        r_noisy = r + rng.normal(0.0, 1.0, len(r)) * range_noise_m * np.maximum(r, 1.0) ** 2
-        b = bearing[which] + rng.normal(0.0, bearing_noise_rad, len(r))
-        base = np.column_stack([r_noisy * np.cos(b), r_noisy * np.sin(b)])
-        top = base + rng.normal(0.0, tilt_noise_m, base.shape)
-        z = spans[seen][which] + rng.normal(0.0, 0.02, (len(r), 2))
-        segs.append(np.column_stack([base, z[:, 0], top, z[:, 1]]))
+    xy_scan = scan_from_room.apply(f[seen, :2])
+    return [_edge_segments(xy_scan, spans[seen], rng, *noise)]
 
-    # Hallucinations: long vertical segments where there is nothing.
+
+def _spurious_segments(
+    rng: np.random.Generator,
+    hallucinations: float,
+    distractors: int,
+    height_m: float,
+    max_range_m: float,
+) -> list[FloatArray]:
+    """Hallucinated long vertical segments (if any), then the distractors, in that order."""
+    segs: list[FloatArray] = []
     k = int(rng.poisson(hallucinations))
     if k:
-        r = rng.uniform(1.0, max_range_m * 0.8, k)
-        b = rng.uniform(-math.pi, math.pi, k)
-        z0 = rng.uniform(0.2, 1.0, k)
-        xy = np.column_stack([r * np.cos(b), r * np.sin(b)])
-        segs.append(
-            np.column_stack(
-                [xy, z0, xy + rng.normal(0, 0.01, (k, 2)), z0 + rng.uniform(0.7, 1.5, k)]
-            )
-        )
+        segs.append(_hallucinations(rng, k, max_range_m))
+    segs.append(_distractors(rng, distractors, height_m, max_range_m))
+    return segs
 
-    segs.append(_distractors(rng, distractors, room.height_m, max_range_m))
-    out = np.vstack(segs) if segs else np.empty((0, 6))
-    out = _break(out, rng, break_prob)
-    result: FloatArray = out[rng.permutation(len(out))]
-    return result
+
+def _edge_segments(
+    xy_scan: FloatArray,
+    spans: FloatArray,
+    rng: np.random.Generator,
+    range_noise_m: float,
+    bearing_noise_rad: float,
+    tilt_noise_m: float,
+) -> FloatArray:
+    """Noisy segments of the seen edges, one per view that has the edge in its field of view.
+
+    Parameters
+    ----------
+    xy_scan : ndarray, shape (N, 2)
+        The seen edges' floor points in the scan frame.
+    spans : ndarray, shape (N, 2)
+        Their visible bottom and top heights.
+    rng : numpy.random.Generator
+        Range, bearing, tilt and height noise, drawn in that order.
+    range_noise_m, bearing_noise_rad, tilt_noise_m : float
+        As in :func:`scan_segments`.
+
+    Returns
+    -------
+    ndarray, shape (M, 6)
+        ``x1, y1, z1, x2, y2, z2`` in the scan frame, ``M >= N``.
+    """
+    rng_m = np.linalg.norm(xy_scan, axis=1)
+    bearing = np.arctan2(xy_scan[:, 1], xy_scan[:, 0])
+    headings = np.arange(0.0, 2 * math.pi - 1e-9, VIEW_STEP_RAD)
+    offsets = (bearing[:, None] - headings[None, :] + math.pi) % (2 * math.pi) - math.pi
+    n_views = np.maximum(np.sum(np.abs(offsets) < VIEW_FOV_RAD / 2, axis=1), 1)
+    which = np.repeat(np.arange(len(xy_scan)), n_views)
+    r = rng_m[which]
+    r_noisy = r + rng.normal(0.0, 1.0, len(r)) * range_noise_m * np.maximum(r, 1.0) ** 2
+    b = bearing[which] + rng.normal(0.0, bearing_noise_rad, len(r))
+    base = np.column_stack([r_noisy * np.cos(b), r_noisy * np.sin(b)])
+    top = base + rng.normal(0.0, tilt_noise_m, base.shape)
+    z = spans[which] + rng.normal(0.0, 0.02, (len(r), 2))
+    return np.column_stack([base, z[:, 0], top, z[:, 1]])
+
+
+def _hallucinations(rng: np.random.Generator, k: int, max_range_m: float) -> FloatArray:
+    """``k`` spurious long vertical segments (N, 6) in the scan frame, where there is nothing."""
+    r = rng.uniform(1.0, max_range_m * 0.8, k)
+    b = rng.uniform(-math.pi, math.pi, k)
+    z0 = rng.uniform(0.2, 1.0, k)
+    xy = np.column_stack([r * np.cos(b), r * np.sin(b)])
+    return np.column_stack(
+        [xy, z0, xy + rng.normal(0, 0.01, (k, 2)), z0 + rng.uniform(0.7, 1.5, k)]
+    )
 
 
 def _distractors(

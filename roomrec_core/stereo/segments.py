@@ -202,6 +202,24 @@ def fit_segments(
     """
     if len(matches) == 0:
         return np.empty((0, 6))
+    seg_v, seg_coef = _chain_fits(matches, labels, config)
+    if not seg_v:
+        return np.empty((0, 6))
+    vv, coef = _merge_collinear(np.array(seg_v), np.stack(seg_coef), config)
+    return _end_points(vv, coef, camera, config)
+
+
+def _chain_fits(
+    matches: EdgeMatches, labels: IntArray, config: StereoConfig
+) -> tuple[list[tuple[float, float]], list[FloatArray]]:
+    """Straight pieces of every chain spanning at least ``config.min_chain_px`` rows.
+
+    Returns
+    -------
+    list of (float, float), list of ndarray
+        Each piece's first and last row, and its (2, 2) coefficients: column and
+        disparity as ``coef[0] + coef[1] * row``.
+    """
     order = np.lexsort((matches.row, labels))
     lab = labels[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
@@ -219,9 +237,16 @@ def fit_segments(
         for v0, v1, coef in _split_fit(v_all[s:e], y_all[s:e], config):
             seg_v.append((v0, v1))
             seg_coef.append(coef)
-    if not seg_v:
-        return np.empty((0, 6))
-    vv, coef = _merge_collinear(np.array(seg_v), np.stack(seg_coef), config)
+    return seg_v, seg_coef
+
+
+def _end_points(
+    vv: FloatArray, coef: FloatArray, camera: Camera, config: StereoConfig
+) -> FloatArray:
+    """Triangulated end points (N, 6) of the pieces inside the depth range and error bound.
+
+    ``vv`` (M, 2) holds each piece's end rows, ``coef`` (M, 2, 2) its line coefficients.
+    """
     u = coef[:, 0, None, 0] + coef[:, 1, None, 0] * vv
     d = coef[:, 0, None, 1] + coef[:, 1, None, 1] * vv
     fb = camera.fx * camera.baseline_m
