@@ -200,6 +200,23 @@ def make_room(
     -------
     SimRoom
     """
+    fit = _Furnishing(rng, _outline(rng, width_m, depth_m, height_m, shape, notch_xy_m), height_m)
+    fit.add_corners()
+    fit.add_openings(n_doors, n_windows, n_shelves)
+    fit.add_wall_edges(wall_clusters_per_m, wall_edges_per_m)
+    fit.add_free_standing(n_furniture, n_chairs)
+    return fit.room(name)
+
+
+def _outline(
+    rng: np.random.Generator,
+    width_m: float,
+    depth_m: float,
+    height_m: float,
+    shape: str,
+    notch_xy_m: tuple[float, float] | None,
+) -> FloatArray:
+    """The checked options' wall polygon; an L without ``notch_xy_m`` draws its notch."""
     if width_m <= 1.5 or depth_m <= 1.5:
         raise ValueError(f"a room must be larger than 1.5 m each way, got {width_m} x {depth_m}")
     if height_m <= DOOR_HEIGHT_M:
@@ -208,55 +225,107 @@ def make_room(
         raise ValueError(f"shape must be 'rect' or 'L', got {shape!r}")
     if shape == "L" and notch_xy_m is None:
         notch_xy_m = (width_m * rng.uniform(0.3, 0.5), depth_m * rng.uniform(0.3, 0.5))
-    walls = wall_polygon(width_m, depth_m, notch_xy_m if shape == "L" else None)
-    slots = _WallSlots(walls)
-    feats: list[VerticalFeature] = []
-    obstacles: list[Obstacle] = []
+    return wall_polygon(width_m, depth_m, notch_xy_m if shape == "L" else None)
 
-    def grey() -> float:
-        return float(rng.uniform(0.1, 0.95))
 
-    def wall_edge(k: int, s: float, z0: float, z1: float, kind: str, inward: float = 0.0) -> None:
-        x, y = slots.point(k, s, inward)
-        feats.append(VerticalFeature(x, y, z0, z1, kind, grey()))
+class _Furnishing:
+    """A room being furnished: its walls, free wall stretches, features and obstacles.
 
-    # Corners of the building: full height.
-    for x, y in walls:
-        feats.append(VerticalFeature(float(x), float(y), 0.0, height_m, "corner", grey()))
-    # Door frames, windows and bookcases take stretches of wall.
-    for _ in range(n_doors):
-        width = float(rng.uniform(0.8, 1.0))
-        slot = slots.place(rng, width)
-        if slot is not None:
-            for s in (slot[1], slot[1] + width):
-                wall_edge(slot[0], s, 0.0, DOOR_HEIGHT_M, "door")
-    for _ in range(n_windows):
-        width = float(rng.uniform(0.9, 1.8))
-        slot = slots.place(rng, width)
-        if slot is not None:
-            z0, z1 = float(rng.uniform(0.8, 1.0)), float(rng.uniform(1.9, min(2.3, height_m - 0.1)))
-            for s in (slot[1], slot[1] + width):
-                wall_edge(slot[0], s, z0, z1, "window")
-    for _ in range(n_shelves):
-        width = float(rng.uniform(0.8, 1.4))
-        slot = slots.place(rng, width)
-        if slot is not None:
-            top = float(rng.uniform(1.6, min(2.3, height_m - 0.1)))
-            depth = float(rng.uniform(0.28, 0.4))
-            for s in (slot[1], slot[1] + width):
-                wall_edge(slot[0], s, 0.0, top, "shelf")
-            # The front: its two sides and the uprights between its sections.
-            sections = max(1, round(width / 0.45))
-            for s in np.linspace(slot[1], slot[1] + width, sections + 1):
-                wall_edge(slot[0], float(s), 0.0, top, "shelf", inward=depth)
-    # Other wall edges, in clusters (cabinets, boards, radiators) with bare wall
-    # between them, and a few lone ones (pipes, panel seams, posters).
-    perimeter = float(slots.length.sum())
-    for _ in range(int(rng.poisson(wall_clusters_per_m * perimeter))):
-        width = float(rng.uniform(0.6, 2.0))
-        slot = slots.place(rng, width)
-        if slot is None:
-            continue
+    The ``add_*`` steps draw from ``rng`` in the order :func:`make_room` calls them.
+    """
+
+    def __init__(self, rng: np.random.Generator, walls_xy: FloatArray, height_m: float) -> None:
+        self.rng = rng
+        self.walls = walls_xy
+        self.height_m = height_m
+        self.slots = _WallSlots(walls_xy)
+        self.feats: list[VerticalFeature] = []
+        self.obstacles: list[Obstacle] = []
+
+    def room(self, name: str) -> SimRoom:
+        """The furnished room."""
+        return SimRoom(
+            self.walls, float(self.height_m), tuple(self.feats), name, tuple(self.obstacles)
+        )
+
+    def _grey(self) -> float:
+        return float(self.rng.uniform(0.1, 0.95))
+
+    def _wall_edge(
+        self, k: int, s: float, z0: float, z1: float, kind: str, inward: float = 0.0
+    ) -> None:
+        """A feature ``s`` metres along wall ``k``, ``inward`` metres into the room."""
+        x, y = self.slots.point(k, s, inward)
+        self.feats.append(VerticalFeature(x, y, z0, z1, kind, self._grey()))
+
+    def add_corners(self) -> None:
+        """Corners of the building: full height."""
+        for x, y in self.walls:
+            self.feats.append(
+                VerticalFeature(float(x), float(y), 0.0, self.height_m, "corner", self._grey())
+            )
+
+    def add_openings(self, n_doors: int, n_windows: int, n_shelves: int) -> None:
+        """Door frames, windows and bookcases: each takes a stretch of wall."""
+        rng, slots, height_m = self.rng, self.slots, self.height_m
+        for _ in range(n_doors):
+            width = float(rng.uniform(0.8, 1.0))
+            slot = slots.place(rng, width)
+            if slot is not None:
+                for s in (slot[1], slot[1] + width):
+                    self._wall_edge(slot[0], s, 0.0, DOOR_HEIGHT_M, "door")
+        for _ in range(n_windows):
+            width = float(rng.uniform(0.9, 1.8))
+            slot = slots.place(rng, width)
+            if slot is not None:
+                z0, z1 = (
+                    float(rng.uniform(0.8, 1.0)),
+                    float(rng.uniform(1.9, min(2.3, height_m - 0.1))),
+                )
+                for s in (slot[1], slot[1] + width):
+                    self._wall_edge(slot[0], s, z0, z1, "window")
+        for _ in range(n_shelves):
+            width = float(rng.uniform(0.8, 1.4))
+            slot = slots.place(rng, width)
+            if slot is not None:
+                top = float(rng.uniform(1.6, min(2.3, height_m - 0.1)))
+                depth = float(rng.uniform(0.28, 0.4))
+                for s in (slot[1], slot[1] + width):
+                    self._wall_edge(slot[0], s, 0.0, top, "shelf")
+                # The front: its two sides and the uprights between its sections.
+                sections = max(1, round(width / 0.45))
+                for s in np.linspace(slot[1], slot[1] + width, sections + 1):
+                    self._wall_edge(slot[0], float(s), 0.0, top, "shelf", inward=depth)
+
+    def add_wall_edges(self, clusters_per_m: float, edges_per_m: float) -> None:
+        """Other wall edges: clusters (cabinets, boards, radiators), then lone ones.
+
+        Bare wall is left between the clusters; the lone ones are pipes, panel seams and
+        posters.
+        """
+        rng, slots, height_m = self.rng, self.slots, self.height_m
+        perimeter = float(slots.length.sum())
+        for _ in range(int(rng.poisson(clusters_per_m * perimeter))):
+            width = float(rng.uniform(0.6, 2.0))
+            slot = slots.place(rng, width)
+            if slot is None:
+                continue
+            self._add_cluster(slot, width)
+        for _ in range(int(rng.poisson(edges_per_m * perimeter))):
+            slot = slots.place(rng, 0.05, gap_m=0.05)
+            if slot is None:
+                continue
+            kind = str(rng.choice(["pipe", "seam", "poster"]))
+            if kind == "poster":
+                z0 = float(rng.uniform(0.8, 1.4))
+                z1 = z0 + float(rng.uniform(0.4, 1.0))
+            else:
+                z0, z1 = 0.0, height_m
+            self._wall_edge(slot[0], slot[1], z0, min(z1, height_m), kind)
+
+    def _add_cluster(self, slot: tuple[int, float], width: float) -> None:
+        """One cluster of wall edges on the stretch ``slot`` of ``width`` metres."""
+        rng, height_m = self.rng, self.height_m
         kind = str(rng.choice(["cabinet", "board", "radiator"], p=[0.5, 0.3, 0.2]))
         # Depth of the cluster's front from the wall: a row of filing cabinets stands
         # out 0.4-0.65 m (its back corners meet the wall), a radiator ~0.1 m, a board is flat.
@@ -264,7 +333,7 @@ def make_room(
             z0, z1 = 0.0, float(rng.uniform(0.9, 2.0))
             inward = float(rng.uniform(0.4, 0.65))
             for s_m in (slot[1], slot[1] + width):
-                wall_edge(slot[0], s_m, z0, min(z1, height_m), kind)
+                self._wall_edge(slot[0], s_m, z0, min(z1, height_m), kind)
         elif kind == "board":
             z0 = float(rng.uniform(0.7, 1.0))
             z1 = z0 + float(rng.uniform(0.7, 1.2))
@@ -275,39 +344,34 @@ def make_room(
         n_edges = max(2, round(width / float(rng.uniform(0.3, 0.5))) + 1)
         for s_m in np.linspace(slot[1], slot[1] + width, n_edges):
             s_m = float(s_m + rng.normal(0.0, 0.03))
-            wall_edge(slot[0], s_m, z0, min(z1, height_m), kind, inward=inward)
-    for _ in range(int(rng.poisson(wall_edges_per_m * perimeter))):
-        slot = slots.place(rng, 0.05, gap_m=0.05)
-        if slot is None:
-            continue
-        kind = str(rng.choice(["pipe", "seam", "poster"]))
-        if kind == "poster":
-            z0 = float(rng.uniform(0.8, 1.4))
-            z1 = z0 + float(rng.uniform(0.4, 1.0))
-        else:
-            z0, z1 = 0.0, height_m
-        wall_edge(slot[0], slot[1], z0, min(z1, height_m), kind)
-    # Free-standing furniture: boxes with four vertical corner edges.
-    group = 0
-    for _ in range(n_furniture):
-        size = (float(rng.uniform(0.5, 1.6)), float(rng.uniform(0.4, 0.9)))
-        top = float(rng.choice([0.75, 1.1, 1.4, 1.9], p=[0.5, 0.25, 0.15, 0.1]))
-        box = _place_box(rng, walls, size, [o.footprint_xy for o in obstacles])
-        if box is None:
-            continue
-        obstacles.append(Obstacle(box, top, group))
-        kind = "furniture"
-        for x, y in box:
-            feats.append(VerticalFeature(float(x), float(y), 0.0, top, kind, grey(), group))
-        group += 1
-    for _ in range(n_chairs):
-        box = _place_box(rng, walls, (0.45, 0.45), [o.footprint_xy for o in obstacles])
-        if box is None:
-            continue
-        for x, y in box:
-            feats.append(VerticalFeature(float(x), float(y), 0.0, 0.45, "chair", grey(), group))
-        group += 1
-    return SimRoom(walls, float(height_m), tuple(feats), name, tuple(obstacles))
+            self._wall_edge(slot[0], s_m, z0, min(z1, height_m), kind, inward=inward)
+
+    def add_free_standing(self, n_furniture: int, n_chairs: int) -> None:
+        """Furniture (boxes with four vertical corner edges, obstacles), then chairs."""
+        rng, walls, feats, obstacles = self.rng, self.walls, self.feats, self.obstacles
+        group = 0
+        for _ in range(n_furniture):
+            size = (float(rng.uniform(0.5, 1.6)), float(rng.uniform(0.4, 0.9)))
+            top = float(rng.choice([0.75, 1.1, 1.4, 1.9], p=[0.5, 0.25, 0.15, 0.1]))
+            box = _place_box(rng, walls, size, [o.footprint_xy for o in obstacles])
+            if box is None:
+                continue
+            obstacles.append(Obstacle(box, top, group))
+            kind = "furniture"
+            for x, y in box:
+                feats.append(
+                    VerticalFeature(float(x), float(y), 0.0, top, kind, self._grey(), group)
+                )
+            group += 1
+        for _ in range(n_chairs):
+            box = _place_box(rng, walls, (0.45, 0.45), [o.footprint_xy for o in obstacles])
+            if box is None:
+                continue
+            for x, y in box:
+                feats.append(
+                    VerticalFeature(float(x), float(y), 0.0, 0.45, "chair", self._grey(), group)
+                )
+            group += 1
 
 
 def _place_box(
