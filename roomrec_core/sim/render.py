@@ -214,6 +214,60 @@ class _Hits:
     fore_owner: NDArray[np.int64]  # obstacle index, -1 for posts and nothing
 
 
+# One source of foreground hits, each (R, M) (``z``: (R, M, 2)): depth, grey level, solid
+# height band, texture coordinate along the surface, obstacle index (-1: none or a post).
+_Layer = tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int64]]
+
+
+def _no_hits(n: int) -> _Layer:
+    """A layer of ``n`` rays that meet nothing (``inf`` depth), so every ray has one."""
+    return (
+        np.full((n, 1), np.inf),
+        np.zeros((n, 1)),
+        np.zeros((n, 1, 2)),
+        np.zeros((n, 1)),
+        np.full((n, 1), -1, dtype=np.int64),
+    )
+
+
+def _face_hits(scene: _Scene, origin_xy: FloatArray, dirs_xy: FloatArray) -> _Layer:
+    """Where each ray crosses each obstacle face (``inf`` depth where it does not)."""
+    a = scene.face_start - origin_xy
+    b = scene.face_vec
+    den = dirs_xy[:, 0:1] * b[None, :, 1] - dirs_xy[:, 1:2] * b[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tf = (a[None, :, 0] * b[None, :, 1] - a[None, :, 1] * b[None, :, 0]) / den
+        lam = (a[None, :, 0] * dirs_xy[:, 1:2] - a[None, :, 1] * dirs_xy[:, 0:1]) / den
+    ok = (np.abs(den) > 1e-12) & (tf > 1e-6) & (lam >= 0.0) & (lam < 1.0)
+    return (
+        np.where(ok, tf, np.inf),
+        np.broadcast_to(scene.face_level, tf.shape),
+        np.broadcast_to(scene.face_z, (*tf.shape, 2)),
+        lam * np.linalg.norm(b, axis=1)[None, :],
+        np.broadcast_to(scene.face_owner, tf.shape),
+    )
+
+
+def _post_hits(
+    scene: _Scene, origin_xy: FloatArray, dirs_xy: FloatArray, post_radius_m: float
+) -> _Layer:
+    """Ray-circle intersection with each post (nearest root; ``inf`` depth where none)."""
+    rel = scene.post_xy - origin_xy  # (Q, 2)
+    dd = np.einsum("rd,rd->r", dirs_xy, dirs_xy)[:, None]
+    proj = dirs_xy @ rel.T  # (R, Q)
+    disc = proj**2 - dd * (np.einsum("qd,qd->q", rel, rel)[None, :] - post_radius_m**2)
+    with np.errstate(invalid="ignore"):
+        tq = (proj - np.sqrt(disc)) / dd
+    tq = np.where((disc >= 0) & (tq > 1e-6), tq, np.inf)
+    return (
+        tq,
+        np.broadcast_to(scene.post_level, tq.shape),
+        np.broadcast_to(scene.post_z, (*tq.shape, 2)),
+        tq,
+        np.full(tq.shape, -1, dtype=np.int64),
+    )
+
+
 def _cast(
     scene: _Scene,
     origin_xy: FloatArray,
@@ -227,38 +281,12 @@ def _cast(
     depth, k, along = _hit_segments(origin_xy, dirs_xy, scene.wall_start, scene.wall_vec)
     wall_s = scene.wall_s0[k] + along
     # Every post and obstacle face each ray meets: depth, grey level, band, texture coordinate.
-    t_parts = [np.full((n, 1), np.inf)]
-    lvl_parts = [np.zeros((n, 1))]
-    z_parts = [np.zeros((n, 1, 2))]
-    al_parts = [np.zeros((n, 1))]
-    own_parts = [np.full((n, 1), -1, dtype=np.int64)]
+    layers = [_no_hits(n)]
     if len(scene.face_start):
-        a = scene.face_start - origin_xy
-        b = scene.face_vec
-        den = dirs_xy[:, 0:1] * b[None, :, 1] - dirs_xy[:, 1:2] * b[None, :, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tf = (a[None, :, 0] * b[None, :, 1] - a[None, :, 1] * b[None, :, 0]) / den
-            lam = (a[None, :, 0] * dirs_xy[:, 1:2] - a[None, :, 1] * dirs_xy[:, 0:1]) / den
-        ok = (np.abs(den) > 1e-12) & (tf > 1e-6) & (lam >= 0.0) & (lam < 1.0)
-        t_parts.append(np.where(ok, tf, np.inf))
-        lvl_parts.append(np.broadcast_to(scene.face_level, tf.shape))
-        z_parts.append(np.broadcast_to(scene.face_z, (*tf.shape, 2)))
-        al_parts.append(lam * np.linalg.norm(b, axis=1)[None, :])
-        own_parts.append(np.broadcast_to(scene.face_owner, tf.shape))
+        layers.append(_face_hits(scene, origin_xy, dirs_xy))
     if len(scene.post_xy):
-        # Ray-circle intersection with each post (nearest root).
-        rel = scene.post_xy - origin_xy  # (Q, 2)
-        dd = np.einsum("rd,rd->r", dirs_xy, dirs_xy)[:, None]
-        proj = dirs_xy @ rel.T  # (R, Q)
-        disc = proj**2 - dd * (np.einsum("qd,qd->q", rel, rel)[None, :] - post_radius_m**2)
-        with np.errstate(invalid="ignore"):
-            tq = (proj - np.sqrt(disc)) / dd
-        tq = np.where((disc >= 0) & (tq > 1e-6), tq, np.inf)
-        t_parts.append(tq)
-        lvl_parts.append(np.broadcast_to(scene.post_level, tq.shape))
-        z_parts.append(np.broadcast_to(scene.post_z, (*tq.shape, 2)))
-        al_parts.append(tq)
-        own_parts.append(np.full(tq.shape, -1, dtype=np.int64))
+        layers.append(_post_hits(scene, origin_xy, dirs_xy, post_radius_m))
+    t_parts, lvl_parts, z_parts, al_parts, own_parts = (list(c) for c in zip(*layers, strict=True))
     t_all = np.concatenate(t_parts, axis=1)
     t_all = np.where(t_all < depth[:, None], t_all, np.inf)  # hidden behind the wall
     n_layers = min(max_layers, t_all.shape[1])
