@@ -243,34 +243,15 @@ def merge_scan(
     data_room = room_from_scan.apply(cells)
 
     # 2. Which model point each data cell overlaps (its nearest within the radius).
-    owner = _overlaps(model.points_xy, data_room, config.match_radius_m)
-    n = len(model)
-    hit_count = np.bincount(owner[owner >= 0], minlength=n).astype(np.float64)
+    owner, hit_count, hit_sum = _overlap_sums(model, data_room, config.match_radius_m)
     hit = hit_count > 0
-    hit_sum = np.zeros((n, 2))
-    np.add.at(hit_sum, owner[owner >= 0], data_room[owner >= 0])
 
     # 3. Weights per scheme, as of now.
-    w = _decayed(model.weights, model.last_seen_s, now_s, config)
-    if config.scheme == "recency":
-        w = w / config.recency_gain
-    elif config.scheme == "use_decay":
-        w = np.where(hit, w, w * config.use_decay_factor)
-    w = w + hit.astype(np.float64)
-    if config.scheme == "time_decay":
-        # Points not seen keep their weight anchored at their own last sighting.
-        w = np.where(hit, w, model.weights)
+    w = _merged_weights(model, hit, now_s, config)
 
     # 4. Refine the overlapped points' locations: running mean over sightings, one
     #    sighting per scan at the mean of the cells that overlap the point.
-    sightings = model.sightings + hit
-    seen_mean = hit_sum / np.maximum(hit_count, 1.0)[:, None]
-    points = np.where(
-        hit[:, None],
-        (model.points_xy * model.sightings[:, None] + seen_mean) / sightings[:, None],
-        model.points_xy,
-    )
-    last_seen = np.where(hit, float(now_s), model.last_seen_s)
+    points, sightings, last_seen = _refined_points(model, hit, hit_count, hit_sum, now_s)
 
     # 5. New points for the cells that overlap nothing.
     fresh = data_room[owner < 0]
@@ -286,6 +267,64 @@ def merge_scan(
 
     # 6. Low-weight pruning.
     return apply_decay(merged, now_s=now_s, config=config)
+
+
+def _overlap_sums(
+    model: RoomModel, data_room: FloatArray, radius_m: float
+) -> tuple[np.ndarray, FloatArray, FloatArray]:
+    """Which model point each data cell overlaps, and what each model point collects.
+
+    Returns
+    -------
+    owner : ndarray of int, shape (M,)
+        Each data cell's nearest model point within ``radius_m``, -1 for none.
+    hit_count : ndarray, shape (N,)
+        How many data cells each model point owns.
+    hit_sum : ndarray, shape (N, 2)
+        The sum of those cells' locations (room frame).
+    """
+    owner = _overlaps(model.points_xy, data_room, radius_m)
+    n = len(model)
+    hit_count = np.bincount(owner[owner >= 0], minlength=n).astype(np.float64)
+    hit_sum = np.zeros((n, 2))
+    np.add.at(hit_sum, owner[owner >= 0], data_room[owner >= 0])
+    return owner, hit_count, hit_sum
+
+
+def _merged_weights(
+    model: RoomModel, hit: np.ndarray, now_s: float, config: MaintenanceConfig
+) -> FloatArray:
+    """The model points' weights after a scan overlapping the points ``hit``, per scheme."""
+    w = _decayed(model.weights, model.last_seen_s, now_s, config)
+    if config.scheme == "recency":
+        w = w / config.recency_gain
+    elif config.scheme == "use_decay":
+        w = np.where(hit, w, w * config.use_decay_factor)
+    w = w + hit.astype(np.float64)
+    if config.scheme == "time_decay":
+        # Points not seen keep their weight anchored at their own last sighting.
+        w = np.where(hit, w, model.weights)
+    return w
+
+
+def _refined_points(
+    model: RoomModel, hit: np.ndarray, hit_count: FloatArray, hit_sum: FloatArray, now_s: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Locations, sighting counts and last sightings after a sighting of the points ``hit``.
+
+    A hit point moves to the running mean of its sightings, this scan's sighting being
+    the mean ``hit_sum / hit_count`` of the data cells that overlap it, and is marked
+    seen at ``now_s``.
+    """
+    sightings = model.sightings + hit
+    seen_mean = hit_sum / np.maximum(hit_count, 1.0)[:, None]
+    points = np.where(
+        hit[:, None],
+        (model.points_xy * model.sightings[:, None] + seen_mean) / sightings[:, None],
+        model.points_xy,
+    )
+    last_seen = np.where(hit, float(now_s), model.last_seen_s)
+    return points, sightings, last_seen
 
 
 def merge_models(
