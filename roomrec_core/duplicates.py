@@ -60,6 +60,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -267,15 +268,48 @@ def find_duplicates(
     list of DuplicatePair
         Best overlap first; no room appears in two pairs.
     """
+    _check_criteria(threshold, max_pose_disagreement_m, max_angle_disagreement_rad)
+    # 1. candidate pairs: all of them for few rooms, else the index's best per room
+    pairs = _candidate_pairs(models, min_points, candidates_per_room, all_pairs_up_to)
+    # 2. the two-way check of every candidate pair
+    check = partial(
+        check_pair,
+        threshold=threshold,
+        max_pose_disagreement_m=max_pose_disagreement_m,
+        max_angle_disagreement_rad=max_angle_disagreement_rad,
+        min_points=min_points,
+        rival_ratio=rival_ratio,
+        min_view_agreement=min_view_agreement,
+    )
+    found = [p for a, b in sorted(pairs) if (p := check(a, models[a], b, models[b])) is not None]
+    # 3. greedy by quality: a room is merged at most once per call
+    return _greedy(found)
+
+
+def _check_criteria(
+    threshold: float, max_pose_disagreement_m: float, max_angle_disagreement_rad: float
+) -> None:
+    """Raise ``ValueError`` for criteria :func:`find_duplicates` cannot use."""
     if not 0.0 < threshold <= 1.0:
         raise ValueError(f"threshold must be in (0, 1], got {threshold}")
     if max_pose_disagreement_m < 0.0 or max_angle_disagreement_rad < 0.0:
         raise ValueError("max_pose_disagreement_m and max_angle_disagreement_rad must be >= 0")
+
+
+def _candidate_pairs(
+    models: Mapping[int, RoomModel],
+    min_points: int,
+    candidates_per_room: int,
+    all_pairs_up_to: int,
+) -> set[tuple[int, int]]:
+    """The pairs ``(a, b)``, ``a < b``, of models with ``min_points`` points worth checking.
+
+    Every pair when there are at most ``all_pairs_up_to`` such models; else each model
+    with the ``candidates_per_room`` models the lost-mode index ranks best for its points.
+    """
     if candidates_per_room < 1:
         raise ValueError(f"candidates_per_room must be >= 1, got {candidates_per_room}")
     ids = [i for i, m in models.items() if len(m) >= min_points]
-
-    # 1. candidate pairs: all of them for few rooms, else the index's best per room
     pairs: set[tuple[int, int]] = set()
     if len(ids) <= all_pairs_up_to:
         pairs = {(a, b) for n, a in enumerate(ids) for b in ids[n + 1 :]}
@@ -285,26 +319,11 @@ def find_duplicates(
             for b in prerank(eligible, models[a].points_xy, keep=candidates_per_room + 1):
                 if b != a:
                     pairs.add((min(a, b), max(a, b)))
+    return pairs
 
-    # 2. the two-way check of every candidate pair
-    found = []
-    for a, b in sorted(pairs):
-        pair = check_pair(
-            a,
-            models[a],
-            b,
-            models[b],
-            threshold=threshold,
-            max_pose_disagreement_m=max_pose_disagreement_m,
-            max_angle_disagreement_rad=max_angle_disagreement_rad,
-            min_points=min_points,
-            rival_ratio=rival_ratio,
-            min_view_agreement=min_view_agreement,
-        )
-        if pair is not None:
-            found.append(pair)
 
-    # 3. greedy by quality: a room is merged at most once per call
+def _greedy(found: list[DuplicatePair]) -> list[DuplicatePair]:
+    """The pairs by quality (best overlap first), skipping any with a room already taken."""
     found.sort(key=lambda p: (-p.overlap, p.survivor_id, p.absorbed_id))
     used: set[int] = set()
     out = []
