@@ -420,61 +420,31 @@ class RoomIndex:
             The votes in the winning cell over the number of voting data points.
         """
         cfg = self.config
-        # A deterministic, evenly spread subset of the data keeps the vote cheap.
-        stride = max(1, int(math.ceil(len(data) / cfg.vote_points)))
-        anchors = data[::stride] / cfg.vote_cell_m  # in vote cells
-        n_s, n_a, side = len(rooms), len(anchors), _VOTE_SIDE
-        hyp = np.concatenate([theta_mod_pi, theta_mod_pi + np.pi])  # (2S,)
-        c, s = np.cos(hyp)[:, None], np.sin(hyp)[:, None]
-        # The data rotated into each room's frame: (2S, A) per coordinate.
-        rot_x = (c * anchors[:, 0] - s * anchors[:, 1]).astype(np.float32)
-        rot_y = (s * anchors[:, 0] + c * anchors[:, 1]).astype(np.float32)
+        hyp, rot_x, rot_y, n_a = _rotated_anchors(data, theta_mod_pi, cfg)
+        label, model = self._vote_model(rooms)
+        n_s = len(rooms)
+        lin = _vote_cells(model, rot_x, rot_y, label, n_s)
+        win_grid, win_bin = _winning_cells(lin, n_s)
+        trans, n_in = _cell_means(lin, win_grid, win_bin, model, rot_x, rot_y, label, n_s)
+        return hyp, trans * cfg.vote_cell_m, n_in / max(n_a, 1)
+
+    def _vote_model(self, rooms: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.float32]]:
+        """The rooms' points in vote cells, with the room (position in ``rooms``) of each.
+
+        The points are shifted by ``_VOTE_SHIFT`` cells so that every translation is
+        positive (then truncation is floor).
+
+        Returns
+        -------
+        label : ndarray of int, shape (P,)
+        model : ndarray of float32, shape (P, 2)
+        """
         counts = self._counts[rooms]
-        label = np.repeat(np.arange(n_s), counts)
+        label = np.repeat(np.arange(len(rooms)), counts)
         gather = np.repeat(self._starts[rooms] - np.cumsum(counts) + counts, counts)
         picked = gather + np.arange(len(label))
-        # Model points in vote cells, shifted so that every translation is positive
-        # (then truncation is floor).
-        model = (self._points[picked] / cfg.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
-        n_cells = side * side
-        offsets = (0.0, 0.5)
-        lin = np.empty((len(offsets), 2, len(label), n_a), dtype=np.int32)  # grid, half, P, A
-        mask = np.int32(side - 1)
-        for half in (0, 1):
-            h = label + half * n_s
-            base = (h * n_cells).astype(np.int32)[:, None]
-            ux = model[:, 0:1] - rot_x[h]  # (P, A), positive
-            uy = model[:, 1:2] - rot_y[h]
-            for k, offset in enumerate(offsets):
-                kx = (ux + np.float32(offset)).astype(np.int32) & mask
-                ky = (uy + np.float32(offset)).astype(np.int32) & mask
-                np.add(base, (kx << 6) | ky, out=lin[k, half])
-        peak = np.empty((len(offsets), 2 * n_s))
-        cell = np.empty((len(offsets), 2 * n_s), dtype=np.int64)
-        for k in range(len(offsets)):
-            votes = np.bincount(lin[k].ravel(), minlength=2 * n_s * n_cells)
-            votes = votes.reshape(2 * n_s, n_cells)
-            cell[k] = np.argmax(votes, axis=1)
-            peak[k] = votes[np.arange(2 * n_s), cell[k]]
-        # The better grid of each (half, room), and the mean of the votes in its cell.
-        hr = np.arange(2 * n_s)
-        win_grid = np.argmax(peak, axis=0)  # (2S,)
-        win_bin = hr * n_cells + cell[win_grid, hr]
-        found = []
-        for half in (0, 1):
-            h = label + half * n_s
-            hit = lin[win_grid[h], half, np.arange(len(label)), :] == win_bin[h][:, None]
-            p_hit, a_hit = np.nonzero(hit)
-            found.append((p_hit, a_hit, label[p_hit] + half * n_s))
-        p_idx, a_idx, h_idx = (np.concatenate(parts) for parts in zip(*found, strict=True))
-        tx = model[p_idx, 0] - rot_x[h_idx, a_idx] - _VOTE_SHIFT
-        ty = model[p_idx, 1] - rot_y[h_idx, a_idx] - _VOTE_SHIFT
-        n_in = np.bincount(h_idx, minlength=2 * n_s)
-        trans = (
-            np.stack([np.bincount(h_idx, tx, 2 * n_s), np.bincount(h_idx, ty, 2 * n_s)], axis=1)
-            / np.maximum(n_in, 1)[:, None]
-        )
-        return hyp, trans * cfg.vote_cell_m, n_in / max(n_a, 1)
+        model = (self._points[picked] / self.config.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
+        return label, model
 
     def _matched_shares(
         self, data: FloatArray, rooms: NDArray[np.intp], theta: FloatArray, trans: FloatArray
@@ -517,6 +487,125 @@ class RoomIndex:
         flat = (moved + offset).reshape(-1, 2)
         dist, _ = self._tree.query(flat, distance_upper_bound=radius)
         return np.isfinite(dist).reshape(n_h, n).mean(axis=1)
+
+
+def _rotated_anchors(
+    data: FloatArray, theta_mod_pi: FloatArray, config: IndexConfig
+) -> tuple[FloatArray, NDArray[np.float32], NDArray[np.float32], int]:
+    """The voting data points, in vote cells, rotated by each rotation hypothesis.
+
+    A deterministic, evenly spread subset of the data (at most about
+    ``config.vote_points``) keeps the vote cheap.
+
+    Returns
+    -------
+    hyp : ndarray, shape (2S,)
+        The rotations: ``theta_mod_pi`` then ``theta_mod_pi + pi``.
+    rot_x, rot_y : ndarray of float32, shape (2S, A)
+        The rotated anchors' coordinates.
+    n_a : int
+        The number of anchors ``A``.
+    """
+    stride = max(1, int(math.ceil(len(data) / config.vote_points)))
+    anchors = data[::stride] / config.vote_cell_m  # in vote cells
+    hyp = np.concatenate([theta_mod_pi, theta_mod_pi + np.pi])  # (2S,)
+    c, s = np.cos(hyp)[:, None], np.sin(hyp)[:, None]
+    # The data rotated into each room's frame: (2S, A) per coordinate.
+    rot_x = (c * anchors[:, 0] - s * anchors[:, 1]).astype(np.float32)
+    rot_y = (s * anchors[:, 0] + c * anchors[:, 1]).astype(np.float32)
+    return hyp, rot_x, rot_y, len(anchors)
+
+
+_VOTE_OFFSETS = (0.0, 0.5)  # the two vote grids, the second offset by half a cell each way
+
+
+def _vote_cells(
+    model: NDArray[np.float32],
+    rot_x: NDArray[np.float32],
+    rot_y: NDArray[np.float32],
+    label: NDArray[np.intp],
+    n_s: int,
+) -> NDArray[np.int32]:
+    """The vote cell of every (model point, anchor) pair, on each grid, for each half-turn.
+
+    Returns
+    -------
+    ndarray of int32, shape (2, 2, P, A)
+        Grid, half (``theta`` or ``theta + pi``), model point, anchor: the linear index
+        ``(h * side + kx) * side + ky`` of hypothesis ``h``'s cell.
+    """
+    side = _VOTE_SIDE
+    n_cells = side * side
+    lin = np.empty((len(_VOTE_OFFSETS), 2, len(label), rot_x.shape[1]), dtype=np.int32)
+    mask = np.int32(side - 1)
+    for half in (0, 1):
+        h = label + half * n_s
+        base = (h * n_cells).astype(np.int32)[:, None]
+        ux = model[:, 0:1] - rot_x[h]  # (P, A), positive
+        uy = model[:, 1:2] - rot_y[h]
+        for k, offset in enumerate(_VOTE_OFFSETS):
+            kx = (ux + np.float32(offset)).astype(np.int32) & mask
+            ky = (uy + np.float32(offset)).astype(np.int32) & mask
+            np.add(base, (kx << 6) | ky, out=lin[k, half])
+    return lin
+
+
+def _winning_cells(lin: NDArray[np.int32], n_s: int) -> tuple[NDArray[np.intp], NDArray[np.int64]]:
+    """The fullest cell of each hypothesis, on the better of the two grids.
+
+    Returns
+    -------
+    win_grid : ndarray of int, shape (2S,)
+        The grid whose fullest cell holds more votes.
+    win_bin : ndarray of int, shape (2S,)
+        That cell's linear index (as in :func:`_vote_cells`).
+    """
+    n_cells = _VOTE_SIDE * _VOTE_SIDE
+    peak = np.empty((len(_VOTE_OFFSETS), 2 * n_s))
+    cell = np.empty((len(_VOTE_OFFSETS), 2 * n_s), dtype=np.int64)
+    for k in range(len(_VOTE_OFFSETS)):
+        votes = np.bincount(lin[k].ravel(), minlength=2 * n_s * n_cells)
+        votes = votes.reshape(2 * n_s, n_cells)
+        cell[k] = np.argmax(votes, axis=1)
+        peak[k] = votes[np.arange(2 * n_s), cell[k]]
+    hr = np.arange(2 * n_s)
+    win_grid = np.argmax(peak, axis=0)  # (2S,)
+    win_bin = hr * n_cells + cell[win_grid, hr]
+    return win_grid, win_bin
+
+
+def _cell_means(
+    lin: NDArray[np.int32],
+    win_grid: NDArray[np.intp],
+    win_bin: NDArray[np.int64],
+    model: NDArray[np.float32],
+    rot_x: NDArray[np.float32],
+    rot_y: NDArray[np.float32],
+    label: NDArray[np.intp],
+    n_s: int,
+) -> tuple[FloatArray, NDArray[np.intp]]:
+    """The mean translation (vote cells) of the votes in each winning cell, and their number.
+
+    Returns
+    -------
+    trans : ndarray, shape (2S, 2)
+    n_in : ndarray of int, shape (2S,)
+    """
+    found = []
+    for half in (0, 1):
+        h = label + half * n_s
+        hit = lin[win_grid[h], half, np.arange(len(label)), :] == win_bin[h][:, None]
+        p_hit, a_hit = np.nonzero(hit)
+        found.append((p_hit, a_hit, label[p_hit] + half * n_s))
+    p_idx, a_idx, h_idx = (np.concatenate(parts) for parts in zip(*found, strict=True))
+    tx = model[p_idx, 0] - rot_x[h_idx, a_idx] - _VOTE_SHIFT
+    ty = model[p_idx, 1] - rot_y[h_idx, a_idx] - _VOTE_SHIFT
+    n_in = np.bincount(h_idx, minlength=2 * n_s)
+    trans = (
+        np.stack([np.bincount(h_idx, tx, 2 * n_s), np.bincount(h_idx, ty, 2 * n_s)], axis=1)
+        / np.maximum(n_in, 1)[:, None]
+    )
+    return trans, n_in
 
 
 def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
