@@ -19,19 +19,12 @@ LONG_FUNCTIONS_ALLOWED = {
 }
 # TODO(issue 8): modules not yet split by their owners.
 MODULES_NOT_YET_SPLIT: set[str] = set()
-# TODO(issue 8): functions over the limit, not yet split (the core's are numerical steps to
-# cut into named sub-steps).
+# TODO(issue 8): functions over the limit, not yet split. Their signature and public
+# docstring alone take 53 and 57 of the 60 lines: splitting them needs their docstrings
+# condensed or moved (to the module notes), the owner's call.
 FUNCTIONS_NOT_YET_SPLIT = {
-    "roomrec_core/duplicates.py:find_duplicates",
-    "roomrec_core/index.py:_vote_poses",
-    "roomrec_core/model.py:merge_scan",
     "roomrec_core/recognize.py:match_hypotheses",
     "roomrec_core/recognize.py:decide",
-    "roomrec_core/recognize.py:_judge",
-    "roomrec_core/sim/render.py:_cast",
-    "roomrec_core/sim/rooms.py:make_room",
-    "roomrec_core/sim/scan.py:scan_segments",
-    "roomrec_core/stereo/segments.py:fit_segments",
 }
 
 
