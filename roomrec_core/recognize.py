@@ -6,8 +6,21 @@ least squares, the best fit being the one that matches the most model points (ti
 lowest transform variance).
 
 ``decide`` applies the memo's rule (the room whose fit matches the largest share of the data,
-above a threshold) and then refuses to answer when the answer is not pinned down; see its
-docstring.
+above a threshold) and then refuses to answer when the answer is not pinned down. Its steps:
+(1) in lost mode (more than ``prerank_keep`` candidates) the cheap index keeps the
+``prerank_keep`` most promising rooms; (2) every kept room is matched and all its distinct
+fits are kept; (3) the memo's rule: the fit matching the largest share of the data wins, if
+that share reaches ``threshold``; (4) the answer must be pinned down. Any other fit that is
+not the same place and whose share is within ``rival_z`` standard errors of the winner's
+(``sqrt(p (1 - p) / N)`` for a share ``p`` of ``N`` data cells: statistically as good) makes
+the outcome ``ambiguous``; so does the winner's fit when the data slid by more than
+``same_pose_m`` at the same rotation (then settled by least squares) still scores
+``slide_ratio`` of it (a corridor). Two fits are the same place when they are the same room
+at nearly the same pose (``same_pose_m``, ``same_pose_rad``), or two rooms whose points,
+mapped into the data frame, agree (each has at least ``same_place_agreement`` of its points
+within ``radius_m`` of the other's) and that fit each other best, and unambiguously, at the
+implied transform. Another pose of the same room is never the same place (a corridor that
+slides, a symmetric room that turns).
 """
 
 from __future__ import annotations
@@ -15,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -156,6 +169,20 @@ def _memo_order(m: Match) -> tuple[float, float]:
     return (-m.matched_points, m.variance)
 
 
+class _Knobs(NamedTuple):
+    """The search parameters of :func:`match_hypotheses`."""
+
+    radius_m: float
+    n_guesses: int
+    min_line_guesses: int
+    n_vote_rotations: int
+    prescore_points: int
+    distinct_m: float
+    distinct_rad: float
+    min_fraction: float
+    max_optima: int
+
+
 def match_hypotheses(
     model: RoomModel,
     data_points_xy: ArrayLike,
@@ -179,35 +206,27 @@ def match_hypotheses(
     model : RoomModel
         The room model (room frame).
     data_points_xy : array_like, shape (N, 2)
-        Groundplane data points in the scan frame, metres; reduced to occupied cells.
+        Data points in the scan frame, metres: reduced to occupied cells, unless
+        ``data_are_cells`` (they already are the cells of the model's grid).
     radius_m : float
         Match radius of a model-data point pair in the final fit (one cell).
-    n_guesses : int
-        Initial guesses refined by least squares (the memo's ten).
-    min_line_guesses : int
-        Fewer line-pair alignments than this adds the coarse rotation search.
-    prescore_points : int
-        Data points used to rank the alignments before refinement (early rejection).
+    n_guesses, min_line_guesses, n_vote_rotations, prescore_points, max_optima : int
+        Guesses refined by least squares (the memo's ten); fewer line-pair alignments than
+        ``min_line_guesses`` add the coarse rotation search; dominant rotations voted; data
+        points that rank the guesses (early rejection); most distinct optima kept.
     distinct_m, distinct_rad : float
         Refined poses closer than this are one optimum.
-    max_optima : int
-        Keep at most this many distinct optima (the best by inlier count).
-    data_lines : Lines, optional
-        The data's :func:`~roomrec_core.align.hough_lines`, when already computed (``decide``
-        matches one data set against many rooms).
-    data_are_cells : bool
-        The data already are the occupied cells of the model's grid (as
-        :func:`~roomrec_core.grid.occupied_cells` returns them): skip that reduction.
     min_fraction : float
-        Give up early (return nothing) when no guess brings even 60% of this share of the
-        data within twice the radius of the model, or no refined fit reaches 90% of it: the
-        fit cannot reach it.
+        Give up early (nothing) when no guess brings 60 % of this share of the data within
+        twice the radius, or no refined fit reaches 90 % of it: the fit cannot reach it.
+    data_lines : Lines, optional
+        The data's Hough lines when already computed (``decide``: one data set, many rooms).
 
     Returns
     -------
     tuple of Match
-        Distinct fits ordered by the memo's rule: most matched model points, then lowest
-        variance. Empty when no alignment could be formed.
+        Distinct fits by the memo's rule (most matched model points, then lowest variance);
+        empty when no alignment could be formed.
     """
     data = (
         as_points(data_points_xy, name="data_points_xy")
@@ -217,37 +236,60 @@ def match_hypotheses(
     if len(data) < 3 or len(model) < 3:
         return ()
     lookup = fit.model_lookup(model)
+    search = (radius_m, n_guesses, min_line_guesses, n_vote_rotations, prescore_points)
+    knobs = _Knobs(*search, distinct_m, distinct_rad, min_fraction, max_optima)
+    start = _ranked_guesses(model, lookup, data, data_lines, knobs)
+    return () if start is None else _optima(lookup, data, start, knobs)
 
+
+def _ranked_guesses(
+    model: RoomModel,
+    lookup: fit.ModelLookup,
+    data: FloatArray,
+    data_lines: align.Lines | None,
+    knobs: _Knobs,
+) -> FloatArray | None:
+    """Steps 1-2 of :func:`match_hypotheses`: the initial alignments, the best
+    ``n_guesses`` of them by inliers of a data subsample; ``None`` when there is none or the
+    best falls short of ``min_fraction``."""
     # 1. initial alignments: line pairs (memo), and votes for the dominant rotations
     m_lines = align.model_lines(model)
     d_lines = align.hough_lines(data) if data_lines is None else data_lines
     guesses, right_angle_err = align.line_pair_guesses(m_lines, d_lines)
-    rot = align.rotation_candidates(m_lines, d_lines, n_rotations=n_vote_rotations)
+    rot = align.rotation_candidates(m_lines, d_lines, n_rotations=knobs.n_vote_rotations)
     rot = np.concatenate((rot, rot + math.pi))
-    sub = data[:: max(1, len(data) // prescore_points)]
+    sub = data[:: max(1, len(data) // knobs.prescore_points)]
     voted = align.translation_vote_guesses(lookup.points_xy, sub, rot)
     guesses = np.concatenate((guesses, voted))
     right_angle_err = np.concatenate((right_angle_err, np.zeros(len(voted))))
-    if len(guesses) < min_line_guesses:
-        extra, _ = align.rotation_search_guesses(lookup, data, radius_m=radius_m)
+    if len(guesses) < knobs.min_line_guesses:
+        extra, _ = align.rotation_search_guesses(lookup, data, radius_m=knobs.radius_m)
         guesses = np.concatenate((guesses, extra))
         right_angle_err = np.concatenate((right_angle_err, np.full(len(extra), math.pi)))
     if len(guesses) == 0:
-        return ()
+        return None
 
     # 2. early rejection: rank guesses by inliers of a data subsample, memo's angle rank on ties
-    step = max(1, len(data) // prescore_points)
-    score = fit.count_inliers(lookup, data[::step], guesses, radius_m=2 * radius_m)
-    if score.max() < 0.6 * min_fraction * len(data[::step]):
-        return ()
-    order = np.lexsort((right_angle_err, -score))[:n_guesses]
+    step = max(1, len(data) // knobs.prescore_points)
+    score = fit.count_inliers(lookup, data[::step], guesses, radius_m=2 * knobs.radius_m)
+    if score.max() < 0.6 * knobs.min_fraction * len(data[::step]):
+        return None
+    order = np.lexsort((right_angle_err, -score))[: knobs.n_guesses]
+    ranked: FloatArray = guesses[order]
+    return ranked
 
+
+def _optima(
+    lookup: fit.ModelLookup, data: FloatArray, start: FloatArray, knobs: _Knobs
+) -> tuple[Match, ...]:
+    """Steps 3-4 of :func:`match_hypotheses`: least squares from each kept guess, then the
+    distinct optima with their exact quality, ordered by the memo's rule."""
     # 3. correspondences + weighted least squares from each kept guess
-    refined = fit.refine_poses(lookup, data, guesses[order], final_radius_m=radius_m)
+    refined = fit.refine_poses(lookup, data, start, final_radius_m=knobs.radius_m)
 
     # 4. distinct optima, exact quality
-    counts = fit.count_inliers(lookup, data, refined, radius_m=radius_m)
-    if counts.max(initial=0) < 0.9 * min_fraction * len(data):
+    counts = fit.count_inliers(lookup, data, refined, radius_m=knobs.radius_m)
+    if counts.max(initial=0) < 0.9 * knobs.min_fraction * len(data):
         return ()  # the refined fits fall short too: skip the exact finish
     kept: list[FloatArray] = []
     for k in np.argsort(-counts, kind="stable"):
@@ -255,27 +297,35 @@ def match_hypotheses(
         if counts[k] < 3:
             continue
         if any(
-            math.hypot(p[0] - q[0], p[1] - q[1]) < distinct_m
-            and abs(wrap_angle(p[2] - q[2])) < distinct_rad
+            math.hypot(p[0] - q[0], p[1] - q[1]) < knobs.distinct_m
+            and abs(wrap_angle(p[2] - q[2])) < knobs.distinct_rad
             for q in kept
         ):
             continue
         kept.append(p)
-        if len(kept) == max_optima:
+        if len(kept) == knobs.max_optima:
             break
+    return _finished(lookup, data, kept, knobs)
+
+
+def _finished(
+    lookup: fit.ModelLookup, data: FloatArray, kept: list[FloatArray], knobs: _Knobs
+) -> tuple[Match, ...]:
+    """The kept optima with their exact quality (the two best polished first), one per
+    optimum, ordered by the memo's rule."""
     out = []
     for k, p in enumerate(kept):
         pose = Pose2(*map(float, p))
         if k < 2:  # the two best by inliers get the exact finish
-            pose = fit.polish_pose(lookup, data, pose, radius_m=radius_m)
-        out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=radius_m), pose))
+            pose = fit.polish_pose(lookup, data, pose, radius_m=knobs.radius_m)
+        out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=knobs.radius_m), pose))
     # the exact finish can bring two refined poses to the same optimum: keep the one that
     # matches more of the data (what decide ranks by)
     distinct: list[Match] = []
     for m in sorted(out, key=lambda m: (-m.matched_fraction, *_memo_order(m))):
         if not any(
-            math.hypot(m.pose.x - d.pose.x, m.pose.y - d.pose.y) < distinct_m
-            and abs(wrap_angle(m.pose.theta - d.pose.theta)) < distinct_rad
+            math.hypot(m.pose.x - d.pose.x, m.pose.y - d.pose.y) < knobs.distinct_m
+            and abs(wrap_angle(m.pose.theta - d.pose.theta)) < knobs.distinct_rad
             for d in distinct
         ):
             distinct.append(m)
@@ -361,23 +411,8 @@ def decide(
     slide_ratio: float = DEFAULT_RECOGNITION.slide_ratio,
     config: RecognitionConfig | None = None,
 ) -> Decision:
-    """Recognize the data among ``candidates`` (room id -> model).
-
-    Steps: (1) in lost mode (more than ``prerank_keep`` candidates) the cheap index keeps
-    the ``prerank_keep`` most promising rooms; (2) every kept room is matched and all its
-    distinct fits are kept; (3) the memo's rule: the fit matching the largest share of the
-    data wins, if that share reaches ``threshold``; (4) the answer must be pinned down. Any
-    other fit that is not the same place and whose share is within ``rival_z`` standard
-    errors of the winner's (``sqrt(p (1 - p) / N)`` for a share ``p`` of ``N`` data cells:
-    statistically as good) makes the outcome ``ambiguous``; so does the winner's fit when
-    the data slid by more than ``same_pose_m`` at the same rotation (then settled by least
-    squares) still scores ``slide_ratio`` of it (a corridor). Two fits are the same place
-    when they are the same room at nearly the same pose (``same_pose_m``,
-    ``same_pose_rad``), or two rooms whose points, mapped into the data frame, agree (each
-    has at least ``same_place_agreement`` of its points within ``radius_m`` of the
-    other's) and that fit each other best, and unambiguously, at the implied transform.
-    Another pose of the same room is never the same place (a corridor that slides, a
-    symmetric room that turns).
+    """Recognize the data among ``candidates`` (room id -> model); the steps are in the
+    module docstring.
 
     Parameters
     ----------
@@ -389,31 +424,17 @@ def decide(
 same_pose_rad, slide_ratio
         The knobs, as described in :class:`RecognitionConfig` (and with its defaults).
     config : RecognitionConfig, optional
-        Every knob at once; the separate arguments must then be left at their defaults.
+        Every knob at once; the separate arguments must then be left at their defaults
+        (else ``TypeError``; a knob out of range is a ``ValueError``).
 
     Returns
     -------
     Decision
         ``discriminating`` holds, when ambiguous, the data-frame places where the winner and
         its rivals predict different features (where the robot should look).
-
-    Raises
-    ------
-    ValueError
-        A knob out of range (``threshold`` outside (0, 1]).
-    TypeError
-        ``config`` given together with a separate knob that is not at its default.
     """
-    loose = RecognitionConfig(
-        threshold=threshold,
-        radius_m=radius_m,
-        prerank_keep=prerank_keep,
-        rival_z=rival_z,
-        same_place_agreement=same_place_agreement,
-        same_pose_m=same_pose_m,
-        same_pose_rad=same_pose_rad,
-        slide_ratio=slide_ratio,
-    )
+    knobs = (threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m)
+    loose = RecognitionConfig(*knobs, same_pose_rad, slide_ratio)
     if config is None:
         config = loose
     elif loose != DEFAULT_RECOGNITION:
@@ -424,12 +445,10 @@ same_pose_rad, slide_ratio
     data = occupied_cells(as_points(data_points_xy, name="data_points_xy"), cell_size_m=cell)
     if len(data) < 3:
         return Decision("unrecognized", None, None)
-
     # 1. lost mode: pre-rank with the cheap index, fit only the most promising rooms
     ids = list(candidates)
     if len(ids) > config.prerank_keep:
         ids = prerank(candidates, data, keep=config.prerank_keep)
-
     # 2. all distinct fits of every kept room; 3 and 4: judge them
     hyps = _all_fits(candidates, ids, data, cell, config)
     return _judge(hyps, models=candidates, data=data, config=config)

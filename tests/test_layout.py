@@ -17,15 +17,9 @@ LONG_FUNCTIONS_ALLOWED = {
     "roomrec_core/kernels.py",  # numba kernels: one loop nest each
     "migrations/versions/0001_initial.py",  # the initial schema
 }
-# TODO(issue 8): modules not yet split by their owners.
+# Modules and functions over the limit that are waiting to be split: none.
 MODULES_NOT_YET_SPLIT: set[str] = set()
-# TODO(issue 8): functions over the limit, not yet split. Their signature and public
-# docstring alone take 53 and 57 of the 60 lines: splitting them needs their docstrings
-# condensed or moved (to the module notes), the owner's call.
-FUNCTIONS_NOT_YET_SPLIT = {
-    "roomrec_core/recognize.py:match_hypotheses",
-    "roomrec_core/recognize.py:decide",
-}
+FUNCTIONS_NOT_YET_SPLIT: set[str] = set()
 
 
 def _modules(*packages: str) -> Iterator[Path]:
