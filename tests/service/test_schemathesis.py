@@ -44,6 +44,9 @@ APP = create_app(Settings(db_url=sqlite_url(TMP), merge_interval_s=0, decay_inte
 # default "testserver"; the app is open (no key, no admin token), so no credential is needed.
 BASE_URL = "http://localhost"
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP, headers={"Host": "localhost"})
+# /readyz answers 503 by design while any start-up step runs (tests/service/test_health.py
+# checks when); schemathesis counts every 5xx as a failure, so it is left out here.
+schema = schema.exclude(path="/readyz")
 
 
 @pytest.fixture(scope="module", autouse=True)
