@@ -604,17 +604,22 @@ def _recognized_nearby(
             candidates=(h,),
             reason="tracked-far",
         )
-    h = _moved(tracked, best, confirmed=True)
+    return _confirmed_here(tracked, motion, _moved(tracked, best, confirmed=True), "tracked")
+
+
+def _confirmed_here(tracked: Hypothesis, motion: Motion, h: Hypothesis, reason: str) -> TrackResult:
+    """A recognition of the tracked robot at ``h``, merged at once (and the edge its move
+    into another room measured)."""
     return TrackResult(
         "recognized",
-        best.room_id,
-        best.pose,
-        best.share,
+        h.room_id,
+        h.pose,
+        h.share,
         (h,),
         merge_now=True,
-        new_edge=_crossing(tracked, motion, best.room_id, best.pose),
+        new_edge=_crossing(tracked, motion, h.room_id, h.pose),
         candidates=(h,),
-        reason="tracked",
+        reason=reason,
     )
 
 
@@ -630,29 +635,14 @@ def _loop_closure(
     measured)."""
     if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
         return None
-    for c in (Candidate(decision.room_id, decision.match),):
-        m = c.match
-        if agrees_with_map(edges, tracked, c.room_id, m.pose, motion, config):
-            h = Hypothesis(
-                c.room_id,
-                m.pose,
-                tracked.evidence + m.matched_fraction,
-                True,
-                m.matched_fraction,
-                tracked.scans + 1,
-            )
-            return TrackResult(
-                "recognized",
-                c.room_id,
-                m.pose,
-                m.matched_fraction,
-                (h,),
-                merge_now=True,
-                new_edge=_crossing(tracked, motion, c.room_id, m.pose),
-                candidates=(h,),
-                reason="loop",
-            )
-    return None
+    m = decision.match
+    if not agrees_with_map(edges, tracked, decision.room_id, m.pose, motion, config):
+        return None
+    share = m.matched_fraction
+    h = Hypothesis(
+        decision.room_id, m.pose, tracked.evidence + share, True, share, tracked.scans + 1
+    )
+    return _confirmed_here(tracked, motion, h, "loop")
 
 
 def _stale(
