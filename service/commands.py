@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,13 +34,18 @@ def _serve(args: argparse.Namespace) -> int:
     )
     if not _may_serve(settings, insecure=args.insecure):
         return 2
-    uvicorn.run(
-        create_app(settings),
+    app = create_app(settings)
+    config = uvicorn.Config(
+        app,
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
         log_config=None,  # keep the root logging set up above (uvicorn's would replace it)
+        timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
     )
+    server = uvicorn.Server(config)
+    server.handle_exit = _stop_jobs_first(app, server.handle_exit)  # type: ignore[method-assign]
+    server.run()
     return 0
 
 
@@ -61,6 +67,24 @@ def _may_serve(settings: Any, *, insecure: bool) -> bool:
     if insecure and not is_loopback(settings.host):
         log.warning("--insecure: serving on %s whatever the credentials", settings.host)
     return True
+
+
+# Requests still running this long after SIGTERM are cancelled (then the lifespan waits at
+# most ``service.api.app.JOB_STOP_WAIT_S`` for the jobs): the daemon is gone within 5 s.
+GRACEFUL_SHUTDOWN_S = 2
+
+
+def _stop_jobs_first(app: Any, handle_exit: Callable[[int, Any], None]) -> Callable[..., None]:
+    """uvicorn's signal handler that first tells the running jobs to stop, so an admin
+    request running a job answers within one step instead of holding the shutdown."""
+
+    def handle(sig: int, frame: Any) -> None:
+        state = getattr(app.state, "roomrec", None)
+        if state is not None:
+            state.jobs.guard.stop.set()
+        handle_exit(sig, frame)
+
+    return handle
 
 
 def add_serve(sub: Any) -> None:

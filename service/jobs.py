@@ -1,8 +1,12 @@
 """Background jobs: merging duplicate rooms, and time decay with low-weight pruning.
 
-Each run takes the job's lease in the database first, so when several daemons share
-one database a job runs in only one of them at a time. A run that fails is logged and
-recorded; the next scheduled run tries again. The daemon never dies of a job.
+One run of a job at a time across every daemon on the database and within one daemon
+(:class:`service.job_guard.JobGuard`); a run asked for while another runs is refused
+(``JobBusy``, answered 409). Every run is recorded in ``job_runs``: ``ok``, ``failed`` or
+``refused``. A job stops at its next step (between two merges, between two rooms) when the
+daemon shuts down; each step is one transaction, so a stop leaves no partial state. A run
+that fails is logged and recorded; the next scheduled run tries again. The daemon never dies
+of a job.
 """
 
 from __future__ import annotations
@@ -13,15 +17,17 @@ import os
 import socket
 import uuid
 from collections.abc import Callable
+from datetime import datetime
 from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 
 from roomrec_core import duplicates, tracking
 from roomrec_core import model as core_model
+from service.job_guard import JobGuard, LeaseLost, Run
 from service.metrics import Metrics
 from service.settings import Settings
-from service.store import ModelUpdate, Store, VersionConflict
+from service.store import JobBusy, ModelUpdate, Store, VersionConflict
 
 log = logging.getLogger("roomrec.jobs")
 
@@ -67,16 +73,25 @@ class Jobs:
         self.metrics = metrics
         self.holder = holder or default_holder()
         self.config = settings.maintenance_config()
+        self.guard = JobGuard(store=store, holder=self.holder, ttl_s=settings.job_lease_s)
 
     # ---- on demand -------------------------------------------------------------------
 
     def merge_duplicates(self, *, trigger: str = "admin") -> dict[str, Any]:
-        """Run the duplicate merge now: ``{ran, merged, compared}``."""
-        return self._run(MERGE, trigger, self.find_and_merge, {"merged": 0, "compared": 0})
+        """Run the duplicate merge now: ``{ran, merged, compared, refused_by_map}``;
+        ``JobBusy`` when it runs already."""
+        return self._run(MERGE, trigger, self.find_and_merge)
 
     def decay(self, *, trigger: str = "admin") -> dict[str, Any]:
-        """Run decay and pruning now: ``{ran, rooms, pruned_points}``."""
-        return self._run(DECAY, trigger, self.decay_and_prune, {"rooms": 0, "pruned_points": 0})
+        """Run decay and pruning now: ``{ran, rooms, pruned_points}``; ``JobBusy`` when it
+        runs already."""
+        return self._run(DECAY, trigger, self.decay_and_prune)
+
+    def shutdown(self, timeout_s: float) -> bool:
+        """Tell running jobs to stop at their next step and wait for them, at most
+        ``timeout_s``; True when none runs any more."""
+        self.guard.stop.set()
+        return self.guard.wait_idle(timeout_s)
 
     # ---- on a schedule -----------------------------------------------------------------
 
@@ -91,17 +106,26 @@ class Jobs:
 
     # ---- the jobs ----------------------------------------------------------------------
 
-    def _run(
-        self, name: str, trigger: str, body: Callable[[], dict[str, Any]], idle: dict[str, Any]
+    def _run(self, name: str, trigger: str, body: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+        try:
+            with self.guard.hold(name) as run:
+                # The record is written while the run still holds the job: runs' intervals
+                # in job_runs never overlap.
+                return self._hold_and_run(name, trigger, body, run)
+        except JobBusy as exc:
+            log.info('{"event": "job", "job": "%s", "status": "refused"}', name)
+            self._record(name, trigger, "refused", {"running": exc.holder}, self.store.clock())
+            raise
+
+    def _hold_and_run(
+        self, name: str, trigger: str, body: Callable[[], dict[str, Any]], run: Run
     ) -> dict[str, Any]:
-        if not self.store.try_lease(name, self.holder, ttl_s=self.settings.job_lease_s):
-            self.metrics.job_runs.labels(job=name, status="skipped").inc()
-            log.info('{"event": "job", "job": "%s", "status": "skipped"}', name)
-            return {"ran": False, **idle}
         started = self.store.clock()
         status, detail = "failed", {}
         try:
             detail = body()
+            if run.lost.is_set():
+                raise LeaseLost("the job's lease could not be renewed (database unreachable?)")
             status = "ok"
             return {"ran": True, **detail}
         except Exception as exc:
@@ -109,91 +133,105 @@ class Jobs:
             log.exception("job %s failed; it runs again at its next interval", name)
             raise JobFailed(f"job {name} failed: {type(exc).__name__}: {exc}") from exc
         finally:
-            self.metrics.job_runs.labels(job=name, status=status).inc()
-            try:
-                self.store.record_job_run(
-                    job=name,
-                    holder=self.holder,
-                    trigger=trigger,
-                    status=status,
-                    detail=detail,
-                    started_at=started,
-                )
-                self.store.release_lease(name, self.holder)
-            except Exception:
-                log.exception("could not record the run of job %s", name)
-            log.info(
-                '{"event": "job", "job": "%s", "status": "%s", "trigger": "%s"}',
-                name,
-                status,
-                trigger,
+            if self.guard.stop.is_set():
+                detail = {**detail, "stopped": True}
+            self._record(name, trigger, status, detail, started)
+
+    def _record(
+        self, name: str, trigger: str, status: str, detail: dict[str, Any], started: datetime
+    ) -> None:
+        self.metrics.job_runs.labels(job=name, status=status).inc()
+        try:
+            self.store.record_job_run(
+                job=name,
+                holder=self.holder,
+                trigger=trigger,
+                status=status,
+                detail=detail,
+                started_at=started,
             )
+        except Exception:
+            log.exception("could not record the run of job %s", name)
+        log.info(
+            '{"event": "job", "job": "%s", "status": "%s", "trigger": "%s"}',
+            name,
+            status,
+            trigger,
+        )
+
+    def _stopping(self, job: str) -> bool:
+        """Between two steps: True when the job must stop (after the test pause, if set)."""
+        if self.settings.job_step_pause_s > 0:
+            self.guard.stop.wait(self.settings.job_step_pause_s)
+        return self.guard.should_stop(job)
 
     def find_and_merge(self) -> dict[str, Any]:
-        """The merge job's work (no lease, not recorded): ``{merged, compared}``."""
+        """The merge job's work (no lease, not recorded): ``{merged, compared,
+        refused_by_map}``; it stops between two pairs when :meth:`_stopping` says so."""
         # 1. Every active model, and the pairs the core says are one place.
+        if self._stopping(MERGE):
+            return {"merged": 0, "compared": 0, "refused_by_map": 0}
         states = self.store.active_models()
         n = len(states)
         pairs = self.find_duplicates(
             {rid: st.model for rid, st in states.items()},
             threshold=self.settings.duplicate_threshold,
         )
-        # 2. Merge pair by pair; a room absorbed in this run takes no further part.
+        # 2. Merge pair by pair (one transaction each); a room absorbed in this run takes no
+        # further part.
         gone: set[int] = set()
-        merged = refused = 0
+        counts = {"merged": 0, "refused_by_map": 0, "conflict": 0}
         for pair in pairs:
             if pair.survivor_id in gone or pair.absorbed_id in gone:
                 continue
-            if not tracking.merge_agrees_with_map(
-                self.store.edge_transforms(),
-                pair.survivor_id,
-                pair.absorbed_id,
-                pair.survivor_from_absorbed,
-                self.settings.tracking_config(),
-            ):
-                refused += 1
-                log.info(
-                    '{"event": "merge_refused", "survivor": %d, "absorbed": %d, '
-                    '"why": "the map relates the two rooms by another transform"}',
-                    pair.survivor_id,
-                    pair.absorbed_id,
-                )
-                continue
-            survivor, absorbed = states[pair.survivor_id], states[pair.absorbed_id]
-            model = core_model.merge_models(
-                survivor.model, absorbed.model, pair.survivor_from_absorbed, config=self.config
-            )
-            try:
-                self.store.apply_merge(
-                    survivor=survivor,
-                    absorbed=absorbed,
-                    survivor_from_absorbed=pair.survivor_from_absorbed,
-                    merged=model,
-                )
-            except VersionConflict:
-                log.info(
-                    "rooms %d/%d changed during the merge; next run",
-                    pair.survivor_id,
-                    pair.absorbed_id,
-                )
-                continue
-            gone.add(pair.absorbed_id)
-            merged += 1
-            fresh = self.store.models_of([pair.survivor_id])
-            if pair.survivor_id in fresh:
-                states[pair.survivor_id] = fresh[pair.survivor_id]
+            if self._stopping(MERGE):
+                break
+            outcome = self._merge_pair(pair, states)
+            counts[outcome] += 1
+            if outcome == "merged":
+                gone.add(pair.absorbed_id)
+        return {
+            "merged": counts["merged"],
+            "compared": n * (n - 1) // 2,
+            "refused_by_map": counts["refused_by_map"],
+        }
+
+    def _merge_pair(self, pair: Any, states: dict[int, Any]) -> str:
+        """Merge one duplicate pair: ``"merged"``, ``"refused_by_map"`` or ``"conflict"``."""
+        sid, aid, tf = pair.survivor_id, pair.absorbed_id, pair.survivor_from_absorbed
+        if not tracking.merge_agrees_with_map(
+            self.store.edge_transforms(), sid, aid, tf, self.settings.tracking_config()
+        ):
             log.info(
-                '{"event": "merge", "survivor": %d, "absorbed": %d}',
-                pair.survivor_id,
-                pair.absorbed_id,
+                '{"event": "merge_refused", "survivor": %d, "absorbed": %d, '
+                '"why": "the map relates the two rooms by another transform"}',
+                sid,
+                aid,
             )
-        return {"merged": merged, "compared": n * (n - 1) // 2, "refused_by_map": refused}
+            return "refused_by_map"
+        survivor, absorbed = states[sid], states[aid]
+        model = core_model.merge_models(survivor.model, absorbed.model, tf, config=self.config)
+        try:
+            self.store.apply_merge(
+                survivor=survivor, absorbed=absorbed, survivor_from_absorbed=tf, merged=model
+            )
+        except VersionConflict:
+            log.info("rooms %d/%d changed during the merge; next run", sid, aid)
+            return "conflict"
+        fresh = self.store.models_of([sid])
+        if sid in fresh:
+            states[sid] = fresh[sid]
+        log.info('{"event": "merge", "survivor": %d, "absorbed": %d}', sid, aid)
+        return "merged"
 
     def decay_and_prune(self) -> dict[str, Any]:
-        """The decay job's work (no lease, not recorded): ``{rooms, pruned_points}``."""
+        """The decay job's work (no lease, not recorded): ``{rooms, pruned_points}``; it
+        stops between two rooms when :meth:`_stopping` says so."""
         now_s = self.store.clock().timestamp()
         rooms = pruned = 0
         for rid, state in self.store.active_models().items():
+            if self._stopping(DECAY):
+                break
             model = core_model.apply_decay(state.model, now_s=now_s, config=self.config)
             if len(model) == len(state.model):
                 continue

@@ -237,7 +237,21 @@ class Settings(BaseSettings):
         0.7, gt=0, le=1, description="Share of points two models must match to be duplicates."
     )
     job_lease_s: float = Field(
-        600.0, gt=0, description="How long a daemon holds a job's lease before others may run it."
+        30.0,
+        gt=0,
+        le=3600,
+        description="SQLite: a job's lease lasts this long past its holder's last renewal "
+        "(renewed every few seconds while the job runs), so a job a killed daemon was running "
+        "can run again this long after, seconds. PostgreSQL holds an advisory lock instead, "
+        "released when the holder's connection goes.",
+    )
+
+    job_step_pause_s: float = Field(
+        0.0,
+        ge=0,
+        le=60,
+        description="For tests only: a job pauses this long before each step (between two "
+        "merges, between two rooms), so that a test can stop or kill a daemon mid-job, seconds.",
     )
 
     # Access.

@@ -34,6 +34,10 @@ from service.workers import Workers
 
 log = logging.getLogger("roomrec")
 
+# How long the shutdown waits for running jobs to stop, seconds (a container's stop timeout
+# is 10 s; uvicorn's graceful shutdown, see ``roomrec serve``, takes its share before).
+JOB_STOP_WAIT_S = 1.5
+
 DESCRIPTION = (
     "World model for mobile robots: recognizes which known room a robot is in from a "
     "360-degree scan of vertical edges, returns its pose, maintains weighted room models "
@@ -124,6 +128,9 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
         try:
             yield
         finally:
+            # Running jobs stop at their next step (each is one transaction); wait briefly.
+            if not await asyncio.to_thread(state.jobs.shutdown, JOB_STOP_WAIT_S):
+                log.warning("a job still runs after %.0f s; stopping anyway", JOB_STOP_WAIT_S)
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await task

@@ -52,6 +52,14 @@ ERRORS: dict[int | str, dict[str, Any]] = {
     **UNAVAILABLE,
 }
 
+JOB_BUSY: dict[int | str, dict[str, Any]] = {
+    409: {
+        "model": ErrorOut,
+        "description": "The job is already running, in this daemon or another on the database "
+        "(one run at a time; this run is recorded as `refused`): `detail` names its holder",
+    },
+}
+
 
 def _location(loc: tuple[Any, ...] | list[Any]) -> str:
     parts = [str(p) for p in loc]

@@ -272,13 +272,17 @@ class MergeJobOut(BaseModel):
         description="Duplicate pairs not merged because the map's edge transforms relate the "
         "two rooms differently (look-alike places, not one place).",
     )
-    ran: bool = Field(description="False when another daemon holds the job's lease.")
+    ran: bool = Field(
+        description="Always true: a run refused because the job is running answers 409."
+    )
 
 
 class DecayJobOut(BaseModel):
     rooms: int = Field(description="Rooms whose model changed.")
     pruned_points: int
-    ran: bool = Field(description="False when another daemon holds the job's lease.")
+    ran: bool = Field(
+        description="Always true: a run refused because the job is running answers 409."
+    )
 
 
 class MergeOut(BaseModel):

@@ -20,3 +20,23 @@ class Conflict(RuntimeError):
 
 class VersionConflict(RuntimeError):
     """A room changed between reading its model and writing the update: retry."""
+
+
+class JobBusy(Conflict):
+    """A job already runs (in this daemon or another on the database): answered 409.
+
+    Parameters
+    ----------
+    job : str
+        The job's name.
+    holder : str or None
+        Who runs it (``host:pid:daemon/run``), when known.
+    """
+
+    def __init__(self, job: str, holder: str | None) -> None:
+        self.job, self.holder = job, holder
+        who = f"held by {holder}" if holder else "held by another daemon"
+        super().__init__(
+            f"job {job} is already running ({who}); one run at a time: try again when it "
+            "is done (GET /v1/admin/stats shows the last runs)"
+        )

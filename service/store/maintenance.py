@@ -1,15 +1,14 @@
-"""Maintenance: merges of duplicate rooms, maintained models, job leases and runs, health
-and statistics."""
+"""Maintenance: merges of duplicate rooms, maintained models, job runs, health and statistics
+(the jobs' leases: ``leases``)."""
 
 from __future__ import annotations
 
 import json
 from dataclasses import replace
-from datetime import datetime, timedelta
+from datetime import datetime
 from typing import Any
 
-from sqlalchemy import delete, func, insert, or_, select, text, update
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy import func, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from roomrec_core import Pose2, RoomModel
@@ -93,37 +92,7 @@ class MaintenanceStore(StoreBase):
                 )
             )
 
-    # ---- job leases and runs ---------------------------------------------------------
-
-    def try_lease(self, name: str, holder: str, *, ttl_s: float) -> bool:
-        """Take job ``name``'s lease for ``ttl_s`` unless another holder has a live one."""
-        now = self.clock()
-        expires = now + timedelta(seconds=ttl_s)
-        try:
-            with self.writing() as s:
-                res = s.execute(
-                    update(t.JobLease)
-                    .where(
-                        t.JobLease.name == name,
-                        or_(t.JobLease.expires_at < now, t.JobLease.holder == holder),
-                    )
-                    .values(holder=holder, expires_at=expires)
-                    .execution_options(synchronize_session=False)
-                )
-                if res.rowcount == 1:  # type: ignore[attr-defined]
-                    return True
-                if s.get(t.JobLease, name) is not None:
-                    return False
-                s.execute(insert(t.JobLease).values(name=name, holder=holder, expires_at=expires))
-                return True
-        except IntegrityError:
-            return False
-
-    def release_lease(self, name: str, holder: str) -> None:
-        with self.writing() as s:
-            s.execute(
-                delete(t.JobLease).where(t.JobLease.name == name, t.JobLease.holder == holder)
-            )
+    # ---- job runs ---------------------------------------------------------
 
     def record_job_run(
         self,

@@ -179,7 +179,7 @@ class JobRun(Base):
     job: Mapped[str] = mapped_column(String(50), index=True)
     holder: Mapped[str] = mapped_column(String(100))
     trigger: Mapped[str] = mapped_column(String(20))  # "schedule" or "admin"
-    status: Mapped[str] = mapped_column(String(20))  # "ok", "failed", "skipped"
+    status: Mapped[str] = mapped_column(String(20))  # "ok", "failed", "refused"
     detail: Mapped[str] = mapped_column(Text)
     started_at: Mapped[datetime] = mapped_column(UTCDateTime)
     finished_at: Mapped[datetime] = mapped_column(UTCDateTime)

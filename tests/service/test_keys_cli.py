@@ -63,11 +63,15 @@ def test_keys_refuse_a_taken_name_an_unknown_role_and_an_unknown_key(
 
 @pytest.fixture
 def served(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
-    """Calls of uvicorn.run (which does not run)."""
+    """The servers `roomrec serve` starts (which do not run): ``{host, port}`` each."""
     import uvicorn
 
     calls: list[dict[str, Any]] = []
-    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append(kw))
+
+    def run(server: uvicorn.Server, sockets: object = None) -> None:
+        calls.append({"host": server.config.host, "port": server.config.port})
+
+    monkeypatch.setattr(uvicorn.Server, "run", run)
     for name in list(os.environ):
         if name.startswith("ROOMREC_") and name != "ROOMREC_TEST_PG_URL":
             monkeypatch.delenv(name)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import timedelta
@@ -18,7 +20,7 @@ from service import db
 from service.jobs import Jobs
 from service.metrics import Metrics
 from service.settings import Settings
-from service.store import Invalid, ModelUpdate, Store, VersionConflict
+from service.store import Invalid, JobBusy, ModelUpdate, Store, VersionConflict
 from tests.support import FakeClock, found_room, make_client, room_points, separated_points
 
 pytestmark = pytest.mark.postgres
@@ -80,21 +82,46 @@ def test_stale_model_update_is_refused(store: Store) -> None:
     assert store.get_room(room_id).record.version == 2
 
 
-def test_lease_is_exclusive_until_it_expires(store: Store, clock: FakeClock) -> None:
-    assert store.try_lease("decay", "daemon-a", ttl_s=60)
-    assert not store.try_lease("decay", "daemon-b", ttl_s=60)
-    assert store.try_lease("decay", "daemon-a", ttl_s=60)  # renewal by the holder
-    assert store.try_lease("merge-duplicates", "daemon-b", ttl_s=60)  # another job
-    clock.advance(61)
-    assert store.try_lease("decay", "daemon-b", ttl_s=60)  # expired: taken over
-    store.release_lease("decay", "daemon-b")
-    assert store.try_lease("decay", "daemon-a", ttl_s=60)
+def test_a_job_lease_is_exclusive_and_not_taken_again_by_its_own_holder(store: Store) -> None:
+    held = store.take_job("decay", "daemon-a/1", ttl_s=30)
+    with pytest.raises(JobBusy, match="daemon-a/1") as busy:
+        store.take_job("decay", "daemon-b/1", ttl_s=30)
+    assert busy.value.holder == "daemon-a/1"
+    with pytest.raises(JobBusy):  # its own holder does not enter it again
+        store.take_job("decay", "daemon-a/1", ttl_s=30)
+    other = store.take_job("merge-duplicates", "daemon-b/1", ttl_s=30)  # another job
+    assert held.renew()
+    held.release()
+    store.take_job("decay", "daemon-b/2", ttl_s=30).release()
+    other.release()
 
 
-def test_job_skips_while_another_daemon_holds_its_lease(store: Store) -> None:
-    assert store.try_lease("decay", "other-daemon", ttl_s=600)
-    out = _jobs(store).decay()
-    assert out == {"ran": False, "rooms": 0, "pruned_points": 0}
+def test_a_sqlite_lease_expires_on_the_database_clock_unless_renewed(
+    store: Store, clock: FakeClock
+) -> None:
+    if store.engine.dialect.name != "sqlite":
+        pytest.skip("PostgreSQL holds an advisory lock, released with its connection")
+    dead = store.take_job("decay", "killed/1", ttl_s=0.3)
+    clock.advance(3600)  # the daemon's clock does not matter, the database's does
+    with pytest.raises(JobBusy):
+        store.take_job("decay", "daemon-b/1", ttl_s=30)
+    time.sleep(0.4)
+    alive = store.take_job("decay", "daemon-b/1", ttl_s=30)
+    assert not dead.renew()  # the dead holder's lease is gone: it cannot renew it
+    dead.release()  # nor release the new holder's
+    with pytest.raises(JobBusy, match="daemon-b/1"):
+        store.take_job("decay", "daemon-c/1", ttl_s=30)
+    alive.release()
+
+
+def test_a_run_is_refused_and_recorded_while_another_daemon_holds_the_job(store: Store) -> None:
+    held = store.take_job("decay", "other-daemon/1", ttl_s=30)
+    with pytest.raises(JobBusy, match="other-daemon/1"):
+        _jobs(store).decay()
+    held.release()
+    runs = store.stats()["last_job_runs"]["decay"]
+    assert runs["status"] == "refused"
+    assert runs["detail"] == {"running": "other-daemon/1"}
 
 
 def test_failing_job_is_recorded_and_runs_again_next_time(
@@ -281,13 +308,10 @@ def test_merge_job_failure_is_answered_with_detail(tmp_path: Path) -> None:
 
 
 def test_two_daemons_starting_a_job_at_once_run_it_once(store: Store) -> None:
-    import threading
-    import time
-
     runs: list[str] = []
     daemons = [_jobs(store), _jobs(store)]
     for name, jobs in zip(("a", "b"), daemons, strict=True):
-        jobs.holder = name
+        jobs.holder = jobs.guard.holder = name
 
         def slow(name: str = name) -> dict[str, int]:
             runs.append(name)
@@ -296,11 +320,14 @@ def test_two_daemons_starting_a_job_at_once_run_it_once(store: Store) -> None:
 
         jobs.decay_and_prune = slow  # type: ignore[method-assign]
     start = threading.Barrier(2)
-    results: list[dict[str, object]] = []
+    results: list[object] = []
 
     def go(jobs: Jobs) -> None:
         start.wait()
-        results.append(jobs.decay(trigger="schedule"))
+        try:
+            results.append(jobs.decay(trigger="schedule")["ran"])
+        except JobBusy as exc:
+            results.append(exc)
 
     threads = [threading.Thread(target=go, args=(j,)) for j in daemons]
     for t in threads:
@@ -308,7 +335,52 @@ def test_two_daemons_starting_a_job_at_once_run_it_once(store: Store) -> None:
     for t in threads:
         t.join()
     assert len(runs) == 1
-    assert sorted(bool(r["ran"]) for r in results) == [False, True]
+    assert results.count(True) == 1
+    (refused,) = [r for r in results if isinstance(r, JobBusy)]
+    assert refused.holder is not None and refused.holder.startswith(runs[0] + "/")
+
+
+def test_two_threads_of_one_daemon_never_run_a_job_together(store: Store) -> None:
+    jobs = _jobs(store)
+    inside = threading.Event()
+    release = threading.Event()
+
+    def slow() -> dict[str, int]:
+        inside.set()
+        release.wait(5)
+        return {"rooms": 0, "pruned_points": 0}
+
+    jobs.decay_and_prune = slow  # type: ignore[method-assign]
+    first = threading.Thread(target=jobs.decay)
+    first.start()
+    assert inside.wait(5)
+    with pytest.raises(JobBusy, match="me/"):
+        jobs.decay()
+    release.set()
+    first.join()
+    assert jobs.decay()["ran"] is True
+
+
+def test_shutdown_stops_a_merge_between_two_pairs(store: Store) -> None:
+    rng = np.random.default_rng(8)
+    rooms = [found_room(store, room_points(rng) + 40.0 * i, robot=f"r{i}") for i in range(4)]
+    pairs = [Pair(rooms[0], r, Pose2()) for r in rooms[1:]]
+    jobs = _jobs(store)
+    jobs.find_duplicates = lambda models, *, threshold: pairs
+    merges: list[int] = []
+    apply_merge = store.apply_merge
+
+    def counted(**kwargs: object) -> None:
+        merges.append(1)
+        apply_merge(**kwargs)  # type: ignore[arg-type]
+        jobs.guard.stop.set()  # the daemon stops during the first merge
+
+    store.apply_merge = counted  # type: ignore[method-assign]
+    out = jobs.merge_duplicates()
+    assert out["merged"] == 1 and len(merges) == 1
+    assert len(store.list_rooms()) == 3  # one merge, complete; the others not begun
+    assert store.stats()["last_job_runs"]["merge-duplicates"]["detail"]["stopped"] is True
+    assert jobs.shutdown(1.0)
 
 
 def test_migration_0003_stores_a_lost_robots_hint_as_null(db_url: str) -> None:

@@ -9,18 +9,18 @@ from service.api import convert
 from service.api import schemas as s
 from service.api.auth import ADMIN, VIEWER
 from service.api.deps import JobsDep, StoreDep
-from service.api.errors import ERRORS
+from service.api.errors import ERRORS, JOB_BUSY
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"], responses=ERRORS)
 
 
-@router.post("/jobs/merge-duplicates", dependencies=[ADMIN])
+@router.post("/jobs/merge-duplicates", dependencies=[ADMIN], responses=JOB_BUSY)
 async def run_merge_duplicates(jobs: JobsDep) -> s.MergeJobOut:
     """Run the duplicate merge now and answer when it is done."""
     return s.MergeJobOut(**await run_in_threadpool(jobs.merge_duplicates, trigger="admin"))
 
 
-@router.post("/jobs/decay", dependencies=[ADMIN])
+@router.post("/jobs/decay", dependencies=[ADMIN], responses=JOB_BUSY)
 async def run_decay(jobs: JobsDep) -> s.DecayJobOut:
     """Apply time decay and low-weight pruning now."""
     return s.DecayJobOut(**await run_in_threadpool(jobs.decay, trigger="admin"))
