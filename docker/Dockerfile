@@ -1,39 +1,58 @@
 # roomrec daemon image. Build from the repository root:
-#   docker build -f docker/Dockerfile -t roomrec .
-FROM python:3.11-slim
+#   docker build -f docker/Dockerfile -t roomrec:1 .
+# Two stages: the builder makes the project's wheel; the runtime installs it (no sources, no
+# build tools) and compiles the recognition kernels, as the user that runs the daemon, into
+# the cache the daemon loads at start.
 
+# ---- builder: the wheel (migrations/ goes in as the package roomrec_migrations) -----------
+FROM python:3.11.11-slim-bookworm AS builder
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+COPY pyproject.toml README.md /src/
+COPY roomrec_core /src/roomrec_core
+COPY service /src/service
+COPY roomrec_eval /src/roomrec_eval
+COPY roomrec_client /src/roomrec_client
+COPY migrations /src/migrations
+RUN ln -s migrations /src/roomrec_migrations \
+    && pip wheel --no-deps --wheel-dir /wheels /src
+
+# ---- runtime ----------------------------------------------------------------------------------
+FROM python:3.11.11-slim-bookworm AS runtime
+# NUMBA_CPU_NAME=generic: the kernels cached at build time stay valid on any x86-64 host
+# (numba would otherwise recompile them for the host's CPU at the first start).
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
     ROOMREC_HOST=0.0.0.0 \
     ROOMREC_PORT=8080 \
-    NUMBA_CACHE_DIR=/app/.numba-cache
+    NUMBA_CACHE_DIR=/opt/roomrec/numba-cache \
+    NUMBA_CPU_NAME=generic
 
-WORKDIR /app
-# Build the wheel from the sources (migrations/ goes in as the package roomrec_migrations)
-# and install it with the postgres extra; the sources are not kept in the image.
-COPY pyproject.toml README.md /tmp/src/
-COPY roomrec_core /tmp/src/roomrec_core
-COPY service /tmp/src/service
-COPY roomrec_eval /tmp/src/roomrec_eval
-COPY migrations /tmp/src/migrations
-RUN ln -s migrations /tmp/src/roomrec_migrations \
-    && pip wheel --no-deps --wheel-dir /tmp/wheels /tmp/src \
-    && pip install "$(ls /tmp/wheels/roomrec-*.whl)[postgres]" \
-    && rm -rf /tmp/src /tmp/wheels
-# Compile the recognition kernels into the image (the daemon would do it on start-up).
-RUN python -c "from roomrec_core import kernels; kernels.warm_up()" \
-    && chmod -R a+rX "$NUMBA_CACHE_DIR"
-
+# The user first, so that the kernel cache is its own.
 RUN useradd --system --uid 10001 --home-dir /data --shell /usr/sbin/nologin roomrec \
-    && mkdir -p /data && chown roomrec /data
+    && mkdir -p /data "$NUMBA_CACHE_DIR" \
+    && chown roomrec:roomrec /data "$NUMBA_CACHE_DIR"
+COPY --from=builder /wheels /tmp/wheels
+RUN pip install "$(ls /tmp/wheels/roomrec-*.whl)[postgres]" \
+    && rm -rf /tmp/wheels
+
 USER roomrec
+# Compile every recognition kernel into $NUMBA_CACHE_DIR as the runtime user: the daemon
+# loads them from there at start (0.2 s) instead of compiling them (6 s).
+RUN python -c "from roomrec_core import kernels; kernels.warm_up()" \
+    && test -n "$(ls -A "$NUMBA_CACHE_DIR")"
+
+WORKDIR /data
 VOLUME ["/data"]
 EXPOSE 8080
 
+# Ready (migrated, kernels loaded, pending scans processed, the database takes a write).
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
-    CMD ["python", "-c", "import urllib.request,sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:8080/healthz', timeout=4).status != 200)"]
+    CMD ["python", "-c", "import urllib.request,sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:8080/readyz', timeout=4).status != 200)"]
 
+# The daemon stops within 5 s of SIGTERM (running jobs stop at their next step).
+STOPSIGNAL SIGTERM
 # Listening on 0.0.0.0, the daemon starts only protected: an API key in the database
 # (docker run ... roomrec keys create --db /data/roomrec.db --role admin --name ops) or
 # ROOMREC_ADMIN_TOKEN; otherwise it exits saying so (append --insecure to serve openly).
