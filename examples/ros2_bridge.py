@@ -3,7 +3,7 @@
 UNTESTED HERE: no ROS 2 runtime can be installed on the machines this project is built on, so
 this node has never run. Its pure-Python parts are tested: the station cut
 (``roomrec_core.stations``, ``tests/core/test_stations.py``), the message conversions
-(``roomrec_eval.bag``, ``tests/eval/test_bag.py``) and the client (``tests/client``).
+(``roomrec_eval.bag_reader``, ``tests/eval/test_bag.py``) and the client (``tests/client``).
 
 It subscribes to a ``sensor_msgs/msg/LaserScan`` and a ``nav_msgs/msg/Odometry`` topic, keeps
 the scans of the last few metres with their odometry poses, and every ``spacing_m`` of travel
@@ -24,7 +24,7 @@ import numpy as np
 from roomrec_client import ApiError, Client
 from roomrec_core.geometry import Pose2
 from roomrec_core.stations import LaserScan2D, interpolate_poses, station_views, travelled_m
-from roomrec_eval.bag import pose_of, scan_of
+from roomrec_eval.bag_reader import pose_of, scan_of
 
 try:  # rclpy and the message packages come with a ROS 2 installation, not with pip
     import rclpy

@@ -18,159 +18,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from roomrec_client import ApiError, Client, ServerUnavailable
-from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core.geometry import Pose2
 from roomrec_core.stations import LaserScan2D, StationView, interpolate_poses, station_views
+from roomrec_eval.bag_reader import BagError, BagStream, read_bag
+from roomrec_eval.laser_mount import FrameError, Mount, frame_name, mount_of
 
-SCAN_TYPE = "sensor_msgs/msg/LaserScan"
-ODOM_TYPE = "nav_msgs/msg/Odometry"
-
-
-class BagError(ValueError):
-    """A bag that cannot be imported; the message says why and what the bag holds."""
-
-
-@dataclass(frozen=True)
-class BagStream:
-    """What a bag holds for the import: the scans and the odometry, in time order.
-
-    Attributes
-    ----------
-    scans : list of LaserScan2D
-        The laser scans (times in seconds since the epoch).
-    odom_t_s : ndarray, shape (n,)
-        Times of the odometry poses, seconds since the epoch.
-    odom : list of Pose2
-        ``odom_from_base`` at those times.
-    """
-
-    scans: list[LaserScan2D]
-    odom_t_s: FloatArray
-    odom: list[Pose2]
-
-
-def yaw_of(q: Any) -> float:
-    """The heading (rotation about z, radians) of a quaternion with ``x, y, z, w``."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def _stamp_s(msg: Any, record_ns: int) -> float:
-    stamp = msg.header.stamp
-    sec = getattr(stamp, "sec", 0)
-    nsec = getattr(stamp, "nanosec", getattr(stamp, "nsec", 0))
-    return float(sec) + float(nsec) * 1e-9 if (sec or nsec) else record_ns * 1e-9
-
-
-def scan_of(msg: Any, t_s: float) -> LaserScan2D:
-    """A ``sensor_msgs/msg/LaserScan`` as a :class:`LaserScan2D` (its own beam geometry)."""
-    ranges = np.asarray(msg.ranges, dtype=np.float64)
-    return LaserScan2D(
-        t_s,
-        ranges_m=ranges,
-        angle_min_rad=float(msg.angle_min),
-        angle_increment_rad=float(msg.angle_increment),
-        range_min_m=float(msg.range_min),
-        range_max_m=float(msg.range_max),
-    )
-
-
-def pose_of(msg: Any) -> Pose2:
-    """The planar pose of a ``nav_msgs/msg/Odometry`` (``pose.pose``, REP-103)."""
-    p = msg.pose.pose
-    return Pose2(float(p.position.x), float(p.position.y), yaw_of(p.orientation))
-
-
-def _reader_path(path: Path) -> Path:
-    """rosbag2 is a directory; a ``.db3``/``.mcap`` file beside a ``metadata.yaml`` is too."""
-    if (
-        path.is_file()
-        and path.suffix in {".db3", ".mcap"}
-        and (path.parent / "metadata.yaml").is_file()
-    ):
-        return path.parent
-    return path
-
-
-def _topics(connections: list[Any]) -> str:
-    listed = sorted({(c.topic, c.msgtype) for c in connections})
-    return ", ".join(f"{t} ({m})" for t, m in listed) or "none"
-
-
-def _connections(reader: Any, topic: str, msgtype: str, what: str) -> list[Any]:
-    """The connections of ``topic``; a BagError naming the bag's topics if it is not there or
-    carries another type."""
-    found = [c for c in reader.connections if c.topic == topic]
-    if not found:
-        raise BagError(
-            f"the bag has no topic {topic}; pass {what} one of its topics: "
-            f"{_topics(reader.connections)}"
-        )
-    wrong = sorted({c.msgtype for c in found if c.msgtype != msgtype})
-    if wrong:
-        raise BagError(f"topic {topic} carries {', '.join(wrong)}, not {msgtype}")
-    return found
-
-
-def read_bag(path: str | Path, *, scan_topic: str, odom_topic: str) -> BagStream:
-    """Read the scans and the odometry of a bag (see the module docstring).
-
-    Raises
-    ------
-    BagError
-        When the bag is missing, unreadable (truncated, corrupt), lacks a topic or carries
-        another message type on it, or holds no scan or no odometry.
-    """
-    path = _reader_path(Path(path))
-    if not path.exists():
-        raise BagError(f"no bag at {path}; pass a .bag file or a rosbag2 directory")
-    try:
-        scans, odom = _read_messages(path, scan_topic, odom_topic)
-    except BagError:
-        raise
-    except ImportError as exc:
-        raise BagError("reading bags needs rosbags: pip install 'roomrec[bags]'") from exc
-    except Exception as exc:  # the readers raise many kinds on a truncated or corrupt bag
-        raise BagError(f"{path} cannot be read as a ROS bag ({type(exc).__name__}: {exc})") from exc
-    if not scans:
-        raise BagError(f"no LaserScan message on {scan_topic}")
-    if not odom:
-        raise BagError(f"no Odometry message on {odom_topic}")
-    odom.sort(key=lambda tp: tp[0])
-    scans.sort(key=lambda s: s.t_s)
-    return BagStream(scans, np.array([t for t, _ in odom]), [p for _, p in odom])
-
-
-def _read_messages(
-    path: Path, scan_topic: str, odom_topic: str
-) -> tuple[list[LaserScan2D], list[tuple[float, Pose2]]]:
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    scans: list[LaserScan2D] = []
-    odom: list[tuple[float, Pose2]] = []
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-        laser = _connections(reader, scan_topic, SCAN_TYPE, "--scan-topic")
-        wheels = _connections(reader, odom_topic, ODOM_TYPE, "--odom-topic")
-        for conn, record_ns, raw in reader.messages(connections=laser + wheels):
-            msg = reader.deserialize(raw, conn.msgtype)
-            t_s = _stamp_s(msg, record_ns)
-            if conn.topic == scan_topic:
-                scans.append(scan_of(msg, t_s))
-            else:
-                odom.append((t_s, pose_of(msg)))
-    return scans, odom
+__all__ = ["BagError", "BagStream", "Cut", "bag_views", "laser_mounts", "read_bag", "send_views"]
 
 
 def bag_views(
@@ -180,37 +42,98 @@ def bag_views(
     window_m: float = 3.0,
     view_range_m: float = 16.0,
     base_from_laser: Pose2 | None = None,
+    base_frame: str | None = None,
+    span_s: tuple[float, float] | None = None,
 ) -> list[StationView]:
     """Cut a bag's stream into station views with the odometry between them.
 
-    Scans outside the time span of the odometry (which cannot be interpolated) are left out.
+    The scans are put into the robot's base frame first (:func:`laser_mounts`), so that the
+    views are the robot's whatever the laser's mounting. Scans outside the time span of the
+    odometry (which cannot be interpolated), or of ``span_s`` when given, are left out.
+
+    Parameters
+    ----------
+    stream : BagStream
+    spacing_m, window_m, view_range_m : float
+        The cut (:func:`roomrec_core.stations.station_views`): travel between stations,
+        travel gathered before and after one, the range of a view; metres.
+    base_from_laser, base_frame
+        Where the laser sits (:func:`laser_mounts`).
+    span_s : (float, float), optional
+        Only the scans within these times (seconds since the epoch).
 
     Raises
     ------
     BagError
-        When no scan falls within the odometry's time span, or every range is invalid.
+        When no scan falls within the time span, every range is invalid, or the laser cannot
+        be placed on the robot.
     """
     t0, t1 = float(stream.odom_t_s[0]), float(stream.odom_t_s[-1])
-    scans = [s for s in stream.scans if t0 <= s.t_s <= t1]
-    if not scans:
+    if span_s is not None:
+        t0, t1 = max(t0, span_s[0]), min(t1, span_s[1])
+    keep = [k for k, s in enumerate(stream.scans) if t0 <= s.t_s <= t1]
+    if not keep:
         raise BagError(
             f"no scan falls within the odometry's time span ({t0:.3f} to {t1:.3f} s); "
             "are the topics from the same run?"
         )
-    if sum(len(s.points()) for s in scans) == 0:
+    if sum(len(stream.scans[k].points()) for k in keep) == 0:
         raise BagError(
-            f"every range of the {len(scans)} scans is invalid (NaN, inf or outside "
+            f"every range of the {len(keep)} scans is invalid (NaN, inf or outside "
             "[range_min, range_max)): nothing to see"
         )
+    mounts = laser_mounts(stream, base_from_laser=base_from_laser, base_frame=base_frame)
+    frames = stream.scan_frames or ("",) * len(stream.scans)
+    scans = [in_base_frame(stream.scans[k], mounts[frames[k]]) for k in keep]
     poses = interpolate_poses([s.t_s for s in scans], stream.odom_t_s, stream.odom)
     return station_views(
-        scans,
-        poses,
-        spacing_m=spacing_m,
-        window_m=window_m,
-        view_range_m=view_range_m,
-        base_from_laser=base_from_laser,
+        scans, poses, spacing_m=spacing_m, window_m=window_m, view_range_m=view_range_m
     )
+
+
+def laser_mounts(
+    stream: BagStream, *, base_from_laser: Pose2 | None = None, base_frame: str | None = None
+) -> dict[str, Mount | None]:
+    """Where each laser frame of the scans sits on the robot (None: at the base's origin).
+
+    ``base_from_laser``, when given, places every scan. Otherwise a bag with ``/tf_static``
+    places each scan's ``header.frame_id`` on ``base_frame`` (by default the odometry's
+    ``child_frame_id``, else ``base_link``) through its static transforms
+    (:func:`roomrec_eval.laser_mount.mount_of`); a scan in the base frame itself, or with no
+    frame, needs none. A bag without ``/tf_static`` has its laser at the base's origin.
+
+    Raises
+    ------
+    BagError
+        When the static transforms cannot place a laser frame on the base (no chain, a tilted
+        scan plane), or ``base_frame`` is asked for and the bag has no ``/tf_static``.
+    """
+    frames = set(stream.scan_frames) or {""}
+    if base_from_laser is not None:
+        return {f: Mount.from_pose(base_from_laser) for f in frames}
+    base = frame_name(base_frame or stream.base_frame or "base_link")
+    out: dict[str, Mount | None] = {f: None for f in frames}
+    lasers = sorted(f for f in frames if f and f != base)
+    if not stream.static_transforms:
+        if base_frame is not None and lasers:
+            raise BagError(
+                f"the bag has no /tf_static to place the laser frame {lasers[0]} on {base}; "
+                "pass --laser-pose X Y THETA, or leave out --base-frame"
+            )
+        return out
+    for laser in lasers:
+        try:
+            out[laser] = mount_of(stream.static_transforms, base, laser)
+        except FrameError as exc:
+            raise BagError(f"{exc}; pass --base-frame or --laser-pose X Y THETA") from exc
+    return out
+
+
+def in_base_frame(scan: LaserScan2D, mount: Mount | None) -> LaserScan2D:
+    """``scan``'s points in the robot's base frame (``scan`` itself when ``mount`` is None)."""
+    if mount is None:
+        return scan
+    return LaserScan2D(scan.t_s, points_xy=mount.apply(scan.points()))
 
 
 def view_records(views: list[StationView]) -> Iterator[dict[str, Any]]:
@@ -319,24 +242,11 @@ def add_parser(sub: Any) -> None:
         help="cut a ROS bag (rosbag1, rosbag2 SQLite3 or MCAP) into station views, send them",
         description=__doc__.split("\n\n")[0] if __doc__ else None,
     )
-    p.add_argument("path", help="a .bag file or a rosbag2 directory")
-    p.add_argument("--scan-topic", default="/scan", help="sensor_msgs/msg/LaserScan topic")
-    p.add_argument("--odom-topic", default="/odom", help="nav_msgs/msg/Odometry topic")
+    add_cut_arguments(p)
     p.add_argument("--robot-id", default="r1", help="the robot_id of the scans")
     p.add_argument("--url", default="http://127.0.0.1:8080", help="the daemon")
     p.add_argument("--api-key", default=None, help="sent as Authorization: Bearer <key>")
     p.add_argument("--mode", default="localize", choices=["localize", "query", "new_room"])
-    p.add_argument("--spacing-m", type=float, default=2.0, help="travel between views (m)")
-    p.add_argument("--window-m", type=float, default=3.0, help="travel pasted into a view (m)")
-    p.add_argument("--view-range-m", type=float, default=16.0, help="range of a view (m)")
-    p.add_argument(
-        "--laser-pose",
-        type=float,
-        nargs=3,
-        default=None,
-        metavar=("X", "Y", "THETA"),
-        help="the laser in the robot's frame (m, m, rad); default: at the odometry's origin",
-    )
     p.add_argument(
         "--taken-at",
         default="shifted",
@@ -349,17 +259,77 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def add_cut_arguments(p: argparse.ArgumentParser) -> None:
+    """The bag, its topics, where its laser sits and the cut: ``import bag`` and ``eval bag``
+    read a bag alike (:class:`Cut`)."""
+    p.add_argument("path", help="a .bag file or a rosbag2 directory")
+    p.add_argument("--scan-topic", default="/scan", help="sensor_msgs/msg/LaserScan topic")
+    p.add_argument("--odom-topic", default="/odom", help="nav_msgs/msg/Odometry topic")
+    p.add_argument("--spacing-m", type=float, default=2.0, help="travel between views (m)")
+    p.add_argument("--window-m", type=float, default=3.0, help="travel pasted into a view (m)")
+    p.add_argument("--view-range-m", type=float, default=16.0, help="range of a view (m)")
+    p.add_argument(
+        "--base-frame",
+        default=None,
+        help="the robot's frame the scans go into through /tf_static (REP-105: base_link or "
+        "base_footprint); default: the odometry's child_frame_id, else base_link",
+    )
+    p.add_argument(
+        "--laser-pose",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "THETA"),
+        help="the laser in the robot's frame (m, m, rad), instead of /tf_static; without "
+        "either, the laser is at the odometry's origin",
+    )
+
+
+@dataclass(frozen=True)
+class Cut:
+    """How a bag becomes station views: the cut and where the laser sits (:func:`bag_views`).
+
+    Attributes
+    ----------
+    spacing_m, window_m, view_range_m : float
+        Travel between stations, travel gathered before and after one, a view's range.
+    base_from_laser : Pose2, optional
+        The laser on the robot, instead of ``/tf_static``.
+    base_frame : str, optional
+        The robot's frame the scans go into through ``/tf_static``.
+    """
+
+    spacing_m: float = 2.0
+    window_m: float = 3.0
+    view_range_m: float = 16.0
+    base_from_laser: Pose2 | None = None
+    base_frame: str | None = None
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Cut:
+        """The cut the options of :func:`add_cut_arguments` ask for."""
+        laser = Pose2(*args.laser_pose) if args.laser_pose is not None else None
+        return cls(args.spacing_m, args.window_m, args.view_range_m, laser, args.base_frame)
+
+    def views(
+        self, stream: BagStream, *, span_s: tuple[float, float] | None = None
+    ) -> list[StationView]:
+        """:func:`bag_views` of ``stream`` with this cut."""
+        return bag_views(
+            stream,
+            spacing_m=self.spacing_m,
+            window_m=self.window_m,
+            view_range_m=self.view_range_m,
+            base_from_laser=self.base_from_laser,
+            base_frame=self.base_frame,
+            span_s=span_s,
+        )
+
+
 def load_views(args: argparse.Namespace) -> list[StationView]:
     """Read the bag of ``args`` and cut it (BagError when it cannot be imported)."""
     stream = read_bag(args.path, scan_topic=args.scan_topic, odom_topic=args.odom_topic)
-    laser = Pose2(*args.laser_pose) if args.laser_pose is not None else None
-    return bag_views(
-        stream,
-        spacing_m=args.spacing_m,
-        window_m=args.window_m,
-        view_range_m=args.view_range_m,
-        base_from_laser=laser,
-    )
+    return Cut.from_args(args).views(stream)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,4 +1,4 @@
-"""The ``roomrec`` sub-commands that live here: ``demo``, ``eval carmen|replay|duplicates|
+"""The ``roomrec`` sub-commands that live here: ``demo``, ``eval carmen|replay|bag|duplicates|
 paper`` and ``import bag``. ``service.cli`` mounts them on its parser with
 :func:`add_subcommands`."""
 
@@ -8,7 +8,7 @@ from typing import Any
 
 
 def add_subcommands(sub: Any) -> None:
-    """Register ``demo``, ``eval`` (with its four evaluations) and ``import`` (``bag``) on the
+    """Register ``demo``, ``eval`` (with its five evaluations) and ``import`` (``bag``) on the
     sub-parsers ``sub``.
 
     Parameters
@@ -16,7 +16,7 @@ def add_subcommands(sub: Any) -> None:
     sub : argparse._SubParsersAction
         What ``ArgumentParser.add_subparsers`` returned for the ``roomrec`` command.
     """
-    from roomrec_eval import bag, carmen, demo, duplicates, paper, replay
+    from roomrec_eval import bag, bag_eval, carmen, demo, duplicates, paper, replay
 
     demo.add_parser(sub)
     ev = sub.add_parser("eval", help="evaluate recognition on real logs or the memo's experiment")
@@ -25,4 +25,5 @@ def add_subcommands(sub: Any) -> None:
     duplicates.add_parser(ev_sub)
     paper.add_parser(ev_sub)
     replay.add_parser(ev_sub)
+    bag_eval.add_parser(ev_sub)
     bag.add_parser(sub)

@@ -17,6 +17,11 @@ from a seeded generator): the logs' own ``ODOM`` lines do not line up in time wi
 laser scans. Each scan carries the log's own time as ``taken_at`` (shifted to the present),
 unless the log's clock cannot tell its scans apart (csail).
 
+The evaluation itself is :func:`replay_views`: any station views with their true poses, in
+driving order. ``replay`` feeds it a Carmen log's views; ``roomrec eval bag``
+(:mod:`roomrec_eval.bag_eval`) a ROS bag's, cut from the bag's odometry and checked against
+its ground-truth topic, their odometry the bag's own (``odometry="recorded"``).
+
 With ``kidnap_every=N``, every N-th scan the robot is carried ``KIDNAP_M`` (20 m) or more
 along its log and sends that scan with ``hint: null`` and no odometry; the report counts the
 kidnaps after which its place was in the map and those after which it was recognized right
@@ -37,7 +42,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -152,12 +157,43 @@ class RoomFrames:
 
 
 @dataclass(frozen=True)
+class Answer:
+    """One scan sent and what the daemon answered.
+
+    Attributes
+    ----------
+    view : int
+        The view's index along the drive.
+    outcome : str
+    room_id : int or None
+    pose : Pose2 or None
+        ``room_from_scan`` of a recognition.
+    kidnapped : bool
+        Sent with ``hint: null`` and no odometry after a kidnap.
+    """
+
+    view: int
+    outcome: str
+    room_id: int | None
+    pose: Pose2 | None
+    kidnapped: bool = False
+
+    @classmethod
+    def of(cls, view: int, answer: Mapping[str, Any], *, kidnapped: bool) -> Answer:
+        """The daemon's answer to ``POST /v1/scans`` (as a dict) for view ``view``."""
+        pose = answer.get("pose")
+        found = None if pose is None else api_pose(pose)
+        return cls(view, answer["outcome"], answer.get("room_id"), found, kidnapped)
+
+
+@dataclass(frozen=True)
 class ReplayReport:
     """What the daemon answered over the whole log.
 
     Attributes
     ----------
     log : str
+        The name of the log (or bag) replayed.
     outcomes : dict of str to int
         Scans by outcome.
     recognitions : int
@@ -175,6 +211,8 @@ class ReplayReport:
     kidnaps, recovered : int
         Kidnaps after which the robot's place was in the map within 5 scans, and how many
         of those were recognized right within 5 scans (with no wrong one before).
+    answers : tuple of Answer
+        Every scan sent, in order.
     """
 
     log: str
@@ -188,6 +226,7 @@ class ReplayReport:
     recognized_in_map: int = 0
     kidnaps: int = 0
     recovered: int = 0
+    answers: tuple[Answer, ...] = ()
 
     @property
     def recall(self) -> float:
@@ -279,6 +318,7 @@ class _Tally:
     in_map: int = 0
     recognized_in_map: int = 0
     kidnaps: list[dict[str, Any]] = field(default_factory=list)  # {at, in_map, ok}
+    answers: list[Answer] = field(default_factory=list)
 
     def note(
         self, ans: Mapping[str, Any], checked: Recognition | None, in_map: bool, k: int
@@ -298,12 +338,16 @@ class _Tally:
                 last["ok"] = right
 
 
+OdometrySource = Literal["none", "simulated", "recorded"]
+ODOMETRY_SOURCES: tuple[OdometrySource, ...] = ("none", "simulated", "recorded")
+
+
 def _body(
     view: StationView,
     previous: StationView | None,
     *,
     kidnapped: bool,
-    odometry: bool,
+    odometry: OdometrySource,
     clock: list[datetime] | None,
     rng: np.random.Generator,
     noise: tuple[float, float],
@@ -314,8 +358,10 @@ def _body(
         body["taken_at"] = clock[view.index]
     if kidnapped:  # carried elsewhere: lost, and no odometry tells how
         body["hint"] = None
-    elif odometry and previous is not None:
+    elif odometry == "simulated" and previous is not None:
         body["odometry"] = simulated_odometry(previous, view, rng, *noise)
+    elif odometry == "recorded" and previous is not None and view.odometry is not None:
+        body["odometry"] = view.odometry  # since views[index - 1], which ``previous`` is
     return body
 
 
@@ -328,10 +374,66 @@ def replay(
     odometry_noise_rad_per_m: float = math.radians(1.0),
     kidnap_every: int = 0,
     seed: int = 0,
+    max_views: int | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> ReplayReport:
-    """Replay ``log`` through a fresh daemon (see the module docstring)."""
-    views = load_station_views(log)
+    """Replay ``log`` through a fresh daemon (see the module docstring): its station views
+    (:func:`~roomrec_core.datasets.carmen.load_station_views`) through :func:`replay_views`,
+    with odometry simulated from the corrected poses when ``odometry``."""
+    return replay_views(
+        load_station_views(log),
+        name=Path(log).name,
+        merge_every=merge_every,
+        odometry="simulated" if odometry else "none",
+        odometry_noise=odometry_noise,
+        odometry_noise_rad_per_m=odometry_noise_rad_per_m,
+        kidnap_every=kidnap_every,
+        seed=seed,
+        max_views=max_views,
+        progress=progress,
+    )
+
+
+def replay_views(
+    views: list[StationView],
+    *,
+    name: str,
+    merge_every: int = 20,
+    odometry: OdometrySource = "none",
+    odometry_noise: float = 0.05,
+    odometry_noise_rad_per_m: float = math.radians(1.0),
+    kidnap_every: int = 0,
+    seed: int = 0,
+    max_views: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> ReplayReport:
+    """Send ``views`` in driving order to a fresh daemon and check its answers.
+
+    Parameters
+    ----------
+    views : list of StationView
+        ``views[i].index == i``; ``world_from_scan`` is each view's true pose (the truth
+        every answer is checked against), ``t_s`` its time on the robot's clock.
+    name : str
+        What the report calls the data (the log's or the bag's file name).
+    merge_every : int
+        Scans between runs of the duplicate-merge job (0: never).
+    odometry : {"none", "simulated", "recorded"}
+        What motion each scan carries: none, the true motion since the previous scan with
+        noise (``odometry_noise`` of the distance per axis, ``odometry_noise_rad_per_m`` of
+        heading per metre, drawn from ``seed``), or the views' own ``odometry`` (a bag's).
+    kidnap_every : int
+        Every this many scans the robot is carried ``KIDNAP_M`` along the drive (0: never).
+    max_views : int, optional
+        Only the first this many views: the drive stops there.
+    progress : callable, optional
+        Called with a line every 20 scans.
+    """
+    if odometry not in ODOMETRY_SOURCES:
+        raise ValueError(f"odometry must be one of {ODOMETRY_SOURCES}, got {odometry!r}")
+    if any(v.index != i for i, v in enumerate(views)):
+        raise ValueError("views[i].index must be i: pass the views of one drive, in order")
+    views = views[:max_views]
     frames, tally = RoomFrames(), _Tally()
     options = {
         "clock": robot_clock(views),
@@ -340,23 +442,30 @@ def replay(
         "odometry": odometry,
     }
     with _fresh_daemon() as client:
-        _drive(client, views, frames, tally, merge_every, kidnap_every, options, progress, log)
+        _drive(client, views, frames, tally, (merge_every, kidnap_every), options, progress, name)
         merges = [m.model_dump() for m in client.merges().data]
         false_merges = sum(error_is_wrong(*frames.merge_error(m)) for m in merges)
         rooms = client.rooms().count
+    return _report(name, tally, merges=len(merges), false_merges=false_merges, rooms=rooms)
+
+
+def _report(
+    name: str, tally: _Tally, *, merges: int, false_merges: int, rooms: int
+) -> ReplayReport:
     counted = [kd for kd in tally.kidnaps if kd["in_map"]]
     return ReplayReport(
-        log=Path(log).name,
+        log=name,
         outcomes=dict(tally.outcomes),
         recognitions=tally.recognitions,
         wrong=tuple(tally.wrong),
-        merges=len(merges),
+        merges=merges,
         false_merges=false_merges,
         rooms=rooms,
         in_map=tally.in_map,
         recognized_in_map=tally.recognized_in_map,
         kidnaps=len(counted),
         recovered=sum(1 for kd in counted if kd["ok"]),
+        answers=tuple(tally.answers),
     )
 
 
@@ -365,13 +474,14 @@ def _drive(
     views: list[StationView],
     frames: RoomFrames,
     tally: _Tally,
-    merge_every: int,
-    kidnap_every: int,
+    every: tuple[int, int],
     options: dict[str, Any],
     progress: Callable[[str], None] | None,
-    log: str | Path,
+    name: str,
 ) -> None:
-    """Send the views in driving order (kidnapping the robot every ``kidnap_every`` scans)."""
+    """Send the views in driving order, running the merge job and kidnapping the robot every
+    ``every = (merge_every, kidnap_every)`` scans (0: never)."""
+    merge_every, kidnap_every = every
     i, k, previous, merges_seen = 0, 0, None, 0
     while i < len(views):
         k += 1
@@ -388,10 +498,11 @@ def _drive(
         in_map = frames.in_map(view)
         ans = client.send_scan("replay", **body).model_dump()
         tally.note(ans, frames.check(ans, view), in_map, k)
-        if k % merge_every == 0:
+        tally.answers.append(Answer.of(view.index, ans, kidnapped=kidnapped))
+        if merge_every and k % merge_every == 0:
             merges_seen = _merge_job(client, frames, merges_seen)
         if progress is not None and k % 20 == 0:
-            progress(f"{Path(log).name}: {k} scans, {len(tally.wrong)} wrong")
+            progress(f"{name}: {k} scans, {len(tally.wrong)} wrong")
         previous, i = view, i + 1
 
 
@@ -427,21 +538,31 @@ def add_parser(sub: Any) -> None:
         "replay", help="replay a Carmen log through the daemon's API, checked against the truth"
     )
     p.add_argument("log", help="path to a *-corrected.log(.gz)")
-    p.add_argument("--merge-every", type=int, default=20, help="views between merge-job runs")
     p.add_argument(
         "--odometry",
         action="store_true",
         help="send the motion between scans, simulated from the corrected poses with noise",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise")
+    add_replay_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_replay_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of the replay itself (``eval replay`` and ``eval bag``)."""
+    p.add_argument(
+        "--merge-every", type=int, default=20, help="views between merge-job runs (0: never)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated odometry's noise")
     p.add_argument(
         "--kidnap-every",
         type=int,
         default=0,
-        help=f"every N scans carry the robot {KIDNAP_M:.0f} m or more along its log and send "
-        "that scan with hint null and no odometry (0: never)",
+        help=f"every N scans carry the robot {KIDNAP_M:.0f} m or more along its drive and "
+        "send that scan with hint null and no odometry (0: never)",
     )
-    p.set_defaults(func=run)
+    p.add_argument(
+        "--max-views", type=int, default=None, help="only the first N views (default: all)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -451,6 +572,7 @@ def run(args: argparse.Namespace) -> int:
         odometry=args.odometry,
         kidnap_every=args.kidnap_every,
         seed=args.seed,
+        max_views=args.max_views,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(format_report(report))

@@ -1,12 +1,15 @@
-"""``roomrec import bag``: real bags (rosbag1, rosbag2 SQLite3 and MCAP, written with the rosbags
-writers from the committed intel log) give the log's station views, import with no wrong
-recognition, and bad bags are refused with exit code 2 before anything is sent."""
+"""``roomrec import bag`` and ``roomrec eval bag``: real bags (rosbag1, rosbag2 SQLite3 and
+MCAP, written with the rosbags writers from the committed intel log) give the log's station
+views and import into a live daemon, and bad bags are refused with exit code 2 before anything
+is sent. That a bag replays as ``roomrec eval replay`` replays its log is
+``test_bag_replay.py``."""
 
 from __future__ import annotations
 
 import json
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +20,10 @@ from numpy.testing import assert_allclose
 from roomrec_client import Client
 from roomrec_core.datasets.carmen import LaserScan, read_scans
 from roomrec_core.geometry import wrap_angle
-from roomrec_core.stations import LaserScan2D, StationView, station_views
+from roomrec_core.stations import LaserScan2D, StationView, interpolate_poses, station_views
 from roomrec_eval import bag
+from roomrec_eval.bag_eval import truth_views
+from roomrec_eval.bag_reader import BagError, PoseTrack
 from roomrec_eval.carmen_bag import (
     BAG_FORMATS,
     RANGE_MAX_M,
@@ -28,9 +33,7 @@ from roomrec_eval.carmen_bag import (
     laser_message,
     write_bag,
 )
-from roomrec_eval.replay import RoomFrames
 from service.cli import main
-from tests.support import make_client
 
 pytest.importorskip("rosbags")
 
@@ -93,21 +96,6 @@ def test_a_bag_gives_the_logs_station_views_and_poses(
     assert got[0].odometry is None and all(v.odometry is not None for v in got[1:])
 
 
-def test_the_import_recognizes_as_the_logs_views_do_and_never_wrongly(
-    bags: dict[str, Path], scans: list[LaserScan], tmp_path: Path
-) -> None:
-    views, outcomes = _views(bags["mcap"]), []
-    for name, batch in (("bag", views), ("log", _as_sent(scans))):
-        frames = RoomFrames()
-        with make_client(tmp_path / name) as app:
-            report = bag.send_views(Client(http=app), batch, robot_id="r1")
-        checked = [frames.check(a, v) for a, v in zip(report.answers, batch, strict=True)]
-        assert [c for c in checked if c is not None and c.wrong] == []
-        outcomes.append([(a["outcome"], a["room_id"]) for a in report.answers])
-    assert outcomes[0] == outcomes[1]
-    assert sum(o == "recognized" for o, _ in outcomes[0]) >= len(views) // 2
-
-
 def _import(*args: str) -> int:
     # nothing listens on port 9: a bag that sent anything would fail with a connection error
     return main(["import", "bag", *args, "--url", "http://127.0.0.1:9"])
@@ -167,6 +155,51 @@ def test_scans_with_every_range_invalid_are_refused(
     path = write_bag(tmp_path / "blind.bag", scans[:40], fmt="rosbag1", laser=blind)
     assert _import(str(path)) == 2
     assert "every range of the 40 scans is invalid" in capsys.readouterr().err
+
+
+def _eval(*args: str) -> int:
+    # a bag eval refused starts no daemon: the bag is read and checked first
+    return main(["eval", "bag", *args])
+
+
+def test_eval_bag_without_the_truth_topic_lists_the_bags_topics(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _eval(str(bags["rosbag1"]), "--truth-topic", "/ground_truth") == 2
+    err = capsys.readouterr().err
+    assert "roomrec eval bag: the bag has no topic /ground_truth" in err
+    assert "/scan (sensor_msgs/msg/LaserScan)" in err and "/odom (nav_msgs/msg/Odometry)" in err
+
+
+def test_eval_bag_refuses_a_truth_topic_of_another_type(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _eval(str(bags["sqlite3"]), "--truth-topic", "/scan") == 2
+    err = capsys.readouterr().err
+    assert "topic /scan carries sensor_msgs/msg/LaserScan, not nav_msgs/msg/Odometry or " in err
+    assert "the bag's topics: /odom (nav_msgs/msg/Odometry), /scan" in err
+    assert _eval(str(bags["mcap"]), "--truth-topic", "/odom", "--truth-type", "pose") == 2
+    err = capsys.readouterr().err
+    assert "topic /odom carries nav_msgs/msg/Odometry, not geometry_msgs/msg/PoseStamped or " in err
+
+
+def test_the_truth_is_interpolated_at_the_views_times_within_its_span(
+    bags: dict[str, Path],
+) -> None:
+    """A truth topic at a third of the scans' rate, over the middle of the run only: the views
+    are cut from the scans within its span, each at the truth interpolated at its time."""
+    stream = bag.read_bag(bags["mcap"], scan_topic="/scan", odom_topic="/odom")
+    t, poses = stream.odom_t_s[50:170:3], stream.odom[50:170:3]
+    sparse = replace(stream, truth=PoseTrack(t, poses))
+    views = truth_views(sparse)
+    assert len(views) > 20 and all(t[0] <= v.t_s <= t[-1] for v in views)
+    at = interpolate_poses([v.t_s for v in views], t, poses)
+    for v, p in zip(views, at, strict=True):
+        assert v.world_from_scan.distance_to(p) == (0.0, 0.0)
+    cut = bag.bag_views(stream, span_s=(float(t[0]), float(t[-1])))
+    assert [v.t_s for v in views] == [v.t_s for v in cut]
+    with pytest.raises(BagError, match="no ground truth"):
+        truth_views(stream)
 
 
 def test_a_missing_bag_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
