@@ -1,17 +1,20 @@
 """``roomrec import bag PATH``: a robot's own ROS bag, cut into station views, sent to a daemon.
 
 The bag (rosbag1 ``.bag``, rosbag2 with SQLite3 or MCAP storage, read with the pure-Python
-``rosbags`` library: ``pip install 'roomrec[bags]'``) holds ``sensor_msgs/msg/LaserScan`` on
-``--scan-topic`` and ``nav_msgs/msg/Odometry`` on ``--odom-topic`` (REP-103). Each scan keeps
-its ``angle_min``/``angle_increment`` geometry; NaN, infinite and out-of-range readings are
-dropped; the odometry pose is interpolated at each scan's time (``header.stamp``, else the
-bag's record time). :func:`roomrec_core.stations.station_views` cuts the stream into views
-every ``--spacing-m`` of travel, and they go to the daemon in order, each with the odometry
-since the previous view and its time as ``taken_at``.
+``rosbags`` library: ``pip install 'roomrec[bags]'``, :mod:`roomrec_eval.bag_reader`) holds
+``sensor_msgs/msg/LaserScan`` on ``--scan-topic`` and ``nav_msgs/msg/Odometry`` on
+``--odom-topic`` (REP-103). Each scan keeps its ``angle_min``/``angle_increment`` geometry;
+NaN, infinite and out-of-range readings are dropped; the scans go into the robot's base frame
+(through ``/tf_static`` when the bag has it, :mod:`roomrec_eval.laser_mount`, or
+``--laser-pose``); the odometry pose is interpolated at each scan's time (``header.stamp``,
+else the bag's record time). :func:`roomrec_core.stations.station_views` cuts the stream into
+views every ``--spacing-m`` of travel, and they go to the daemon in order, each with the
+odometry since the previous view and its time as ``taken_at``. ``roomrec eval bag``
+(:mod:`roomrec_eval.bag_eval`) reads and cuts a bag the same way (:class:`Cut`).
 
 The whole bag is read and checked before anything is sent: a bag that cannot be imported
-(missing topic, wrong message type, truncated or corrupt file, no valid range) is a
-:class:`BagError`, exit code 2 and nothing sent.
+(missing topic, wrong message type, truncated or corrupt file, no valid range, a laser that
+``/tf_static`` cannot place) is a :class:`BagError`, exit code 2 and nothing sent.
 """
 
 from __future__ import annotations

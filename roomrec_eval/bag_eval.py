@@ -130,7 +130,9 @@ def add_parser(sub: Any) -> None:
     )
     add_cut_arguments(p)
     p.add_argument(
-        "--truth-topic", required=True, help="the ground-truth pose topic (the robot's base)"
+        "--truth-topic",
+        default="/ground_truth",
+        help="the ground-truth pose topic: the robot's base in a fixed world frame",
     )
     p.add_argument(
         "--truth-type",
