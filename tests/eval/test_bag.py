@@ -183,6 +183,18 @@ def test_eval_bag_refuses_a_truth_topic_of_another_type(
     assert "topic /odom carries nav_msgs/msg/Odometry, not geometry_msgs/msg/PoseStamped or " in err
 
 
+@pytest.mark.slow
+def test_eval_bag_prints_the_replays_report(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """These bags' odometry is the corrected poses: it serves as the truth topic too."""
+    assert _eval(str(bags["mcap"]), "--truth-topic", "/odom", "--max-views", "12") == 0
+    out = capsys.readouterr().out
+    assert "log                          intel-mcap" in out
+    assert "scans                        12 (" in out
+    assert "wrong recognitions           0 of " in out
+
+
 def test_the_truth_is_interpolated_at_the_views_times_within_its_span(
     bags: dict[str, Path],
 ) -> None:
