@@ -123,6 +123,22 @@ class AsyncClient:
         """``GET /v1/scans/{scan_id}``: a stored scan and its outcome."""
         return await self._run(op.scan(scan_id))
 
+    async def scans(
+        self,
+        *,
+        robot_id: str | None = None,
+        outcome: str | None = None,
+        room_id: int | None = None,
+        since: datetime | str | None = None,
+        until: datetime | str | None = None,
+        limit: int | None = None,
+        cursor: str | None = None,
+    ) -> m.ScanPage:
+        """``GET /v1/scans``: one page of the stored scans, newest first; pass the answer's
+        ``next_cursor`` as ``cursor`` for the next."""
+        filters = {"robot_id": robot_id, "outcome": outcome, "room_id": room_id}
+        return await self._run(op.scans(limit, cursor, since=since, until=until, **filters))
+
     # ---- rooms ----
 
     async def rooms(self, *, include_merged: bool = False) -> m.RoomList:
@@ -132,6 +148,12 @@ class AsyncClient:
     async def room(self, room_id: int) -> m.RoomDetail:
         """``GET /v1/rooms/{room_id}``: the room with its weighted points."""
         return await self._run(op.room(room_id))
+
+    async def room_history(
+        self, room_id: int, *, limit: int | None = None, cursor: str | None = None
+    ) -> m.RoomHistoryOut:
+        """``GET /v1/rooms/{room_id}/history``: its versions (a page, newest first), merges."""
+        return await self._run(op.room_history(room_id, limit, cursor))
 
     async def rename_room(self, room_id: int, name: str | None) -> m.RoomOut:
         """``PATCH /v1/rooms/{room_id}``."""
@@ -177,6 +199,10 @@ class AsyncClient:
         """``GET /v1/robots/{robot_id}``: where the daemon believes the robot is."""
         return await self._run(op.robot(robot_id))
 
+    async def robots(self, *, limit: int | None = None, cursor: str | None = None) -> m.RobotPage:
+        """``GET /v1/robots``: one page of the robots, by id."""
+        return await self._run(op.robots(limit, cursor))
+
     # ---- admin and system ----
 
     async def run_merge_job(self) -> m.MergeJobOut:
@@ -190,6 +216,12 @@ class AsyncClient:
     async def merges(self) -> m.MergeList:
         """``GET /v1/admin/merges`` (oldest first)."""
         return await self._run(op.merges())
+
+    async def job_runs(
+        self, *, job: str | None = None, limit: int | None = None, cursor: str | None = None
+    ) -> m.JobRunPage:
+        """``GET /v1/admin/jobs``: one page of the recorded job runs, newest first."""
+        return await self._run(op.job_runs(job, limit, cursor))
 
     async def stats(self) -> m.StatsOut:
         """``GET /v1/admin/stats``."""

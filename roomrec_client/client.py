@@ -125,6 +125,22 @@ class Client:
         """``GET /v1/scans/{scan_id}``: a stored scan and its outcome."""
         return self._run(op.scan(scan_id))
 
+    def scans(
+        self,
+        *,
+        robot_id: str | None = None,
+        outcome: str | None = None,
+        room_id: int | None = None,
+        since: datetime | str | None = None,
+        until: datetime | str | None = None,
+        limit: int | None = None,
+        cursor: str | None = None,
+    ) -> m.ScanPage:
+        """``GET /v1/scans``: one page of the stored scans, newest first; pass the answer's
+        ``next_cursor`` as ``cursor`` for the next."""
+        filters = {"robot_id": robot_id, "outcome": outcome, "room_id": room_id}
+        return self._run(op.scans(limit, cursor, since=since, until=until, **filters))
+
     # ---- rooms ----
 
     def rooms(self, *, include_merged: bool = False) -> m.RoomList:
@@ -134,6 +150,12 @@ class Client:
     def room(self, room_id: int) -> m.RoomDetail:
         """``GET /v1/rooms/{room_id}``: the room with its weighted points."""
         return self._run(op.room(room_id))
+
+    def room_history(
+        self, room_id: int, *, limit: int | None = None, cursor: str | None = None
+    ) -> m.RoomHistoryOut:
+        """``GET /v1/rooms/{room_id}/history``: its versions (a page, newest first), merges."""
+        return self._run(op.room_history(room_id, limit, cursor))
 
     def rename_room(self, room_id: int, name: str | None) -> m.RoomOut:
         """``PATCH /v1/rooms/{room_id}``."""
@@ -179,6 +201,10 @@ class Client:
         """``GET /v1/robots/{robot_id}``: where the daemon believes the robot is."""
         return self._run(op.robot(robot_id))
 
+    def robots(self, *, limit: int | None = None, cursor: str | None = None) -> m.RobotPage:
+        """``GET /v1/robots``: one page of the robots, by id."""
+        return self._run(op.robots(limit, cursor))
+
     # ---- admin and system ----
 
     def run_merge_job(self) -> m.MergeJobOut:
@@ -192,6 +218,12 @@ class Client:
     def merges(self) -> m.MergeList:
         """``GET /v1/admin/merges`` (oldest first)."""
         return self._run(op.merges())
+
+    def job_runs(
+        self, *, job: str | None = None, limit: int | None = None, cursor: str | None = None
+    ) -> m.JobRunPage:
+        """``GET /v1/admin/jobs``: one page of the recorded job runs, newest first."""
+        return self._run(op.job_runs(job, limit, cursor))
 
     def stats(self) -> m.StatsOut:
         """``GET /v1/admin/stats``."""

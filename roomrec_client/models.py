@@ -137,6 +137,15 @@ class ScanOut(_Model):
     pending: bool = False
 
 
+class DecisionCandidate(_Model):
+    """One candidate of a stored scan's decision (pose in that room's frame)."""
+
+    room_id: int
+    pose: Pose
+    matched_fraction: float
+    variance: float | None
+
+
 class ScanDetail(_Model):
     id: int
     robot_id: str
@@ -153,6 +162,34 @@ class ScanDetail(_Model):
     match: MatchOut | None
     processed_at: datetime | None
     merge_state: str | None = None
+    candidates: list[DecisionCandidate] | None = None
+    discriminating: list[list[float]] | None = None
+    latency_ms: float | None = None
+
+
+class ScanSummary(_Model):
+    """A scan as ``GET /v1/scans`` lists it: its outcome, not its features."""
+
+    id: int
+    robot_id: str
+    taken_at: datetime
+    received_at: datetime
+    processed_at: datetime | None
+    mode: str
+    outcome: str | None
+    room_id: int | None
+    pose: Pose | None
+    matched_fraction: float | None
+    variance: float | None
+    latency_ms: float | None
+    n_points: int
+    merge_state: str | None
+
+
+class ScanPage(_Model):
+    data: list[ScanSummary]
+    count: int
+    next_cursor: str | None
 
 
 # ---- rooms, map, robots ------------------------------------------------------------------
@@ -215,6 +252,27 @@ class RobotOut(_Model):
     last_scan_id: int | None
     updated_at: datetime
     hypotheses: list[HypothesisOut] = Field(default_factory=list)
+    last_taken_at: datetime | None = None
+
+
+class RobotPage(_Model):
+    data: list[RobotOut]
+    count: int
+    next_cursor: str | None
+
+
+class RoomVersionOut(_Model):
+    """One version of a room's model and its ``cause``: founded, scan, merge, merged_into or
+    decay."""
+
+    version: int
+    at: datetime
+    cause: str
+    n_points: int
+    total_weight: float
+    scan_ids: list[int]
+    other_room_id: int | None
+    pruned_points: int | None
 
 
 # ---- admin and system --------------------------------------------------------------------
@@ -245,6 +303,34 @@ class MergeOut(_Model):
 class MergeList(_Model):
     data: list[MergeOut]
     count: int
+
+
+class RoomHistoryOut(_Model):
+    room_id: int
+    merged_into: int | None
+    data: list[RoomVersionOut]
+    count: int
+    next_cursor: str | None
+    merges: list[MergeOut]
+    absorbed_by: MergeOut | None
+
+
+class JobRunOut(_Model):
+    id: int
+    job: str
+    status: str
+    trigger: str
+    started_at: datetime
+    finished_at: datetime
+    duration_s: float
+    holder: str
+    detail: dict[str, Any]
+
+
+class JobRunPage(_Model):
+    data: list[JobRunOut]
+    count: int
+    next_cursor: str | None
 
 
 class StatsOut(_Model):

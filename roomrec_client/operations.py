@@ -27,8 +27,10 @@ OPERATIONS: dict[str, str] = {
     "scans-create-scan": "send_scan",
     "scans-create-stereo-scan": "send_stereo",
     "scans-get-scan": "scan",
+    "scans-list-scans": "scans",
     "rooms-list-rooms": "rooms",
     "rooms-get-room": "room",
+    "rooms-get-room-history": "room_history",
     "rooms-update-room": "rename_room",
     "rooms-delete-room": "delete_room",
     "rooms-room-image-svg": "room_image_svg",
@@ -39,9 +41,11 @@ OPERATIONS: dict[str, str] = {
     "map-create-edge": "add_edge",
     "map-delete-edge": "delete_edge",
     "robots-get-robot": "robot",
+    "robots-list-robots": "robots",
     "admin-run-merge-duplicates": "run_merge_job",
     "admin-run-decay": "run_decay_job",
     "admin-list-merges": "merges",
+    "admin-list-job-runs": "job_runs",
     "admin-get-stats": "stats",
     "system-healthz": "health",
     "system-readyz": "ready",
@@ -210,6 +214,38 @@ def request_kwargs(call: Call[Any]) -> dict[str, Any]:
 
 def scan(scan_id: int) -> Call[m.ScanDetail]:
     return Call("GET", f"/v1/scans/{scan_id}", model(m.ScanDetail))
+
+
+def page_params(limit: int | None, cursor: str | None, **filters: Any) -> dict[str, Any]:
+    """The query of a paged list: the filters given, ``limit`` and ``cursor``."""
+    params = {k: v for k, v in filters.items() if v is not None}
+    for k, v in params.items():
+        if isinstance(v, datetime):
+            params[k] = v.isoformat()
+    if limit is not None:
+        params["limit"] = limit
+    if cursor is not None:
+        params["cursor"] = cursor
+    return params
+
+
+def scans(limit: int | None, cursor: str | None, **filters: Any) -> Call[m.ScanPage]:
+    """``GET /v1/scans``: filters robot_id, outcome, room_id, since, until."""
+    return Call("GET", "/v1/scans", model(m.ScanPage), params=page_params(limit, cursor, **filters))
+
+
+def robots(limit: int | None, cursor: str | None) -> Call[m.RobotPage]:
+    return Call("GET", "/v1/robots", model(m.RobotPage), params=page_params(limit, cursor))
+
+
+def room_history(room_id: int, limit: int | None, cursor: str | None) -> Call[m.RoomHistoryOut]:
+    params = page_params(limit, cursor)
+    return Call("GET", f"/v1/rooms/{room_id}/history", model(m.RoomHistoryOut), params=params)
+
+
+def job_runs(job: str | None, limit: int | None, cursor: str | None) -> Call[m.JobRunPage]:
+    params = page_params(limit, cursor, job=job)
+    return Call("GET", "/v1/admin/jobs", model(m.JobRunPage), params=params)
 
 
 def rooms(include_merged: bool) -> Call[m.RoomList]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Path, Request
+from fastapi import Depends, HTTPException, Path, Query, Request
 from sqlalchemy import Engine
 
 from service.access import Access
@@ -77,6 +77,16 @@ async def get_jobs(state: StateDep) -> Jobs:
 StoreDep = Annotated[Store, Depends(get_store)]
 # A path id: bounded by what the database holds (422 beyond, not an overflow in SQL).
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID, description="An id, 1 to 2^31 - 1.")]
+# A paged list's page size and where it continues (docs/api.md, "Lists").
+Limit = Annotated[int, Query(ge=1, le=500, description="Items per page, 1 to 500.")]
+Cursor = Annotated[
+    str | None,
+    Query(
+        min_length=1,
+        max_length=400,
+        description="The next_cursor of the previous page; leave out for the first page.",
+    ),
+]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 PipelineDep = Annotated[Pipeline, Depends(get_pipeline)]
 JobsDep = Annotated[Jobs, Depends(get_jobs)]

@@ -66,6 +66,27 @@ def check_taken_at(taken_at: datetime, *, now: datetime, limits: ScanLimits) -> 
     return taken_at
 
 
+def time_range(
+    since: datetime | None, until: datetime | None
+) -> tuple[datetime | None, datetime | None]:
+    """A list's time filter ``since <= t < until`` in UTC; ``Invalid`` when a bound has no
+    UTC time (past the year 9999) or the range is empty."""
+    try:
+        bounds = tuple(None if b is None else b.astimezone(UTC) for b in (since, until))
+    except OverflowError:
+        raise Invalid(
+            "since and until must lie within the years 1 to 9999 in UTC; send RFC 3339 "
+            "times such as 2026-01-05T08:00:00Z"
+        ) from None
+    lo, hi = bounds
+    if lo is not None and hi is not None and hi <= lo:
+        raise Invalid(
+            f"until ({hi.isoformat()}) must be after since ({lo.isoformat()}): the range "
+            "is since <= taken_at < until"
+        )
+    return lo, hi
+
+
 def _duration(seconds: float) -> str:
     s = abs(seconds)
     if not math.isfinite(s):

@@ -148,6 +148,13 @@ class ScanOut(BaseModel):
     )
 
 
+class DecisionCandidate(BaseModel):
+    room_id: int
+    pose: Pose = Field(description="The scan frame in that room's frame.")
+    matched_fraction: float
+    variance: float | None = Field(description="transform variance, m^2 (null: not known)")
+
+
 class ScanDetail(BaseModel):
     id: int
     robot_id: str
@@ -168,6 +175,15 @@ class ScanDetail(BaseModel):
         description="A recognition that waited for confirmation: pending, applied (merged "
         "into its room) or discarded (refuted); null for every other scan.",
     )
+    candidates: list[DecisionCandidate] | None = Field(
+        None,
+        description="Every candidate of the decision, best first (null for a scan stored "
+        "before they were kept, or still processing).",
+    )
+    discriminating: list[list[float]] | None = Field(
+        None, description="(ambiguous) where, in the scan frame, the candidates differ."
+    )
+    latency_ms: float | None = Field(None, description="Processing time, ms.")
 
 
 # ---- rooms -----------------------------------------------------------------------------
@@ -258,6 +274,9 @@ class RobotOut(BaseModel):
         default_factory=list,
         description="Where the tracker believes the robot may be (one confirmed entry while "
         "it is tracked; several unconfirmed ones while it tells look-alike places apart).",
+    )
+    last_taken_at: AwareDatetime | None = Field(
+        None, description="When its last stored scan was taken."
     )
 
 

@@ -31,7 +31,7 @@ from roomrec_core.odometry import OdometryPrior, check_with_odometry
 from service.metrics import Metrics
 from service.pipeline.locks import RoomLocks, retried
 from service.pipeline.outcomes import Outcomes
-from service.pipeline.scan import ScanInput, ScanResult, match_record
+from service.pipeline.scan import ScanInput, ScanResult, match_record, scan_report
 from service.pipeline.tracking import TrackingLocalizer
 from service.settings import Settings
 from service.store import (
@@ -127,6 +127,7 @@ class Pipeline:
 
         total_s = time.perf_counter() - t0
         timings["total_ms"] = total_s * 1000.0
+        self._keep_report(result, timings["total_ms"])
         self.metrics.scans.labels(mode=scan.mode, outcome=result.outcome).inc()
         self.metrics.scan_seconds.observe(total_s)
         if log.isEnabledFor(logging.INFO):
@@ -330,6 +331,17 @@ class Pipeline:
         return OdometryPrior.after(
             ctx.robot_room_id, ctx.robot_pose, ctx.robot_travel_m, scan.odometry
         )
+
+    def _keep_report(self, result: ScanResult, latency_ms: float) -> None:
+        """Keep the answer's candidates, discriminating places and latency with the stored
+        scan, for the dashboard. The scan's outcome is committed already: a failure here is
+        logged, not answered (the robot must not send the scan again)."""
+        if result.scan_id is None:
+            return
+        try:
+            self.store.record_scan_report(result.scan_id, scan_report(result, latency_ms))
+        except Exception:
+            log.exception("could not keep the report of scan %d", result.scan_id)
 
     # ---- logs ------------------------------------------------------------------------
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from datetime import datetime
 
@@ -10,7 +11,7 @@ import numpy as np
 from roomrec_core import Candidate, Match, Pose2
 from roomrec_core.geometry import FloatArray
 from service.domain import FeatureKind, Hint, Mode
-from service.store import AnnotationRecord, MatchRecord, NewScan
+from service.store import AnnotationRecord, CandidateRecord, MatchRecord, NewScan, ScanReport
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,3 +81,19 @@ def match_record(m: Match | None) -> MatchRecord | None:
         data_points=int(m.data_points),
         variance=float(m.variance),
     )
+
+
+def scan_report(result: ScanResult, latency_ms: float) -> ScanReport:
+    """What the store keeps of a scan's answer for the dashboard: every candidate (the
+    variance ``None`` where it is not known, as for a tracker's hypotheses), the
+    discriminating places and the processing time."""
+    candidates = tuple(
+        CandidateRecord(
+            c.room_id,
+            c.match.pose,
+            float(c.match.matched_fraction),
+            float(c.match.variance) if math.isfinite(c.match.variance) else None,
+        )
+        for c in result.candidates
+    )
+    return ScanReport(candidates, result.discriminating, latency_ms)

@@ -1,26 +1,39 @@
 """The only code that queries or commits: one :class:`Store` facade over the aggregates.
 
-``scans`` (the per-scan fast path), ``rooms`` (rooms and annotations), ``map`` (edges and
-robots), ``maintenance`` (merges, job runs, statistics), ``leases`` (one run of a job at a
-time), ``recovery`` (pending scans, the write check) and ``keys`` (API keys) share one
-engine, one model cache and one set of prebuilt statements (``base``).
+``scans`` (the per-scan fast path), ``scan_log`` (reading scans: one, the paged list, their
+reports), ``rooms`` (rooms and annotations), ``history`` (each room's versions), ``map``
+(edges and robots), ``maintenance`` (merges, job runs, statistics), ``leases`` (one run of a
+job at a time), ``recovery`` (pending scans, the write check) and ``keys`` (API keys) share
+one engine, one model cache and one set of prebuilt statements (``base``); ``records`` and
+``pages`` are what they take in and hand out.
 """
 
 from __future__ import annotations
 
 from service.store.cache import MODEL_CACHE_ROOMS, ModelCache
 from service.store.errors import Conflict, Invalid, JobBusy, NotFound, VersionConflict
+from service.store.history import HistoryStore
 from service.store.keys import KeyStore, prefix_of, secret_matches
 from service.store.leases import JobHold, LeaseStore
 from service.store.maintenance import MaintenanceStore
 from service.store.map import MapStore
+from service.store.pages import (
+    JobRunRecord,
+    Page,
+    RoomHistory,
+    RoomVersionRecord,
+    ScanFilter,
+    ScanSummary,
+)
 from service.store.records import (
     AnnotationRecord,
+    CandidateRecord,
     Clock,
     EdgeRecord,
     KeyRecord,
     MatchRecord,
     MergeRecord,
+    ModelChange,
     ModelKey,
     ModelUpdate,
     NewRoom,
@@ -33,6 +46,7 @@ from service.store.records import (
     RoomState,
     ScanOutcome,
     ScanRecord,
+    ScanReport,
     SearchContext,
     TrackState,
     VersionedModel,
@@ -40,10 +54,21 @@ from service.store.records import (
 )
 from service.store.recovery import FAILED, RecoveryStore
 from service.store.rooms import RoomStore
+from service.store.scan_log import PENDING, ScanLogStore
 from service.store.scans import ScanStore
 
 
-class Store(ScanStore, RoomStore, MapStore, MaintenanceStore, LeaseStore, RecoveryStore, KeyStore):
+class Store(
+    ScanStore,
+    ScanLogStore,
+    RoomStore,
+    HistoryStore,
+    MapStore,
+    MaintenanceStore,
+    LeaseStore,
+    RecoveryStore,
+    KeyStore,
+):
     """Persistence of the world model over one SQLAlchemy engine: every public method is
     one transaction (see the aggregates for what each holds).
 
@@ -58,7 +83,9 @@ class Store(ScanStore, RoomStore, MapStore, MaintenanceStore, LeaseStore, Recove
 
 __all__ = [
     "MODEL_CACHE_ROOMS",
+    "PENDING",
     "AnnotationRecord",
+    "CandidateRecord",
     "Clock",
     "FAILED",
     "Conflict",
@@ -66,23 +93,31 @@ __all__ = [
     "Invalid",
     "JobBusy",
     "JobHold",
+    "JobRunRecord",
     "KeyRecord",
     "MatchRecord",
     "MergeRecord",
     "ModelCache",
+    "ModelChange",
     "ModelKey",
     "ModelUpdate",
     "NewRoom",
     "NewScan",
     "NotFound",
+    "Page",
     "PendingScan",
     "RobotDeadReckoned",
     "RobotFixed",
     "RobotRecord",
+    "RoomHistory",
     "RoomRecord",
     "RoomState",
+    "RoomVersionRecord",
+    "ScanFilter",
     "ScanOutcome",
     "ScanRecord",
+    "ScanReport",
+    "ScanSummary",
     "SearchContext",
     "Store",
     "TrackState",

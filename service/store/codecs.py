@@ -7,6 +7,7 @@ decoding one is a ``numpy.frombuffer``, much faster than JSON.
 from __future__ import annotations
 
 import json
+import math
 from datetime import datetime
 from typing import Any
 
@@ -20,11 +21,14 @@ from service.domain import Hint
 from service.store import tables as t
 from service.store.records import (
     AnnotationRecord,
+    CandidateRecord,
     EdgeRecord,
     MatchRecord,
+    ModelChange,
     PendingScan,
     RoomRecord,
     ScanRecord,
+    ScanReport,
     TrackState,
 )
 
@@ -138,6 +142,50 @@ def scan_record(row: t.Scan) -> ScanRecord:
         match=match,
         processed_at=row.processed_at,
         merge_state=row.merge_state,
+        report=decode_report(row.candidates, row.discriminating, row.latency_ms),
+    )
+
+
+def _finite(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def report_columns(report: ScanReport) -> dict[str, Any]:
+    """The scan columns that keep its report (JSON candidates; NaN and inf as null)."""
+    candidates = [
+        {
+            "room_id": c.room_id,
+            "pose": _pose_json(c.pose),
+            "matched_fraction": _finite(c.matched_fraction),
+            "variance": _finite(c.variance),
+        }
+        for c in report.candidates
+    ]
+    return {
+        "candidates": json.dumps(candidates),
+        "discriminating": pack(np.asarray(report.discriminating).reshape(-1, 2)),
+        "latency_ms": float(report.latency_ms),
+    }
+
+
+def decode_report(
+    candidates: str | None, discriminating: bytes | None, latency_ms: float | None
+) -> ScanReport | None:
+    """A scan's report from its columns (``None`` for a scan stored before it was kept)."""
+    if candidates is None or latency_ms is None:
+        return None
+    return ScanReport(
+        candidates=tuple(
+            CandidateRecord(
+                int(c["room_id"]),
+                Pose2(*c["pose"]),
+                float(c["matched_fraction"] or 0.0),
+                None if c["variance"] is None else float(c["variance"]),
+            )
+            for c in json.loads(candidates)
+        ),
+        discriminating=unpack(discriminating, 2) if discriminating else np.empty((0, 2)),
+        latency_ms=float(latency_ms),
     )
 
 
@@ -247,4 +295,21 @@ def track_columns(track: TrackState) -> dict[str, Any]:
         "track": encode_track(track),
         "last_cells": None if track.last_cells is None else pack(track.last_cells),
         "last_taken_at": track.last_taken_at,
+    }
+
+
+def version_row(
+    room_id: int, version: int, model: RoomModel, at: datetime, change: ModelChange
+) -> dict[str, Any]:
+    """The ``room_versions`` row of room ``room_id``'s model at ``version``."""
+    return {
+        "room_id": room_id,
+        "version": version,
+        "at": at,
+        "cause": change.cause,
+        "n_points": len(model),
+        "total_weight": float(model.weights.sum()),
+        "scan_ids": json.dumps(list(change.scan_ids)),
+        "other_room_id": change.other_room_id,
+        "pruned_points": change.pruned_points,
     }

@@ -12,13 +12,32 @@ from sqlalchemy import func, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from roomrec_core import Pose2, RoomModel
+from service.store import cursors
 from service.store import tables as t
 from service.store.base import StoreBase
-from service.store.codecs import decode_track, encode_track, model_columns, pose, pose_columns
+from service.store.codecs import (
+    decode_track,
+    encode_track,
+    model_columns,
+    pose,
+    pose_columns,
+    version_row,
+)
 from service.store.errors import VersionConflict
-from service.store.records import MergeRecord, ModelUpdate, TrackState, VersionedModel
+from service.store.pages import (
+    JobRunRecord,
+    Page,
+)
+from service.store.records import (
+    MergeRecord,
+    ModelChange,
+    ModelUpdate,
+    TrackState,
+    VersionedModel,
+)
 
 JOBS = ("merge-duplicates", "decay")
+JOB_RUNS = "job runs"
 
 
 class MaintenanceStore(StoreBase):
@@ -42,9 +61,13 @@ class MaintenanceStore(StoreBase):
             ]
 
     def replace_model(self, update_: ModelUpdate) -> None:
-        """Write a maintained model (decay, pruning); ``VersionConflict`` when it changed."""
+        """Write a maintained model (decay, pruning), recorded in the room's history with the
+        points it lost; ``VersionConflict`` when it changed."""
         with self._writing_core() as conn:
-            key = self._sql.write_model_at(conn, update_, now=self.clock())
+            before = conn.scalar(select(t.Room.n_points).where(t.Room.id == update_.room_id))
+            pruned = max(0, (before or 0) - len(update_.model))
+            decayed = ModelChange("decay", pruned_points=pruned)
+            key = self._sql.write_model_at(conn, update_, now=self.clock(), change=decayed)
         self.models.put(key, update_.model)
 
     def apply_merge(
@@ -70,6 +93,12 @@ class MaintenanceStore(StoreBase):
                 (absorbed, {"merged_into": sid}),
             ):
                 _write_versioned(s, state, values, now)
+            for room, model, change in (
+                (survivor, merged, ModelChange("merge", other_room_id=aid)),
+                (absorbed, absorbed.model, ModelChange("merged_into", other_room_id=sid)),
+            ):
+                row = version_row(room.room_id, room.version + 1, model, now, change)
+                s.add(t.RoomVersion(**row))
             s.execute(
                 update(t.Room)
                 .where(t.Room.merged_into == aid)
@@ -117,6 +146,23 @@ class MaintenanceStore(StoreBase):
                 )
             )
 
+    def list_job_runs(
+        self, job: str | None, limit: int, cursor: str | None = None
+    ) -> Page[JobRunRecord]:
+        """The runs of ``job`` (every job's when ``None``), newest first, ``limit`` of them
+        after the cursor; ``Invalid`` for a cursor this list did not give."""
+        after = cursors.decode_int(JOB_RUNS, cursor)
+        where = [] if job is None else [t.JobRun.job == job]
+        page = select(t.JobRun).where(*where)
+        if after is not None:
+            page = page.where(t.JobRun.id < after)
+        with self.reading() as s:
+            rows = s.scalars(page.order_by(t.JobRun.id.desc()).limit(limit + 1)).all()
+            count = _count(s, t.JobRun, *where)
+            items = tuple(_job_run(r) for r in rows[:limit])
+        more = len(rows) > limit
+        return Page(items, count, cursors.encode(JOB_RUNS, items[-1].id) if more else None)
+
     # ---- health and statistics -------------------------------------------------------
 
     def ping(self) -> None:
@@ -157,6 +203,19 @@ class MaintenanceStore(StoreBase):
 
 def _count(s: Session, table: type[t.Base], *where: Any) -> int:
     return s.scalar(select(func.count()).select_from(table).where(*where)) or 0
+
+
+def _job_run(row: t.JobRun) -> JobRunRecord:
+    return JobRunRecord(
+        id=row.id,
+        job=row.job,
+        status=row.status,
+        trigger=row.trigger,
+        holder=row.holder,
+        detail=json.loads(row.detail),
+        started_at=row.started_at,
+        finished_at=row.finished_at,
+    )
 
 
 def _last_job_runs(s: Session) -> dict[str, Any]:

@@ -2,16 +2,28 @@
 
 from __future__ import annotations
 
-from sqlalchemy import select
+from typing import Any
+
+from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 
 from roomrec_core import world
 from roomrec_core.tracking import EdgeTransform
+from service.store import cursors
 from service.store import tables as t
 from service.store.base import StoreBase
 from service.store.codecs import decode_track, edge_record, edge_transform, pose, room_record
 from service.store.errors import Conflict, Invalid, NotFound
-from service.store.records import EdgeRecord, RobotRecord, RoomRecord
+from service.store.pages import (
+    Page,
+)
+from service.store.records import (
+    EdgeRecord,
+    RobotRecord,
+    RoomRecord,
+)
+
+ROBOTS = "robots"
 
 
 class MapStore(StoreBase):
@@ -67,14 +79,45 @@ class MapStore(StoreBase):
 
     def get_robot(self, robot_id: str) -> RobotRecord:
         with self.reading() as s:
-            row = s.get(t.Robot, robot_id)
+            row = s.execute(_ROBOTS.where(t.Robot.robot_id == robot_id)).first()
             if row is None:
                 raise NotFound(f"robot {robot_id!r} has not sent a scan yet")
-            return RobotRecord(
-                robot_id=row.robot_id,
-                room_id=row.room_id,
-                pose=pose(row.pose_x, row.pose_y, row.pose_theta),
-                last_scan_id=row.last_scan_id,
-                updated_at=row.updated_at,
-                hypotheses=decode_track(row.track, None, None).hypotheses,
-            )
+            return _robot_record(row)
+
+    def list_robots(self, limit: int, cursor: str | None = None) -> Page[RobotRecord]:
+        """The robots by id, ``limit`` of them after the cursor; ``Invalid`` for a cursor this
+        list did not give."""
+        after = cursors.decode_str(ROBOTS, cursor)
+        page = _ROBOTS if after is None else _ROBOTS.where(t.Robot.robot_id > after)
+        with self.reading() as s:
+            rows = s.execute(page.order_by(t.Robot.robot_id).limit(limit + 1)).all()
+            count = s.scalar(select(func.count()).select_from(t.Robot)) or 0
+        items = tuple(_robot_record(row) for row in rows[:limit])
+        more = len(rows) > limit
+        return Page(items, count, cursors.encode(ROBOTS, items[-1].robot_id) if more else None)
+
+
+# a robot (not its last scan's cells) and the time its last scan was taken
+_ROBOTS = select(
+    t.Robot.robot_id,
+    t.Robot.room_id,
+    t.Robot.pose_x,
+    t.Robot.pose_y,
+    t.Robot.pose_theta,
+    t.Robot.last_scan_id,
+    t.Robot.updated_at,
+    t.Robot.track,
+    t.Scan.taken_at,
+).outerjoin(t.Scan, t.Scan.id == t.Robot.last_scan_id)
+
+
+def _robot_record(row: Any) -> RobotRecord:
+    return RobotRecord(
+        robot_id=row.robot_id,
+        room_id=row.room_id,
+        pose=pose(row.pose_x, row.pose_y, row.pose_theta),
+        last_scan_id=row.last_scan_id,
+        updated_at=row.updated_at,
+        hypotheses=decode_track(row.track, None, None).hypotheses,
+        last_taken_at=row.taken_at,
+    )

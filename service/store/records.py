@@ -100,6 +100,7 @@ class RobotRecord:
     last_scan_id: int | None
     updated_at: datetime
     hypotheses: tuple[Hypothesis, ...] = ()
+    last_taken_at: datetime | None = None  # the taken_at of its last stored scan
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,43 @@ class ScanRecord:
     match: MatchRecord | None
     processed_at: datetime | None
     merge_state: str | None = None
+    report: ScanReport | None = None  # None: stored before migration 0006, or processing
+
+
+@dataclass(frozen=True)
+class CandidateRecord:
+    """One candidate of a scan's decision: the room, the scan's pose in it (room frame), the
+    share of the scan matched there and the fit's variance (m^2; ``None`` when unknown, e.g.
+    a tracker's hypothesis)."""
+
+    room_id: int
+    pose: Pose2
+    matched_fraction: float
+    variance: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class ScanReport:
+    """What a processed scan's decision was, kept for the dashboard: every candidate (best
+    first), the discriminating places of an ambiguous answer ((K, 2), scan frame) and the
+    processing time, ms."""
+
+    candidates: tuple[CandidateRecord, ...]
+    discriminating: FloatArray
+    latency_ms: float
+
+
+@dataclass(frozen=True)
+class ModelChange:
+    """Why a room's model changed, recorded with its new version: ``founded`` (by
+    ``scan_ids[0]``), ``scan`` (these scans merged into it), ``merge`` (room
+    ``other_room_id`` absorbed), ``merged_into`` (absorbed by ``other_room_id``) or
+    ``decay`` (``pruned_points`` points pruned)."""
+
+    cause: str
+    scan_ids: tuple[int, ...] = ()
+    other_room_id: int | None = None
+    pruned_points: int | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,12 +15,11 @@ from dataclasses import replace
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import Connection, select
+from sqlalchemy import Connection
 
 from roomrec_core import Pose2, RoomModel, world
 from roomrec_core.geometry import FloatArray
 from roomrec_core.tracking import EdgeTransform
-from service.store import tables as t
 from service.store.base import StoreBase
 from service.store.codecs import (
     decode_model,
@@ -31,19 +30,19 @@ from service.store.codecs import (
     pack,
     pose,
     pose_columns,
-    scan_record,
     track_columns,
     unpack,
+    version_row,
 )
-from service.store.errors import Invalid, NotFound
+from service.store.errors import Invalid
 from service.store.records import (
+    ModelChange,
     ModelKey,
     NewRoom,
     NewScan,
     RobotDeadReckoned,
     RobotFixed,
     ScanOutcome,
-    ScanRecord,
     SearchContext,
     TrackState,
     VersionedModel,
@@ -85,18 +84,6 @@ class ScanStore(StoreBase):
         """Remove a scan that was refused after it was stored (no other row refers to it)."""
         with self._writing_core() as conn:
             conn.execute(self._sql.delete_scan, {"scan_id": scan_id})
-
-    def get_scan(self, scan_id: int) -> ScanRecord:
-        with self.reading() as s:
-            row = s.get(t.Scan, scan_id)
-            if row is None:
-                raise NotFound(f"scan {scan_id} does not exist")
-            return scan_record(row)
-
-    def recent_scans(self, limit: int = 20) -> list[ScanRecord]:
-        with self.reading() as s:
-            rows = s.scalars(select(t.Scan).order_by(t.Scan.id.desc()).limit(limit)).all()
-            return [scan_record(r) for r in rows]
 
     # ---- what recognition reads ------------------------------------------------------
 
@@ -238,7 +225,8 @@ class ScanStore(StoreBase):
                 if outcome.track is not None:  # room -1 in the track is the room founded
                     outcome = replace(outcome, track=_founded(outcome.track, founded))
             elif outcome.model is not None:
-                key = self._sql.write_model_at(conn, outcome.model, now=now)
+                merged = ModelChange("scan", (*outcome.applied, outcome.scan_id))
+                key = self._sql.write_model_at(conn, outcome.model, now=now, change=merged)
                 written = (key, outcome.model.model)
             # a recognition that also founds a room (far out in its room) is stored as the
             # recognition; the robot goes on in the new room, at its origin
@@ -267,7 +255,10 @@ class ScanStore(StoreBase):
             "updated_at": now,
             **model_columns(room.model),
         }
-        return inserted_id(conn.execute(self._sql.insert_room, row))
+        room_id = inserted_id(conn.execute(self._sql.insert_room, row))
+        founded = ModelChange("founded", (scan_id,))
+        conn.execute(self._sql.insert_version, version_row(room_id, 1, room.model, now, founded))
+        return room_id
 
     def _place_robot(
         self,

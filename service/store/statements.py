@@ -12,9 +12,9 @@ from datetime import datetime
 from sqlalchemy import Connection, Dialect, bindparam, delete, insert, select, update
 
 from service.store import tables as t
-from service.store.codecs import model_columns
+from service.store.codecs import model_columns, version_row
 from service.store.errors import VersionConflict
-from service.store.records import ModelKey, ModelUpdate
+from service.store.records import ModelChange, ModelKey, ModelUpdate
 from service.store.upsert import Upsert
 
 
@@ -82,6 +82,7 @@ class ScanStatements:
         self.insert_image = insert(t.ScanImage)
         self.delete_scan = delete(t.Scan).where(t.Scan.id == bindparam("scan_id"))
         self.insert_room = insert(t.Room)
+        self.insert_version = insert(t.RoomVersion)
         self.scan_outcome = update(t.Scan).where(t.Scan.id == bindparam("b_scan_id"))
         write_model = (
             update(room)
@@ -119,9 +120,12 @@ class ScanStatements:
             {"traversals": t.Edge.traversals + 1},
         )
 
-    def write_model_at(self, conn: Connection, update_: ModelUpdate, *, now: datetime) -> ModelKey:
-        """The optimistic model write: ``VersionConflict`` (nothing written) when the room
-        changed; the key of the state written."""
+    def write_model_at(
+        self, conn: Connection, update_: ModelUpdate, *, now: datetime, change: ModelChange
+    ) -> ModelKey:
+        """The optimistic model write, recorded in the room's history as ``change``:
+        ``VersionConflict`` (nothing written) when the room changed; the key of the state
+        written."""
         params = {
             "b_room_id": update_.room_id,
             "b_version": update_.expected_version,
@@ -138,4 +142,8 @@ class ScanStatements:
             if res.rowcount != 1:
                 raise VersionConflict(f"room {update_.room_id} changed; retry")
             origin_scan_id = conn.scalar(self.origin_scan, {"room_id": update_.room_id})
-        return ModelKey(update_.room_id, update_.expected_version + 1, origin_scan_id)
+        version = update_.expected_version + 1
+        conn.execute(
+            self.insert_version, version_row(update_.room_id, version, update_.model, now, change)
+        )
+        return ModelKey(update_.room_id, version, origin_scan_id)

@@ -13,6 +13,7 @@ from sqlalchemy import (
     DateTime,
     Double,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     String,
@@ -70,9 +71,16 @@ class Room(Base):
 
 class Scan(Base):
     __tablename__ = "scans"
+    # the scans list's filters, newest (highest id) first within each
+    __table_args__ = (
+        Index("ix_scans_robot_id_id", "robot_id", "id"),
+        Index("ix_scans_room_id_id", "room_id", "id"),
+        Index("ix_scans_outcome_id", "outcome", "id"),
+        Index("ix_scans_taken_at", "taken_at"),
+    )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    robot_id: Mapped[str] = mapped_column(String(200), index=True)
+    robot_id: Mapped[str] = mapped_column(String(200))
     taken_at: Mapped[datetime] = mapped_column(UTCDateTime)
     received_at: Mapped[datetime] = mapped_column(UTCDateTime)
     mode: Mapped[str] = mapped_column(String(20))
@@ -82,9 +90,7 @@ class Scan(Base):
     features: Mapped[bytes] = mapped_column(LargeBinary)
     outcome: Mapped[str | None] = mapped_column(String(20))  # None until processed
     searched: Mapped[str | None] = mapped_column(String(10))
-    room_id: Mapped[int | None] = mapped_column(
-        ForeignKey("rooms.id", ondelete="SET NULL"), index=True
-    )
+    room_id: Mapped[int | None] = mapped_column(ForeignKey("rooms.id", ondelete="SET NULL"))
     pose_x: Mapped[float | None] = mapped_column(Double)
     pose_y: Mapped[float | None] = mapped_column(Double)
     pose_theta: Mapped[float | None] = mapped_column(Double)
@@ -96,6 +102,11 @@ class Scan(Base):
     # a scan whose recognition waits for the next scans: "pending", then "applied" (merged
     # into its room) or "discarded"; None for every other scan
     merge_state: Mapped[str | None] = mapped_column(String(12))
+    # the decision's candidates (JSON), an ambiguous answer's discriminating places (float64
+    # (K, 2), scan frame) and the processing time; null before migration 0006
+    candidates: Mapped[str | None] = mapped_column(Text)
+    discriminating: Mapped[bytes | None] = mapped_column(LargeBinary)
+    latency_ms: Mapped[float | None] = mapped_column(Double)
 
 
 class ScanImage(Base):
@@ -170,6 +181,25 @@ class Merge(Base):
     ty: Mapped[float] = mapped_column(Double)
     ttheta: Mapped[float] = mapped_column(Double)
     at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+
+class RoomVersion(Base):
+    """One version of a room's model, written with the change that made it: its size, its
+    total weight and the cause (``service.store.records.ModelChange``)."""
+
+    __tablename__ = "room_versions"
+    __table_args__ = (Index("ix_room_versions_room_id_id", "room_id", "id"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    room_id: Mapped[int] = mapped_column(ForeignKey("rooms.id", ondelete="CASCADE"))
+    version: Mapped[int] = mapped_column(Integer)
+    at: Mapped[datetime] = mapped_column(UTCDateTime)
+    cause: Mapped[str] = mapped_column(String(20))
+    n_points: Mapped[int] = mapped_column(Integer)
+    total_weight: Mapped[float] = mapped_column(Double)
+    scan_ids: Mapped[str] = mapped_column(Text)  # JSON list
+    other_room_id: Mapped[int | None] = mapped_column(Integer)
+    pruned_points: Mapped[int | None] = mapped_column(Integer)
 
 
 class JobRun(Base):

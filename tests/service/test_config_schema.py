@@ -125,6 +125,7 @@ def test_every_path_of_the_contract_is_served_and_every_served_path_is_in_it() -
     }
     wanted = set()
     for method, path in re.findall(r"`(GET|POST|PATCH|DELETE) (/[^`\s]*)", API_MD.read_text()):
+        path = path.split("?")[0]  # a list's query parameters, shown after the path
         wanted.add((method, re.sub(r"\{[^}]+\}", "{}", path)))
     assert wanted, "no endpoints found in api.md"
     assert wanted <= served, sorted(wanted - served)

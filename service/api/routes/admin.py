@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query
 from starlette.concurrency import run_in_threadpool
 
 from service.api import convert
+from service.api import listings as ls
 from service.api import schemas as s
 from service.api.auth import ADMIN, VIEWER
-from service.api.deps import JobsDep, StoreDep
+from service.api.deps import Cursor, JobsDep, Limit, StoreDep
 from service.api.errors import ERRORS, JOB_BUSY
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"], responses=ERRORS)
@@ -24,6 +27,22 @@ async def run_merge_duplicates(jobs: JobsDep) -> s.MergeJobOut:
 async def run_decay(jobs: JobsDep) -> s.DecayJobOut:
     """Apply time decay and low-weight pruning now."""
     return s.DecayJobOut(**await run_in_threadpool(jobs.decay, trigger="admin"))
+
+
+@router.get("/jobs", dependencies=[VIEWER])
+def list_job_runs(
+    store: StoreDep,
+    job: Annotated[Literal["merge-duplicates", "decay"] | None, Query()] = None,
+    limit: Limit = 50,
+    cursor: Cursor = None,
+) -> ls.JobRunPage:
+    """The recorded runs of the jobs (ok, failed, refused), newest first."""
+    page = store.list_job_runs(job, limit, cursor)
+    return ls.JobRunPage(
+        data=[convert.job_run(r) for r in page.items],
+        count=page.count,
+        next_cursor=page.next_cursor,
+    )
 
 
 @router.get("/merges", dependencies=[VIEWER])

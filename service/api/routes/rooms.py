@@ -7,9 +7,10 @@ from fastapi import APIRouter, Query, Response
 
 from roomrec_core import model as core_model
 from service.api import convert, images
+from service.api import listings as ls
 from service.api import schemas as s
 from service.api.auth import ADMIN, READER
-from service.api.deps import IdPath, SettingsDep, StoreDep
+from service.api.deps import Cursor, IdPath, Limit, SettingsDep, StoreDep
 from service.api.errors import ERRORS
 from service.api.inputs import check_point, scan_limits
 from service.settings import Settings
@@ -49,6 +50,15 @@ def get_room(room_id: IdPath, store: StoreDep, settings: SettingsDep) -> s.RoomD
         points=pts,
         annotations=[convert.annotation(a) for a in store.annotations(room_id)],
     )
+
+
+@router.get("/{room_id}/history", dependencies=[READER])
+def get_room_history(
+    room_id: IdPath, store: StoreDep, limit: Limit = 50, cursor: Cursor = None
+) -> ls.RoomHistoryOut:
+    """The room's model versions over time (newest first, with what changed each one) and
+    the merges it took part in."""
+    return convert.room_history(store.room_history(room_id, limit, cursor))
 
 
 @router.patch("/{room_id}", dependencies=[ADMIN])

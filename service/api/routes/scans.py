@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from fastapi import APIRouter, Request, Response
-from pydantic import ValidationError
+from fastapi import APIRouter, Query, Request, Response
+from pydantic import AwareDatetime, ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from roomrec_core import Pose2
 from service.api import convert
+from service.api import listings as ls
 from service.api import schemas as s
 from service.api.auth import READER, ROBOT
-from service.api.deps import IdPath, PipelineDep, SettingsDep, StoreDep
+from service.api.deps import Cursor, IdPath, Limit, PipelineDep, SettingsDep, StoreDep
 from service.api.errors import ERRORS, validation_detail
 from service.api.inputs import (
     ScanLimits,
@@ -23,12 +24,16 @@ from service.api.inputs import (
     check_taken_at,
     parse_features,
     parse_stereo,
+    time_range,
 )
 from service.api.inputs import scan_limits as limits
+from service.api.schemas import DbId
 from service.domain import ABSENT, LOST, FeatureKind, Hint
 from service.pipeline import Pipeline, ScanInput, ScanResult
 from service.settings import Settings
-from service.store import Invalid
+from service.store import Invalid, ScanFilter
+
+OutcomeFilter = Literal["recognized", "new_room", "ambiguous", "unrecognized", "failed", "pending"]
 
 router = APIRouter(prefix="/v1/scans", tags=["scans"], responses=ERRORS)
 
@@ -219,25 +224,29 @@ def _stereo(
     return pipeline.handle(scan)
 
 
+@router.get("", dependencies=[READER])
+def list_scans(
+    store: StoreDep,
+    robot_id: Annotated[str | None, Query(min_length=1, max_length=200)] = None,
+    outcome: Annotated[OutcomeFilter | None, Query(description="pending: not processed")] = None,
+    room_id: Annotated[DbId | None, Query(description="Scans placed in this room.")] = None,
+    since: Annotated[AwareDatetime | None, Query(description="taken_at >= since")] = None,
+    until: Annotated[AwareDatetime | None, Query(description="taken_at < until")] = None,
+    limit: Limit = 50,
+    cursor: Cursor = None,
+) -> ls.ScanPage:
+    """The stored scans, newest first, filtered, a page at a time (their outcome, not their
+    features: GET /v1/scans/{scan_id} has those)."""
+    where = ScanFilter(robot_id, outcome, room_id, *time_range(since, until))
+    page = store.list_scans(where, limit, cursor)
+    return ls.ScanPage(
+        data=[convert.scan_summary(r) for r in page.items],
+        count=page.count,
+        next_cursor=page.next_cursor,
+    )
+
+
 @router.get("/{scan_id}", dependencies=[READER])
 def get_scan(scan_id: IdPath, store: StoreDep) -> s.ScanDetail:
-    """A stored scan: its features as uploaded and its outcome."""
-    scan = store.get_scan(scan_id)
-    feats = scan.features.tolist()
-    return s.ScanDetail(
-        id=scan.id,
-        robot_id=scan.robot_id,
-        taken_at=scan.taken_at,
-        received_at=scan.received_at,
-        mode=scan.mode,
-        hint=scan.hint.text,
-        points=feats if scan.feature_kind == "points" else None,
-        segments=feats if scan.feature_kind == "segments" else None,
-        outcome=scan.outcome,
-        searched=scan.searched,
-        room_id=scan.room_id,
-        pose=convert.pose(scan.pose),
-        match=convert.match(scan.match),
-        processed_at=scan.processed_at,
-        merge_state=scan.merge_state,
-    )
+    """A stored scan: its features as uploaded, its outcome and its decision's candidates."""
+    return convert.scan_detail(store.get_scan(scan_id))
