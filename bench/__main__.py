@@ -13,6 +13,7 @@ MODULES = [
     "bench.tracking",
     "bench.warmup",
     "bench.bag_import",
+    "bench.dashboard_lists",
 ]
 
 

@@ -183,7 +183,9 @@ class ScanDetail(BaseModel):
     discriminating: list[list[float]] | None = Field(
         None, description="(ambiguous) where, in the scan frame, the candidates differ."
     )
-    latency_ms: float | None = Field(None, description="Processing time, ms.")
+    latency_ms: float | None = Field(
+        None, description="Processing time, ms: from reading the scan to writing its outcome."
+    )
 
 
 # ---- rooms -----------------------------------------------------------------------------

@@ -31,7 +31,7 @@ from roomrec_core.odometry import OdometryPrior, check_with_odometry
 from service.metrics import Metrics
 from service.pipeline.locks import RoomLocks, retried
 from service.pipeline.outcomes import Outcomes
-from service.pipeline.scan import ScanInput, ScanResult, match_record, scan_report
+from service.pipeline.scan import ScanInput, ScanResult, match_record
 from service.pipeline.tracking import TrackingLocalizer
 from service.settings import Settings
 from service.store import (
@@ -127,7 +127,6 @@ class Pipeline:
 
         total_s = time.perf_counter() - t0
         timings["total_ms"] = total_s * 1000.0
-        self._keep_report(result, timings["total_ms"])
         self.metrics.scans.labels(mode=scan.mode, outcome=result.outcome).inc()
         self.metrics.scan_seconds.observe(total_s)
         if log.isEnabledFor(logging.INFO):
@@ -187,20 +186,8 @@ class Pipeline:
             hint_room = ctx.robot_room_id
 
         # 3. Recognize, outside any transaction.
-        t = time.perf_counter()
-        decision, models, searched = self._recognize(ctx, hint_room, points, n_cells)
-        # The robot's odometry may refuse a recognition in its room that lands elsewhere.
-        prior = self._odometry_prior(scan, ctx)
-        if prior is not None and prior.room_id in models:
-            decision = check_with_odometry(
-                decision,
-                prior,
-                models[prior.room_id].model,
-                tolerance=self.settings.odometry_tolerance(),
-                radius_m=self.settings.match_radius_m,
-            )
-        timings["recognize_ms"] = (
-            timings.get("recognize_ms", 0.0) + (time.perf_counter() - t) * 1000.0
+        decision, models, searched, prior = self._decide(
+            scan, ctx, hint_room, points, n_cells, timings
         )
         if scan.mode == "query":
             return self.outcomes.answer(None, decision, searched, ctx), None
@@ -213,18 +200,55 @@ class Pipeline:
                 assert decision.room_id is not None and decision.match is not None
                 state = models[decision.room_id]
                 if not self.outcomes.merge_into(
-                    scan, scan_id, points, state, decision.match, searched, ctx.robot_room_id
+                    scan,
+                    scan_id,
+                    points,
+                    state,
+                    decision.match,
+                    searched,
+                    ctx.robot_room_id,
+                    decision.candidates,
                 ):
                     self._conflict(scan, state.room_id, state.version, attempt)
                     return None, state.room_id
                 return self.outcomes.answer(scan_id, decision, searched, ctx), None
             if decision.outcome == "ambiguous":
-                self.outcomes.roomless(scan_id, scan, "ambiguous", searched, prior)
+                self.outcomes.roomless(scan_id, scan, "ambiguous", searched, prior, decision)
                 return self.outcomes.answer(scan_id, decision, searched, ctx), None
-            result = self.outcomes.new_room(scan, scan_id, points, searched, ctx.robot_room_id)
+            result = self.outcomes.new_room(
+                scan, scan_id, points, searched, ctx.robot_room_id, decision.candidates
+            )
             return dataclasses.replace(result, candidates=decision.candidates), None
         finally:
             timings["update_ms"] = (time.perf_counter() - t) * 1000.0
+
+    def _decide(
+        self,
+        scan: ScanInput,
+        ctx: SearchContext,
+        hint_room: int | None,
+        points: FloatArray,
+        n_cells: int,
+        timings: dict[str, float],
+    ) -> tuple[Decision, dict[int, VersionedModel], str, OdometryPrior | None]:
+        """Step 3: the decision, the models it was made on, which rooms were searched and
+        where the robot's odometry puts it (which may refuse a recognition in its room that
+        lands elsewhere)."""
+        t = time.perf_counter()
+        decision, models, searched = self._recognize(ctx, hint_room, points, n_cells)
+        prior = self._odometry_prior(scan, ctx)
+        if prior is not None and prior.room_id in models:
+            decision = check_with_odometry(
+                decision,
+                prior,
+                models[prior.room_id].model,
+                tolerance=self.settings.odometry_tolerance(),
+                radius_m=self.settings.match_radius_m,
+            )
+        timings["recognize_ms"] = (
+            timings.get("recognize_ms", 0.0) + (time.perf_counter() - t) * 1000.0
+        )
+        return decision, models, searched, prior
 
     def _recognize(
         self, ctx: SearchContext, hint_room: int | None, points: FloatArray, n_cells: int
@@ -307,19 +331,12 @@ class Pipeline:
                 "take the scan where more of the room's features are in view, or send it "
                 "with mode new_room"
             )
-        if not self.outcomes.merge_into(scan, scan_id, points, state, m, "hint", previous):
+        fit = (Candidate(room_id, m),)
+        if not self.outcomes.merge_into(scan, scan_id, points, state, m, "hint", previous, fit):
             self._conflict(scan, room_id, state.version, attempt)
             return None
         return self.outcomes.annotated(
-            ScanResult(
-                scan_id,
-                "recognized",
-                room_id,
-                m.pose,
-                match_record(m),
-                (Candidate(room_id, m),),
-                "hint",
-            )
+            ScanResult(scan_id, "recognized", room_id, m.pose, match_record(m), fit, "hint")
         )
 
     @staticmethod
@@ -331,17 +348,6 @@ class Pipeline:
         return OdometryPrior.after(
             ctx.robot_room_id, ctx.robot_pose, ctx.robot_travel_m, scan.odometry
         )
-
-    def _keep_report(self, result: ScanResult, latency_ms: float) -> None:
-        """Keep the answer's candidates, discriminating places and latency with the stored
-        scan, for the dashboard. The scan's outcome is committed already: a failure here is
-        logged, not answered (the robot must not send the scan again)."""
-        if result.scan_id is None:
-            return
-        try:
-            self.store.record_scan_report(result.scan_id, scan_report(result, latency_ms))
-        except Exception:
-            log.exception("could not keep the report of scan %d", result.scan_id)
 
     # ---- logs ------------------------------------------------------------------------
 

@@ -4,17 +4,18 @@ record, and the answer the robot gets."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 
-from roomrec_core import Decision, Match, Pose2, RoomModel, occupied_cells, world
+from roomrec_core import Candidate, Decision, Match, Pose2, RoomModel, occupied_cells, world
 from roomrec_core import model as core_model
 from roomrec_core.geometry import FloatArray
 from roomrec_core.model import MaintenanceConfig
 from roomrec_core.odometry import OdometryPrior
 from roomrec_core.tracking import Hypothesis
 from service.pipeline.locks import RoomLocks
-from service.pipeline.scan import ScanInput, ScanResult, match_record
+from service.pipeline.scan import ScanInput, ScanResult, match_record, scan_report
 from service.store import (
     AnnotationRecord,
     ModelUpdate,
@@ -81,10 +82,11 @@ class Outcomes:
         m: Match,
         searched: str,
         previous: int | None,
+        candidates: Sequence[Candidate] = (),
     ) -> bool:
         """Merge the scan into the room it was recognized in, placed at ``m.pose``, and move
-        the robot there; ``False`` (nothing written) when the room changed since it was
-        read."""
+        the robot there (``candidates``: the decision's, kept with the scan); ``False``
+        (nothing written) when the room changed since it was read."""
         merged = core_model.merge_scan(
             state.model, points, m.pose, now_s=scan.taken_at.timestamp(), config=self.config
         )
@@ -99,6 +101,7 @@ class Outcomes:
             model=ModelUpdate(state.room_id, state.version, merged),
             robot=RobotFixed(came_from=came_from(previous, state.room_id)),
             track=fixed_track(state.room_id, m.pose, points, scan),
+            report=scan_report(scan, candidates),
         )
         try:
             with self.locks.hold(state.room_id):
@@ -114,11 +117,13 @@ class Outcomes:
         points: FloatArray,
         searched: str | None,
         previous: int | None,
+        candidates: Sequence[Candidate] = (),
     ) -> ScanResult:
-        """Found a room from the scan (its frame becomes the room frame)."""
+        """Found a room from the scan (its frame becomes the room frame); ``candidates``:
+        the decision's that fitted too little, kept with the scan."""
         model = RoomModel.from_points(points, seen_at_s=scan.taken_at.timestamp())
         if len(model) < self.min_points:
-            self.roomless(scan_id, scan, "unrecognized", searched)
+            self.roomless(scan_id, scan, "unrecognized", searched, candidates=candidates)
             return ScanResult(scan_id, "unrecognized", None, None, None, (), searched)
         pose = Pose2(0.0, 0.0, 0.0)
         outcome = ScanOutcome(
@@ -130,6 +135,7 @@ class Outcomes:
             model=NewRoom(model),
             robot=RobotFixed(came_from=came_from(previous, None)),
             track=fixed_track(-1, pose, points, scan),
+            report=scan_report(scan, candidates),
         )
         room_id = self.store.record_outcome(outcome)
         return ScanResult(scan_id, "new_room", room_id, pose, None, (), searched)
@@ -141,15 +147,24 @@ class Outcomes:
         outcome: str,
         searched: str | None,
         dead_reckoned: OdometryPrior | None = None,
+        decision: Decision | None = None,
+        *,
+        candidates: Sequence[Candidate] = (),
     ) -> None:
         """Record an outcome that changes no room; the robot stays, or moves where its
-        odometry puts it (``dead_reckoned``)."""
+        odometry puts it (``dead_reckoned``). The ``decision``'s candidates and
+        discriminating places (or else ``candidates``) are kept with the scan."""
         robot = None
         if dead_reckoned is not None:
             d = dead_reckoned
             robot = RobotDeadReckoned(d.room_id, d.pose, d.travel_m)
+        if decision is None:
+            report = scan_report(scan, candidates)
+        else:
+            places = np.asarray(decision.discriminating, dtype=np.float64).reshape(-1, 2)
+            report = scan_report(scan, decision.candidates, places)
         self.store.record_outcome(
-            ScanOutcome(scan_id, scan.robot_id, outcome, searched, robot=robot)
+            ScanOutcome(scan_id, scan.robot_id, outcome, searched, robot=robot, report=report)
         )
 
     # ---- the answer ------------------------------------------------------------------

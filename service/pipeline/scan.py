@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 
@@ -40,6 +42,8 @@ class ScanInput:
 
     # Recovery (service.recovery): the id of a scan stored before a restart, processed now.
     stored_id: int | None = None
+    # when the daemon read the scan (time.perf_counter, s): its latency runs from here
+    read_at_s: float = field(default_factory=time.perf_counter)
 
     def new_scan(self) -> NewScan:
         """The scan as the store keeps it."""
@@ -83,17 +87,22 @@ def match_record(m: Match | None) -> MatchRecord | None:
     )
 
 
-def scan_report(result: ScanResult, latency_ms: float) -> ScanReport:
-    """What the store keeps of a scan's answer for the dashboard: every candidate (the
+def scan_report(
+    scan: ScanInput,
+    candidates: Sequence[Candidate] = (),
+    discriminating: FloatArray | None = None,
+) -> ScanReport:
+    """What the store keeps of a scan's decision for the dashboard: every candidate (the
     variance ``None`` where it is not known, as for a tracker's hypotheses), the
-    discriminating places and the processing time."""
-    candidates = tuple(
+    discriminating places and the time since the scan was read, ms."""
+    kept = tuple(
         CandidateRecord(
             c.room_id,
             c.match.pose,
             float(c.match.matched_fraction),
             float(c.match.variance) if math.isfinite(c.match.variance) else None,
         )
-        for c in result.candidates
+        for c in candidates
     )
-    return ScanReport(candidates, result.discriminating, latency_ms)
+    places = np.empty((0, 2)) if discriminating is None else discriminating
+    return ScanReport(kept, places, (time.perf_counter() - scan.read_at_s) * 1000.0)

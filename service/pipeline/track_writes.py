@@ -11,13 +11,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from roomrec_core import Match, Pose2, RoomModel
+from roomrec_core import Candidate, Match, Pose2, RoomModel
 from roomrec_core import model as core_model
 from roomrec_core import tracking as tr
 from roomrec_core.features import project_segments
 from roomrec_core.geometry import FloatArray
 from service.pipeline.outcomes import Outcomes, came_from
-from service.pipeline.scan import ScanInput, match_record
+from service.pipeline.scan import ScanInput, match_record, scan_report
 from service.settings import Settings
 from service.store import (
     ModelUpdate,
@@ -26,6 +26,7 @@ from service.store import (
     RobotDeadReckoned,
     RobotFixed,
     ScanOutcome,
+    ScanReport,
     SearchContext,
     Store,
     TrackState,
@@ -48,10 +49,17 @@ class Tracked:
     models: dict[int, VersionedModel]
     ctx: SearchContext
     searched: str
+    # what the answer names, kept with the scan (its report)
+    candidates: tuple[Candidate, ...] = ()
+    discriminating: FloatArray | None = None
 
     @property
     def old_pending(self) -> tuple[int, ...]:
         return tuple(p.scan_id for p in self.ctx.track.pending)
+
+    def report(self) -> ScanReport:
+        """The scan's report, its latency up to now."""
+        return scan_report(self.scan, self.candidates, self.discriminating)
 
 
 def describe(model: RoomModel, cells: FloatArray, pose: Pose2, config: tr.TrackingConfig) -> Match:
@@ -128,6 +136,7 @@ class TrackWrites:
             edge=res.new_edge,
             applied=applied_ids,
             discarded=tuple(i for i in t.old_pending if i not in applied_ids),
+            report=t.report(),
         )
         try:
             with self.outcomes.locks.hold(res.room_id):
@@ -157,6 +166,7 @@ class TrackWrites:
                 track=self._track(t),
                 edge=res.new_edge,
                 discarded=t.old_pending,
+                report=t.report(),
             )
         )
 
@@ -173,6 +183,7 @@ class TrackWrites:
                     t.searched,
                     track=track,
                     discarded=t.old_pending,
+                    report=t.report(),
                 )
             )
             return NOTHING_WRITTEN
@@ -188,6 +199,7 @@ class TrackWrites:
                 track=self._track(t),
                 edge=t.res.new_edge,
                 discarded=t.old_pending,
+                report=t.report(),
             )
         )
 
@@ -223,6 +235,7 @@ class TrackWrites:
                 track=track,
                 merge_state="pending" if t.scan_id in kept else None,
                 discarded=tuple(i for i in t.old_pending if i not in kept),
+                report=t.report(),
             )
         )
 

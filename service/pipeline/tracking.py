@@ -66,18 +66,20 @@ class TrackingLocalizer:
         if scan.mode == "query":  # nothing is stored, the robot's track included
             if res.outcome == "new_room":
                 res = tr.TrackResult("unrecognized", None, None, 0.0, res.hypotheses)
-            return self._answer(None, res, cells, models, searched), None
+            decided = self._decided(res, cells, models)
+            return self._answer(None, res, decided, cells, models, searched), None
         assert scan_id is not None
         t = time.perf_counter()
+        decided = self._decided(res, cells, models)  # answered, and kept with the scan
         try:
             written = self.writes.apply(
-                Tracked(scan, scan_id, points, cells, res, models, ctx, searched)
+                Tracked(scan, scan_id, points, cells, res, models, ctx, searched, *decided)
             )
         finally:
             timings["update_ms"] = (time.perf_counter() - t) * 1000.0
         if written is None:
             return None, res.room_id
-        return self._answer(scan_id, res, cells, models, searched, written), None
+        return self._answer(scan_id, res, decided, cells, models, searched, written), None
 
     # ---- reading and tracking ------------------------------------------------------------
 
@@ -160,20 +162,33 @@ class TrackingLocalizer:
 
     # ---- the answer -----------------------------------------------------------------------
 
-    def _answer(
-        self,
-        scan_id: int | None,
-        res: tr.TrackResult,
-        cells: FloatArray,
-        models: dict[int, VersionedModel],
-        searched: str,
-        written: int = NOTHING_WRITTEN,
-    ) -> ScanResult:
+    def _decided(
+        self, res: tr.TrackResult, cells: FloatArray, models: dict[int, VersionedModel]
+    ) -> tuple[tuple[Candidate, ...], FloatArray]:
+        """The candidates the answer names (none for a new room) and, when ambiguous, the
+        discriminating places."""
+        if res.outcome == "new_room":
+            return (), np.empty((0, 2))
         candidates = tuple(
             Candidate(h.room_id, Match(h.pose, h.share, 0, len(cells), math.nan))
             for h in res.candidates
             if h.room_id in models
         )
+        if res.outcome in ("unrecognized", "recognized"):
+            return candidates, np.empty((0, 2))
+        return candidates, _discriminating(res.candidates, models, cells, self.config.radius_m)
+
+    def _answer(
+        self,
+        scan_id: int | None,
+        res: tr.TrackResult,
+        decided: tuple[tuple[Candidate, ...], FloatArray],
+        cells: FloatArray,
+        models: dict[int, VersionedModel],
+        searched: str,
+        written: int = NOTHING_WRITTEN,
+    ) -> ScanResult:
+        candidates, places = decided
         if res.outcome == "unrecognized":
             return ScanResult(scan_id, "unrecognized", None, None, None, candidates, searched)
         if res.outcome == "new_room":
@@ -197,7 +212,6 @@ class TrackingLocalizer:
                     founded_room_id=written if res.found and written != NOTHING_WRITTEN else None,
                 )
             )
-        places = _discriminating(res.candidates, models, cells, self.config.radius_m)
         return ScanResult(
             scan_id, res.outcome, None, None, None, candidates, searched, discriminating=places
         )

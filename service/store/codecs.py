@@ -150,8 +150,11 @@ def _finite(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def report_columns(report: ScanReport) -> dict[str, Any]:
-    """The scan columns that keep its report (JSON candidates; NaN and inf as null)."""
+def report_columns(report: ScanReport | None) -> dict[str, Any]:
+    """The scan columns that keep its report (JSON candidates; NaN and inf as null; all
+    null without a report)."""
+    if report is None:
+        return {"candidates": None, "discriminating": None, "latency_ms": None}
     candidates = [
         {
             "room_id": c.room_id,

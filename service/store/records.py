@@ -297,7 +297,8 @@ class ScanOutcome:
     tracker state after the scan; ``edge`` a transform the scan measured between two rooms
     (``b == -1``: the room this outcome founds); ``merge_state`` the scan's own ("pending"
     when it waits for confirmation); ``applied`` and ``discarded`` the robot's pending
-    scans this outcome merged (into ``model``) or dropped.
+    scans this outcome merged (into ``model``) or dropped; ``report`` what the dashboard
+    keeps of the decision (its candidates, discriminating places, latency).
     """
 
     scan_id: int
@@ -314,3 +315,4 @@ class ScanOutcome:
     merge_state: str | None = None
     applied: tuple[int, ...] = ()
     discarded: tuple[int, ...] = ()
+    report: ScanReport | None = None

@@ -1,17 +1,17 @@
-"""Stored scans as the API and the dashboard read them: one scan, the paged and filtered list
-of scans, and each scan's report (its decision's candidates, the discriminating places, the
-processing time), written once the scan is answered."""
+"""Stored scans as the API and the dashboard read them: one scan (with its report: its
+decision's candidates, the discriminating places, the latency), and the paged, filtered list
+of scans."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import ColumnElement, func, select, update
+from sqlalchemy import ColumnElement, func, select
 
 from service.store import cursors
 from service.store import tables as t
 from service.store.base import StoreBase
-from service.store.codecs import pose, report_columns, scan_record
+from service.store.codecs import pose, scan_record
 from service.store.errors import NotFound
 from service.store.pages import (
     Page,
@@ -20,7 +20,6 @@ from service.store.pages import (
 )
 from service.store.records import (
     ScanRecord,
-    ScanReport,
 )
 
 SCANS = "scans"
@@ -47,7 +46,7 @@ _SUMMARY = (
 
 
 class ScanLogStore(StoreBase):
-    """Reading stored scans; their reports, written once a scan is answered."""
+    """Reading stored scans."""
 
     def get_scan(self, scan_id: int) -> ScanRecord:
         with self.reading() as s:
@@ -60,14 +59,6 @@ class ScanLogStore(StoreBase):
         with self.reading() as s:
             rows = s.scalars(select(t.Scan).order_by(t.Scan.id.desc()).limit(limit)).all()
             return [scan_record(r) for r in rows]
-
-    def record_scan_report(self, scan_id: int, report: ScanReport) -> None:
-        """Keep what the scan's decision was (one update; a scan deleted meanwhile is
-        left alone)."""
-        with self._writing_core() as conn:
-            conn.execute(
-                update(t.Scan).where(t.Scan.id == scan_id).values(**report_columns(report))
-            )
 
     def list_scans(
         self, where: ScanFilter, limit: int, cursor: str | None = None

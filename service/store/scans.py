@@ -30,6 +30,7 @@ from service.store.codecs import (
     pack,
     pose,
     pose_columns,
+    report_columns,
     track_columns,
     unpack,
     version_row,
@@ -386,4 +387,5 @@ def _outcome_columns(outcome: ScanOutcome, room_id: int | None, now: datetime) -
         "variance": match.variance if match else None,
         "processed_at": now,
         "merge_state": outcome.merge_state,
+        **report_columns(outcome.report),
     }

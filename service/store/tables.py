@@ -71,12 +71,13 @@ class Room(Base):
 
 class Scan(Base):
     __tablename__ = "scans"
-    # the scans list's filters, newest (highest id) first within each
+    # the scans list's filters: one index led by each, newest (highest id) first within it,
+    # holding the other filters' columns so that a combined filter is checked in the index
     __table_args__ = (
-        Index("ix_scans_robot_id_id", "robot_id", "id"),
-        Index("ix_scans_room_id_id", "room_id", "id"),
-        Index("ix_scans_outcome_id", "outcome", "id"),
-        Index("ix_scans_taken_at", "taken_at"),
+        Index("ix_scans_by_robot", "robot_id", "id", "outcome", "room_id", "taken_at"),
+        Index("ix_scans_by_outcome", "outcome", "id", "robot_id", "room_id", "taken_at"),
+        Index("ix_scans_by_room", "room_id", "id", "robot_id", "outcome", "taken_at"),
+        Index("ix_scans_by_taken_at", "taken_at", "id", "robot_id", "outcome", "room_id"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)

@@ -207,25 +207,33 @@ def test_filters_combine_and_count_what_they_select(
     assert set(counts) == {len(expected)}
 
 
-def test_a_summary_carries_the_outcome_and_the_report_not_the_features(
-    store: Store, scans: list[Stored]
+def test_a_scan_keeps_its_report_with_its_outcome_and_lists_without_features(
+    store: Store, scans: list[Stored], clock: FakeClock
 ) -> None:
-    recognized = next(s for s in scans[2:] if s.outcome == "recognized")
+    room = scans[0].room_id
+    assert room is not None
     report = ScanReport(
-        (CandidateRecord(recognized.room_id or 0, Pose2(1.0, 2.0, 0.5), 0.8, 0.01),),
-        np.empty((0, 2)),
+        (
+            CandidateRecord(room, Pose2(1.0, 2.0, 0.5), 0.8, 0.01),
+            CandidateRecord(room, Pose2(-1.0, 0.0, 3.0), 0.7, None),  # variance not known
+        ),
+        np.array([[1.0, 0.5], [2.0, -1.0]]),
         12.5,
     )
-    store.record_scan_report(recognized.id, report)
-    row = next(s for s in store.list_scans(ScanFilter(), 50).items if s.id == recognized.id)
-    assert (row.outcome, row.room_id, row.n_features) == ("recognized", recognized.room_id, 3)
-    assert row.pose == Pose2(1.0, 2.0, 0.5)
-    assert (row.matched_fraction, row.variance, row.latency_ms) == (0.8, 0.01, 12.5)
-    kept = store.get_scan(recognized.id).report
+    scan_id, _ = store.receive_scan(
+        NewScan("r5", clock(), "localize", ABSENT, "points", np.zeros((7, 2)))
+    )
+    store.record_outcome(ScanOutcome(scan_id, "r5", "ambiguous", "all", report=report))
+    row = store.list_scans(ScanFilter(), 1).items[0]
+    assert (row.id, row.outcome, row.room_id, row.n_features) == (scan_id, "ambiguous", None, 7)
+    assert row.latency_ms == 12.5 and row.pose is None
+    kept = store.get_scan(scan_id).report
     assert kept is not None and kept.candidates == report.candidates
+    assert_allclose(kept.discriminating, report.discriminating)
     assert kept.latency_ms == 12.5
-    other = next(s for s in scans[2:] if s.id != recognized.id)
-    assert store.get_scan(other.id).report is None  # no report kept: null, not made up
+    listed = next(s for s in store.list_scans(ScanFilter(), 50).items if s.id == scans[2].id)
+    assert (listed.matched_fraction, listed.variance) == (0.8, 0.01)
+    assert store.get_scan(scans[2].id).report is None  # no report kept: null, not made up
 
 
 @pytest.mark.parametrize(
@@ -398,7 +406,7 @@ def test_migration_0006_adds_the_report_and_the_history_and_takes_them_away(
         c["name"] for c in insp.get_columns("scans")
     }
     indexes = {i["name"] for i in insp.get_indexes("scans")}
-    assert {"ix_scans_robot_id_id", "ix_scans_outcome_id", "ix_scans_taken_at"} <= indexes
+    assert {"ix_scans_by_robot", "ix_scans_by_outcome", "ix_scans_by_taken_at"} <= indexes
     assert "room_versions" in insp.get_table_names()
     store = Store(engine)
     old = store.get_scan(1)
