@@ -126,6 +126,35 @@ def test_the_client_drives_scans_rooms_and_the_map(protected: tuple[TestClient, 
     assert rr.rooms().count == 1
 
 
+def test_the_client_pages_the_scans_and_reads_robots_job_runs_and_history(
+    protected: tuple[TestClient, str],
+) -> None:
+    rr = Client(http=protected[0], api_key=protected[1])  # a viewer reads them all
+    robot = Client(http=protected[0], api_key=ADMIN)
+    first, again = _scan("office-first"), _scan("office-again")
+    founded = robot.send_scan("r1", points=first["points"], mode="new_room")
+    sent = [founded.scan_id] + [
+        robot.send_scan(r, points=again["points"], hint=founded.room_id).scan_id
+        for r in ("r1", "r2", "r1")
+    ]
+    robot.run_decay_job()
+    ids, cursor = [], None
+    while True:
+        page = rr.scans(limit=2, cursor=cursor)
+        ids += [s.id for s in page.data]
+        if (cursor := page.next_cursor) is None:
+            break
+    assert ids == sorted(sent, reverse=True) and page.count == 4
+    mine = rr.scans(robot_id="r1", outcome="recognized", since="2000-01-01T00:00:00Z")
+    assert [s.id for s in mine.data] == [sent[3], sent[1]]
+    assert [r.robot_id for r in rr.robots().data] == ["r1", "r2"]
+    assert rr.scan(sent[1] or 0).candidates is not None
+    history = rr.room_history(founded.room_id or 0, limit=10)
+    assert [v.cause for v in history.data][-1] == "founded" and history.count == len(history.data)
+    runs = rr.job_runs(job="decay")
+    assert [(r.job, r.status) for r in runs.data] == [("decay", "ok")]
+
+
 def test_a_lost_robot_sends_hint_null_and_a_tracked_one_none(app: TestClient) -> None:
     rr = Client(http=app)
     pts = _scan("office-first")["points"]
