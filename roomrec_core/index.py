@@ -62,6 +62,7 @@ from scipy.spatial import cKDTree
 
 from roomrec_core.geometry import FloatArray, as_points
 from roomrec_core.model import RoomModel
+from roomrec_core.shortlist import DescriptorSearch, invariant_descriptor
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,8 @@ class IndexConfig:
     verify: int = 1000
     verify_points: int = 256
     min_share: float = 0.35
+    descriptor_shortlist: int = 2000
+    descriptor_frequencies: int = 12
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_pair_m < self.max_pair_m:
@@ -135,6 +138,13 @@ class IndexConfig:
             raise ValueError("vote_points, verify and verify_points must be >= 1")
         if self.match_radius_m <= 0.0:
             raise ValueError(f"match_radius_m must be positive, got {self.match_radius_m}")
+        if self.descriptor_shortlist < 1:
+            raise ValueError(f"descriptor_shortlist must be >= 1, got {self.descriptor_shortlist}")
+        if not 1 <= self.descriptor_frequencies <= self.angle_bins // 2 + 1:
+            raise ValueError(
+                "descriptor_frequencies must be in [1, angle_bins // 2 + 1], "
+                f"got {self.descriptor_frequencies}"
+            )
 
     @property
     def radial_bins(self) -> int:
@@ -147,6 +157,7 @@ class IndexConfig:
 
 
 DEFAULT_CONFIG = IndexConfig()
+_NO_POINTS = np.empty((0, 2))
 _VOTE_SIDE = 64  # the toroidal translation grid has 64 x 64 cells (25.6 m at 0.4 m)
 _VOTE_SHIFT = 4096.0  # cells added to model points so that translations are positive
 
@@ -208,88 +219,178 @@ def _spectrum(points_xy: FloatArray, config: IndexConfig) -> NDArray[np.float32]
     return np.concatenate([f.real, f.imag], axis=1).astype(np.float32)
 
 
-@dataclass(frozen=True, eq=False)
-class _ModelDescriptor:
-    spectrum: NDArray[np.float32]  # (K, 2R)
-
-
-class _Descriptors:
-    """Per-model descriptors, computed once per (model object, config)."""
-
-    def __init__(self) -> None:
-        self._cache: weakref.WeakKeyDictionary[RoomModel, dict[IndexConfig, _ModelDescriptor]] = (
-            weakref.WeakKeyDictionary()
-        )
-        self._lock = threading.Lock()
-
-    def get(self, model: RoomModel, config: IndexConfig) -> _ModelDescriptor:
-        with self._lock:
-            per_model = self._cache.setdefault(model, {})
-            found = per_model.get(config)
-        if found is None:
-            found = _ModelDescriptor(_spectrum(model.points_xy, config))
-            per_model[config] = found
-        return found
-
-
-_DESCRIPTORS = _Descriptors()
+_BLOCK = 4096  # spectra are stored in blocks of this many slots (no copy when the index grows)
 
 
 class RoomIndex:
-    """All rooms' descriptors stacked for one vectorized ranking.
+    """Every room's descriptors, for one ranking of all rooms per query; updated in place.
 
-    Build once for a set of models and call :meth:`rank` for every lost-mode query;
-    :func:`prerank` keeps the last few of these itself.
+    Build it for a set of models (or empty), call :meth:`rank` for every lost-mode query and
+    :meth:`update` (or :meth:`add` / :meth:`remove`) when models change: only the changed
+    rooms' descriptors are computed again. :func:`prerank` keeps a few of these itself.
 
     Parameters
     ----------
-    models : mapping of int to RoomModel
+    models : mapping of int to RoomModel, optional
         Room id -> model (room frame).
     config : IndexConfig
         Descriptor and ranking options.
+
+    Notes
+    -----
+    Per room it holds the stage-one spectrum (float32, ``(angle_bins // 2 + 1) * 2 *
+    radial_bins`` values), the stage-zero descriptor and a reference to the model's points
+    (shared with the model, not copied). Thread-safe.
     """
 
-    def __init__(self, models: Mapping[int, RoomModel], *, config: IndexConfig = DEFAULT_CONFIG):
+    def __init__(
+        self,
+        models: Mapping[int, RoomModel] | None = None,
+        *,
+        config: IndexConfig = DEFAULT_CONFIG,
+    ) -> None:
         self.config = config
-        self.room_ids = np.fromiter(models.keys(), dtype=np.int64, count=len(models))
-        models_list = list(models.values())
-        # Weak references only: a cached index must not keep dropped models alive.
-        self._refs = [weakref.ref(m) for m in models_list]
-        n_k = config.angle_bins // 2 + 1
-        # (K, 2R, M): frequency, real then imaginary radial bins, room (innermost, so
-        # that scoring streams over rooms).
-        self._spectra = np.empty((n_k, 2 * config.radial_bins, len(models_list)), np.float32)
-        for n, model in enumerate(models_list):
-            found = _DESCRIPTORS.get(model, config)
-            self._spectra[:, :, n] = found.spectrum
-        self._counts = np.array([len(m) for m in models_list], dtype=np.int64)
-        self._starts = np.cumsum(self._counts) - self._counts
-        self._points = (
-            np.concatenate([m.points_xy for m in models_list]) if models_list else np.empty((0, 2))
-        )
-        # Every room's points in one tree, each room moved far from all the others, so
-        # that one query checks poses in many rooms at once.
-        extent = float(np.max(np.abs(self._points))) if len(self._points) else 0.0
-        spacing = 2.0 * extent + 100.0
-        n_side = max(1, int(math.ceil(math.sqrt(len(models_list)))))
-        slot = np.arange(len(models_list))
-        self._offsets = np.stack([slot % n_side, slot // n_side], axis=1) * spacing
-        self._tree = (
-            cKDTree(self._points + np.repeat(self._offsets, self._counts, axis=0))
-            if len(self._points)
-            else None
-        )
+        self._lock = threading.RLock()
+        self._shape = (config.angle_bins // 2 + 1, 2 * config.radial_bins)
+        self._blocks: list[NDArray[np.float32]] = []  # spectra (_BLOCK, K, 2R) by slot
+        self._points: list[FloatArray] = []  # by slot
+        self._refs: list[weakref.ref[RoomModel] | None] = []  # by slot; None: free
+        self._room = np.empty(0, np.int64)  # by slot; -1: free
+        self._slot_of: dict[int, int] = {}
+        self._free: list[int] = []
+        dim = config.descriptor_frequencies * ((config.radial_bins + 1) // 2)
+        self._search = DescriptorSearch(dim)
+        if models:
+            self.update(models)
 
     def __len__(self) -> int:
-        return len(self._refs)
+        return len(self._slot_of)
+
+    @property
+    def room_ids(self) -> NDArray[np.int64]:
+        """The rooms held, in index order (the order of :meth:`shape_scores`)."""
+        return self._room[self._live_slots()]
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes the index holds beyond the models' own points (spectra, descriptors, graph)."""
+        spectra = sum(b.nbytes for b in self._blocks)
+        return spectra + self._search.nbytes + self._room.nbytes + 120 * len(self._slot_of)
+
+    def _live_slots(self) -> NDArray[np.intp]:
+        return np.flatnonzero(self._room >= 0)
+
+    def _model_at(self, room_id: int) -> RoomModel | None:
+        slot = self._slot_of.get(room_id)
+        ref = None if slot is None else self._refs[slot]
+        return None if ref is None else ref()
 
     def holds(self, models: Mapping[int, RoomModel]) -> bool:
-        """Whether this index was built from exactly these model objects and ids."""
-        if len(models) != len(self._refs):
-            return False
-        if not np.array_equal(np.fromiter(models.keys(), np.int64, len(models)), self.room_ids):
-            return False
-        return all(ref() is m for ref, m in zip(self._refs, models.values(), strict=True))
+        """Whether the index holds exactly these model objects under these ids."""
+        with self._lock:
+            if len(models) != len(self._slot_of):
+                return False
+            return all(self._model_at(rid) is m for rid, m in models.items())
+
+    def changes(self, models: Mapping[int, RoomModel]) -> int:
+        """How many rooms :meth:`update` would add, replace or remove to hold ``models``."""
+        with self._lock:
+            stale = sum(self._model_at(rid) is not m for rid, m in models.items())
+            gone = sum(rid not in models for rid in self._slot_of)
+            return stale + gone
+
+    def update(self, models: Mapping[int, RoomModel]) -> int:
+        """Hold exactly ``models``: rooms not among them are removed, new or changed ones
+        (another model object) are (re)computed. Returns the number of rooms changed."""
+        with self._lock:
+            gone = [rid for rid in self._slot_of if rid not in models]
+            for rid in gone:
+                self.remove(rid)
+            stale = {rid: m for rid, m in models.items() if self._model_at(rid) is not m}
+            self._store(stale)
+            return len(gone) + len(stale)
+
+    def add(self, room_id: int, model: RoomModel) -> None:
+        """Add a room, or replace the model of one held."""
+        with self._lock:
+            self._store({room_id: model})
+
+    def remove(self, room_id: int) -> None:
+        """Forget a room (nothing happens for a room not held)."""
+        with self._lock:
+            slot = self._slot_of.pop(int(room_id), None)
+            if slot is None:
+                return
+            self._search.drop(np.array([slot]))
+            self._refs[slot] = None
+            self._points[slot] = _NO_POINTS
+            self._room[slot] = -1
+            self._free.append(slot)
+
+    def _store(self, models: Mapping[int, RoomModel]) -> None:
+        """Compute and place the descriptors of these rooms (new or replacing)."""
+        if not models:
+            return
+        slots = np.array([self._slot_for(int(rid)) for rid in models], dtype=np.int64)
+        vectors = np.empty((len(slots), self._search.dim), np.float32)
+        for n, (slot, (rid, model)) in enumerate(zip(slots.tolist(), models.items(), strict=True)):
+            spectrum = _spectrum(model.points_xy, self.config)
+            self._blocks[slot // _BLOCK][slot % _BLOCK] = spectrum
+            vectors[n] = invariant_descriptor(
+                spectrum,
+                frequencies=self.config.descriptor_frequencies,
+                angle_bins=self.config.angle_bins,
+            )
+            self._points[slot] = model.points_xy
+            self._refs[slot] = weakref.ref(model)
+            self._room[slot] = int(rid)
+        self._search.put(slots, vectors)
+
+    def _slot_for(self, room_id: int) -> int:
+        slot = self._slot_of.get(room_id)
+        if slot is not None:
+            return slot
+        if self._free:
+            slot = self._free.pop()
+        else:
+            slot = len(self._refs)
+            if slot // _BLOCK >= len(self._blocks):
+                self._blocks.append(np.zeros((_BLOCK, *self._shape), np.float32))
+            self._refs.append(None)
+            self._points.append(_NO_POINTS)
+            self._room = np.concatenate([self._room, [-1]])
+        self._slot_of[room_id] = slot
+        return slot
+
+    def _correlations(self, data: FloatArray, slots: NDArray[np.intp]) -> FloatArray:
+        """The cyclic correlation of the data's histogram with each slot's, shape
+        (angle_bins, S): entry ``[s, m]`` is ``sum_phi q[phi] m[phi + s]``."""
+        n_a, n_r = self.config.angle_bins, self.config.radial_bins
+        q = _spectrum(data, self.config)
+        # C[m, k] = sum_r M[m, k, r] * conj(Q[k, r]) gives corr[s, m]. With M = a + ib and
+        # Q = c + id: Re C = a.c + b.d, Im C = b.c - a.d. einsum runs without BLAS threads,
+        # which stall when the machine's cores are busy.
+        c, d = q[:, :n_r], q[:, n_r:]
+        vec = np.stack([np.concatenate([c, d], axis=1), np.concatenate([-d, c], axis=1)], axis=1)
+        parts = np.empty((len(slots), self._shape[0], 2), np.float32)
+        block_of, row = np.divmod(slots, _BLOCK)
+        for b in np.unique(block_of).tolist():
+            sel = np.flatnonzero(block_of == b)
+            parts[sel] = np.einsum("mkr,ksr->mks", self._blocks[b][row[sel]], vec)
+        return np.fft.irfft(parts[..., 0] + 1j * parts[..., 1], n=n_a, axis=1).T
+
+    def _stage_one(self, data: FloatArray) -> NDArray[np.intp]:
+        """The slots worth the correlation: every room, or above ``descriptor_shortlist``
+        rooms the most similar by the rotation-invariant descriptor."""
+        n_short = self.config.descriptor_shortlist
+        if len(self._slot_of) <= n_short:
+            return self._live_slots()
+        desc = invariant_descriptor(
+            _spectrum(data, self.config),
+            frequencies=self.config.descriptor_frequencies,
+            angle_bins=self.config.angle_bins,
+        )
+        return np.sort(self._search.search(desc, n_short)).astype(np.intp)
 
     def shape_scores(self, data_points_xy: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Stage one for every room: descriptor similarity and rotation estimate.
@@ -307,27 +408,17 @@ class RoomIndex:
             The rotation (model from data) at which it is reached, radians in [0, pi);
             the true rotation is this or this plus pi.
         """
-        n_a, n_r = self.config.angle_bins, self.config.radial_bins
-        q = _spectrum(as_points(data_points_xy, name="data_points_xy"), self.config)
-        # C[k, m] = sum_r M[k, r, m] * conj(Q[k, r]) gives corr[s, m] = sum q[phi] m[phi + s].
-        # With M = a + ib and Q = c + id: Re C = a.c + b.d, Im C = b.c - a.d. einsum runs
-        # without BLAS threads, which stall when the machine's cores are busy.
-        c, d = q[:, :n_r], q[:, n_r:]
-        vec = np.stack([np.concatenate([c, d], axis=1), np.concatenate([-d, c], axis=1)], axis=1)
-        parts = np.einsum("krm,ksr->ksm", self._spectra, vec)
-        corr = np.fft.irfft(parts[:, 0, :] + 1j * parts[:, 1, :], n=n_a, axis=0)
+        data = as_points(data_points_xy, name="data_points_xy")
+        with self._lock:
+            corr = self._correlations(data, self._live_slots())
         score, theta = _peak(corr, np.argmax(corr, axis=0))
         return score.astype(np.float64), theta
 
-    def _second_rotation(self, data: FloatArray, rooms: NDArray[np.intp]) -> FloatArray:
-        """For the given rooms, the rotation (mod pi) of the best correlation peak at
+    def _second_rotation(self, data: FloatArray, slots: NDArray[np.intp]) -> FloatArray:
+        """For the given slots, the rotation (mod pi) of the best correlation peak at
         least 20 degrees away from the best one (Manhattan rooms have several)."""
-        n_a, n_r = self.config.angle_bins, self.config.radial_bins
-        q = _spectrum(data, self.config)
-        c, d = q[:, :n_r], q[:, n_r:]
-        vec = np.stack([np.concatenate([c, d], axis=1), np.concatenate([-d, c], axis=1)], axis=1)
-        parts = np.einsum("krm,ksr->ksm", self._spectra[:, :, rooms], vec)
-        corr = np.fft.irfft(parts[:, 0, :] + 1j * parts[:, 1, :], n=n_a, axis=0)
+        n_a = self.config.angle_bins
+        corr = self._correlations(data, slots)
         first = np.argmax(corr, axis=0)
         gap = int(math.ceil(math.radians(20.0) / (math.pi / n_a)))
         away = np.abs((np.arange(n_a)[:, None] - first[None, :] + n_a // 2) % n_a - n_a // 2)
@@ -360,29 +451,36 @@ class RoomIndex:
         if keep < 0:
             raise ValueError(f"keep must be >= 0, got {keep}")
         data = as_points(data_points_xy, name="data_points_xy")
-        n_rooms = len(self._refs)
-        if keep == 0 or n_rooms == 0:
-            return []
-        if len(data) < 2:
-            # Nothing to rank by: keep the mapping order.
-            return [(int(i), -1.0) for i in self.room_ids[:keep]]
-        # A fixed order of the points, so that the ranking does not depend on theirs.
-        data = data[np.lexsort((data[:, 1], data[:, 0]))]
-        # 1. descriptor similarity (and a rotation estimate) for every room
-        score, theta = self.shape_scores(data)
-        n_short = self.config.shortlist_size(n_rooms, keep)
-        if n_short < n_rooms:
+        with self._lock:
+            if keep == 0 or not self._slot_of:
+                return []
+            if len(data) < 2:
+                # Nothing to rank by: keep the index order.
+                return [(int(i), -1.0) for i in self.room_ids[:keep]]
+            # A fixed order of the points, so that the ranking does not depend on theirs.
+            data = data[np.lexsort((data[:, 1], data[:, 0]))]
+            return self._ranked(data, keep)
+
+    def _ranked(self, data: FloatArray, keep: int) -> list[tuple[int, float]]:
+        """The three stages (after stage zero's choice of rooms); see the module docstring."""
+        # 0. above descriptor_shortlist rooms, only the most similar by descriptor
+        pool = self._stage_one(data)
+        # 1. correlation (and a rotation estimate) for every room of the pool
+        corr = self._correlations(data, pool)
+        score, theta = _peak(corr, np.argmax(corr, axis=0))
+        n_short = self.config.shortlist_size(len(pool), keep)
+        if n_short < len(pool):
             short = np.argpartition(-score, n_short - 1)[:n_short]
         else:
-            short = np.arange(n_rooms)
+            short = np.arange(len(pool))
         # 2. translation vote under that rotation (theta and theta + pi), shortlist only;
         #    the best rooms also under their second-best rotation
         n_s = len(short)
         n_second = min(n_s, self.config.second_rotation_rooms)
         second = np.argpartition(-score[short], n_second - 1)[:n_second] if n_second else short[:0]
         owner = np.concatenate([np.arange(n_s), second])  # position in short
-        slots = short[owner]
-        extra = self._second_rotation(data, short[second]) if n_second else np.empty(0)
+        slots = pool[short[owner]]
+        extra = self._second_rotation(data, pool[short[second]]) if n_second else np.empty(0)
         thetas = np.concatenate([theta[short], extra])
         n_v = len(slots)
         rot, trans, peak = self._vote_poses(data, slots, thetas)
@@ -397,7 +495,7 @@ class RoomIndex:
         np.maximum.at(room_peak, np.concatenate([owner, owner]), peak)
         order = np.lexsort((-score[short], -room_peak, -matched))[:keep]
         order = order[matched[order] >= self.config.min_share]
-        return [(int(self.room_ids[short[i]]), float(matched[i])) for i in order]
+        return [(int(self._room[pool[short[i]]]), float(matched[i])) for i in order]
 
     def _vote_poses(
         self, data: FloatArray, rooms: NDArray[np.intp], theta_mod_pi: FloatArray
@@ -439,11 +537,11 @@ class RoomIndex:
         label : ndarray of int, shape (P,)
         model : ndarray of float32, shape (P, 2)
         """
-        counts = self._counts[rooms]
+        pts = [self._points[s] for s in rooms.tolist()]
+        counts = np.array([len(p) for p in pts], dtype=np.int64)
         label = np.repeat(np.arange(len(rooms)), counts)
-        gather = np.repeat(self._starts[rooms] - np.cumsum(counts) + counts, counts)
-        picked = gather + np.arange(len(label))
-        model = (self._points[picked] / self.config.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
+        flat = np.concatenate(pts) if pts else np.empty((0, 2))
+        model = (flat / self.config.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
         return label, model
 
     def _matched_shares(
@@ -466,7 +564,8 @@ class RoomIndex:
         ndarray, shape (H,)
         """
         n_h, n = len(rooms), len(data)
-        if self._tree is None or n_h == 0:
+        tree, room_offsets, pos = self._verify_tree(rooms)
+        if tree is None or n_h == 0:
             return np.zeros(n_h)
         radius = self.config.match_radius_m
         c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
@@ -474,19 +573,46 @@ class RoomIndex:
             np.stack([c * data[:, 0] - s * data[:, 1], s * data[:, 0] + c * data[:, 1]], axis=-1)
             + trans[:, None, :]
         )  # (H, N, 2), model frame
-        offset = self._offsets[rooms][:, None, :]
+        offset = room_offsets[pos][:, None, :]
         hyp = np.repeat(np.arange(n_h), n)
         for bound in (2.0 * radius, radius):
             flat = (moved + offset).reshape(-1, 2)
-            dist, idx = self._tree.query(flat, distance_upper_bound=bound)
+            dist, idx = tree.query(flat, distance_upper_bound=bound)
             near = np.isfinite(dist)
             h = hyp[near]
             src = moved.reshape(-1, 2)[near]
-            dst = self._tree.data[idx[near]] - offset[h, 0]
+            dst = tree.data[idx[near]] - offset[h, 0]
             moved = _rigid_fits(src, dst, h, moved)
         flat = (moved + offset).reshape(-1, 2)
-        dist, _ = self._tree.query(flat, distance_upper_bound=radius)
+        dist, _ = tree.query(flat, distance_upper_bound=radius)
         return np.isfinite(dist).reshape(n_h, n).mean(axis=1)
+
+    def _verify_tree(
+        self, slots: NDArray[np.intp]
+    ) -> tuple[cKDTree | None, FloatArray, NDArray[np.intp]]:
+        """The points of the given slots' rooms in one tree, each room moved far from the
+        others, so that one query checks poses in many rooms at once.
+
+        Returns
+        -------
+        tree : cKDTree or None
+            None when the rooms have no points.
+        offsets : ndarray, shape (U, 2)
+            The shift of each distinct room.
+        position : ndarray of int, shape (H,)
+            Each slot's distinct room (row of ``offsets``).
+        """
+        unique, position = np.unique(slots, return_inverse=True)
+        pts = [self._points[s] for s in unique.tolist()]
+        counts = np.array([len(p) for p in pts], dtype=np.int64)
+        if not counts.sum():
+            return None, np.zeros((len(unique), 2)), position
+        flat = np.concatenate(pts)
+        spacing = 2.0 * float(np.max(np.abs(flat))) + 100.0
+        n_side = max(1, int(math.ceil(math.sqrt(len(unique)))))
+        slot = np.arange(len(unique))
+        offsets = np.stack([slot % n_side, slot // n_side], axis=1) * spacing
+        return cKDTree(flat + np.repeat(offsets, counts, axis=0)), offsets, position
 
 
 def _rotated_anchors(
@@ -649,7 +775,9 @@ def _rigid_fits(
 
 
 class _IndexCache:
-    """The stacked indexes of the last few candidate sets, keyed by model identity."""
+    """A few indexes kept for the candidate sets seen: a set is served by the index that
+    needs the fewest rooms changed to hold it (updated in place), or by a new one when
+    every kept index would need more changes than building afresh."""
 
     def __init__(self, size: int = 2) -> None:
         self._size = size
@@ -658,11 +786,17 @@ class _IndexCache:
 
     def get(self, models: Mapping[int, RoomModel], config: IndexConfig) -> RoomIndex:
         with self._lock:  # the daemon recognizes in worker threads
-            for n, index in enumerate(self._entries):
-                if index.config == config and index.holds(models):
-                    self._entries.insert(0, self._entries.pop(n))
-                    return index
-            index = RoomIndex(models, config=config)
+            costs = [
+                (index.changes(models), n)
+                for n, index in enumerate(self._entries)
+                if index.config == config
+            ]
+            cost, n = min(costs, default=(len(models) + 1, -1))
+            if n >= 0 and cost <= len(models):
+                index = self._entries.pop(n)
+                index.update(models)
+            else:
+                index = RoomIndex(models, config=config)
             self._entries = [index, *self._entries[: self._size - 1]]
             return index
 
@@ -705,4 +839,6 @@ def prerank(
         raise ValueError(f"keep must be >= 0, got {keep}")
     if not models or keep == 0:
         return []
+    if len(as_points(data_points_xy, name="data_points_xy")) < 2:
+        return list(models)[:keep]  # nothing to rank by: the mapping order
     return _INDEXES.get(models, config).rank(data_points_xy, keep=keep)
