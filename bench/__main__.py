@@ -8,6 +8,7 @@ import sys
 MODULES = [
     "bench.core_match",
     "bench.core_lost",
+    "bench.campus",
     "bench.stereo",
     "bench.service",
     "bench.tracking",

@@ -167,7 +167,7 @@ def build_lookup(
     cell_dist[nearest < 0] = np.inf
     return ModelLookup(
         points_xy=pts,
-        weights=np.asarray(weights, dtype=np.float64).reshape(-1),
+        weights=np.ascontiguousarray(weights, dtype=np.float64).reshape(-1),
         origin_xy=lo,
         cell_m=cell_m,
         nearest=nearest,

@@ -20,12 +20,18 @@ pair has no order) are accumulated, with bilinear soft binning, into an
 
 Stages
 ------
-1. Every room: the cosine similarity of the square-rooted histograms (square roots
-   damp the strong peaks that every rectangular room has along its walls), maximised
-   over the cyclic shift, i.e. over all rotations at once by FFT along ``phi``. One
-   ``einsum`` over a (frequency, radial bin, room) array scores every room. The best
-   shift is also a rotation estimate, modulo pi (refined to sub-bin by a parabola).
-2. The best ``shortlist_fraction`` of the rooms (at least ``shortlist_min``): a
+0. Above ``descriptor_shortlist`` rooms (2,000), only that many go on to stage one: the
+   rooms nearest to the data by a rotation-invariant descriptor (the magnitudes of the
+   histogram's Fourier coefficients along ``phi``, whose inner product bounds stage one's
+   correlation from above), found by an HNSW graph without looking at the others
+   (:mod:`roomrec_core.shortlist`). Up to that many rooms, every room goes on.
+1. Every room of stage zero's choice: the cosine similarity of the square-rooted
+   histograms (square roots damp the strong peaks that every rectangular room has along
+   its walls), maximised over the cyclic shift, i.e. over all rotations at once by FFT
+   along ``phi``. One ``einsum`` over a (room, frequency, radial bin) array scores the
+   rooms. The best shift is also a rotation estimate, modulo pi (refined to sub-bin by a
+   parabola).
+2. The best ``shortlist_fraction`` of the rooms of stage one (at least ``shortlist_min``): a
    translation vote under that rotation and under it plus pi (the best
    ``second_rotation_rooms`` also under their second correlation peak, since a
    corridor or a Manhattan room can correlate best at a wrong turn). Every model
@@ -41,11 +47,12 @@ kept rooms still decides.
 
 Caching
 -------
-Descriptors are computed once per :class:`RoomModel` object (the models are frozen)
-and kept in a weak-key cache, so they go away with the models. The stacked matrix of
-all descriptors of one candidate set is cached for the last few sets seen, keyed by
-the identity of the models, so repeated lost-mode calls with the same in-memory
-models cost only the scoring. A caller may also keep a :class:`RoomIndex` itself.
+A :class:`RoomIndex` holds, per room, the stage-one spectrum (float32), the descriptor and a
+reference to the model's points; it is updated in place when models change (only new or
+changed model objects, by identity, are computed again). :func:`prerank` keeps a few indexes
+and serves each candidate set with the one that needs the fewest changes, so the daemon,
+whose models change with every merged scan, pays for the changed rooms only. Stage three
+builds its tree over the verified rooms' points per query.
 """
 
 from __future__ import annotations
@@ -60,6 +67,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from roomrec_core import kernels
 from roomrec_core.geometry import FloatArray, as_points
 from roomrec_core.model import RoomModel
 from roomrec_core.shortlist import DescriptorSearch, invariant_descriptor
@@ -94,6 +102,12 @@ class IndexConfig:
         the model's points.
     verify_points : int
         At most this many data points (evenly spread) are checked per pose.
+    descriptor_shortlist : int
+        Above this many rooms, stage one correlates only the rooms this many nearest by
+        descriptor (stage zero).
+    descriptor_frequencies : int
+        The lowest frequencies along direction that the descriptor keeps (the rest carry
+        little of a room's shape, and fewer dimensions search faster).
     min_share : float
         Rooms whose estimated matched share of the data is below this are not kept:
         they cannot reach the recognition threshold (0.7) nor rival a winner (0.9 of
@@ -180,28 +194,15 @@ def pair_histogram(points_xy: ArrayLike, *, config: IndexConfig = DEFAULT_CONFIG
     """
     pts = as_points(points_xy)
     n_r, n_a = config.radial_bins, config.angle_bins
-    hist = np.zeros(n_r * n_a)
-    if len(pts) < 2:
-        return hist.reshape(n_r, n_a)
-    i, j = np.triu_indices(len(pts), k=1)
-    d = pts[j] - pts[i]
-    r = np.hypot(d[:, 0], d[:, 1])
-    inside = (r >= config.min_pair_m) & (r < config.max_pair_m)
-    d, r = d[inside], r[inside]
-    phi = np.arctan2(d[:, 1], d[:, 0]) % np.pi
-    # Bilinear soft binning: radial bins clamp at the ends, direction bins wrap.
-    fr = (r - config.min_pair_m) / config.pair_bin_m - 0.5
-    fa = phi / (np.pi / n_a) - 0.5
-    r0 = np.floor(fr)
-    a0 = np.floor(fa)
-    wr1, wa1 = fr - r0, fa - a0
-    r0i = r0.astype(np.int64)
-    a0i = a0.astype(np.int64)
-    for dr, w_r in ((0, 1.0 - wr1), (1, wr1)):
-        ri = np.clip(r0i + dr, 0, n_r - 1)
-        for da, w_a in ((0, 1.0 - wa1), (1, wa1)):
-            ai = (a0i + da) % n_a
-            hist += np.bincount(ri * n_a + ai, weights=w_r * w_a, minlength=n_r * n_a)
+    hist = kernels.pair_counts(
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        float(config.min_pair_m),
+        float(config.max_pair_m),
+        float(config.pair_bin_m),
+        int(n_r),
+        int(n_a),
+    )
     return hist.reshape(n_r, n_a)
 
 
@@ -219,7 +220,7 @@ def _spectrum(points_xy: FloatArray, config: IndexConfig) -> NDArray[np.float32]
     return np.concatenate([f.real, f.imag], axis=1).astype(np.float32)
 
 
-_BLOCK = 4096  # spectra are stored in blocks of this many slots (no copy when the index grows)
+_BLOCK = 4096  # spectra are stored in blocks of this many slots (the last one grows by doubling)
 
 
 class RoomIndex:
@@ -276,6 +277,11 @@ class RoomIndex:
         """Bytes the index holds beyond the models' own points (spectra, descriptors, graph)."""
         spectra = sum(b.nbytes for b in self._blocks)
         return spectra + self._search.nbytes + self._room.nbytes + 120 * len(self._slot_of)
+
+    @property
+    def graph_nbytes(self) -> int:
+        """Bytes of the descriptor search (allocated by faiss, outside Python's tracing)."""
+        return self._search.nbytes
 
     def _live_slots(self) -> NDArray[np.intp]:
         return np.flatnonzero(self._room >= 0)
@@ -354,8 +360,13 @@ class RoomIndex:
             slot = self._free.pop()
         else:
             slot = len(self._refs)
-            if slot // _BLOCK >= len(self._blocks):
-                self._blocks.append(np.zeros((_BLOCK, *self._shape), np.float32))
+            block, row = divmod(slot, _BLOCK)
+            if block >= len(self._blocks):
+                self._blocks.append(np.zeros((min(_BLOCK, 64), *self._shape), np.float32))
+            elif row >= len(self._blocks[block]):  # the last block doubles up to _BLOCK
+                grown = np.zeros((min(_BLOCK, 2 * row), *self._shape), np.float32)
+                grown[:row] = self._blocks[block]
+                self._blocks[block] = grown
             self._refs.append(None)
             self._points.append(_NO_POINTS)
             self._room = np.concatenate([self._room, [-1]])
@@ -391,6 +402,13 @@ class RoomIndex:
             angle_bins=self.config.angle_bins,
         )
         return np.sort(self._search.search(desc, n_short)).astype(np.intp)
+
+    def descriptor_shortlist(self, data_points_xy: ArrayLike) -> NDArray[np.int64]:
+        """The rooms stage one correlates for this data: every room held, or (above
+        ``config.descriptor_shortlist`` rooms) the most similar by descriptor; index order."""
+        data = as_points(data_points_xy, name="data_points_xy")
+        with self._lock:
+            return self._room[self._stage_one(data)]
 
     def shape_scores(self, data_points_xy: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Stage one for every room: descriptor similarity and rotation estimate.
@@ -804,6 +822,14 @@ class _IndexCache:
 _INDEXES = _IndexCache()
 
 
+def index_for(
+    models: Mapping[int, RoomModel], *, config: IndexConfig = DEFAULT_CONFIG
+) -> RoomIndex:
+    """The index :func:`prerank` ranks ``models`` with: one of the few it keeps, updated in
+    place to hold exactly these models (only new or changed model objects are computed)."""
+    return _INDEXES.get(models, config)
+
+
 def prerank(
     models: Mapping[int, RoomModel],
     data_points_xy: ArrayLike,
@@ -841,4 +867,4 @@ def prerank(
         return []
     if len(as_points(data_points_xy, name="data_points_xy")) < 2:
         return list(models)[:keep]  # nothing to rank by: the mapping order
-    return _INDEXES.get(models, config).rank(data_points_xy, keep=keep)
+    return index_for(models, config=config).rank(data_points_xy, keep=keep)

@@ -352,6 +352,7 @@ def warm_up() -> None:
     translation_votes(x, y, x, y, np.zeros(2), 0.4, 2)
     nearest_within(x, y, x, y, 0.5)
     line_pairs(np.array([0.0, 1.0]), np.zeros((2, 2)), 0.3)
+    pair_counts(x, y, 0.45, 9.0, 0.2, 43, 72)
     _warm_up_paths()
 
 
@@ -686,3 +687,49 @@ def rotation_peaks(
         out[n_out] = centre + swo / sw
         n_out += 1
     return out[:n_out]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pair_counts(
+    x: FloatArray,
+    y: FloatArray,
+    min_pair_m: float,
+    max_pair_m: float,
+    pair_bin_m: float,
+    n_r: int,
+    n_a: int,
+) -> FloatArray:
+    """Bilinear soft counts of the point pairs by length and direction (mod pi), flat
+    ``(n_r * n_a,)``: the loop of :func:`roomrec_core.index.pair_histogram`. Radial bins
+    clamp at the ends, direction bins wrap. Pairs ``i < j`` in ``np.triu_indices`` order,
+    each of the four bilinear corners summed apart and the four sums added at the end."""
+    n = len(x)
+    a_bin = math.pi / n_a
+    part = np.zeros((4, n_r * n_a))
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            r = math.hypot(dx, dy)
+            if r < min_pair_m or r >= max_pair_m:
+                continue
+            phi = math.atan2(dy, dx)
+            if phi < 0.0:
+                phi += math.pi
+            if phi >= math.pi:
+                phi -= math.pi
+            fr = (r - min_pair_m) / pair_bin_m - 0.5
+            fa = phi / a_bin - 0.5
+            fr0, fa0 = math.floor(fr), math.floor(fa)
+            wr1, wa1 = fr - fr0, fa - fa0
+            r_lo = min(max(int(fr0), 0), n_r - 1)
+            r_hi = min(max(int(fr0) + 1, 0), n_r - 1)
+            a_lo = int(fa0) % n_a
+            a_hi = (int(fa0) + 1) % n_a
+            part[0, r_lo * n_a + a_lo] += (1.0 - wr1) * (1.0 - wa1)
+            part[1, r_lo * n_a + a_hi] += (1.0 - wr1) * wa1
+            part[2, r_hi * n_a + a_lo] += wr1 * (1.0 - wa1)
+            part[3, r_hi * n_a + a_hi] += wr1 * wa1
+    hist = np.zeros(n_r * n_a)
+    for c in range(4):
+        hist += part[c]
+    return hist

@@ -31,6 +31,13 @@ class RoomModel:
         How many times the model has been used (recognized against) so far.
     cell_size_m : float
         Grid spacing of the representation.
+
+    Notes
+    -----
+    The arrays are read-only. ``weights``, ``last_seen_s`` or ``sightings`` that hold one
+    value for every point (as a new model's do) are kept as a broadcast of that value, so a
+    campus of single-view rooms costs about the points alone (``np.ascontiguousarray`` makes
+    a plain copy for code that needs one).
     """
 
     points_xy: FloatArray
@@ -57,9 +64,9 @@ class RoomModel:
             )
         for name, arr in (
             ("points_xy", pts),
-            ("weights", w),
-            ("last_seen_s", seen),
-            ("sightings", sight),
+            ("weights", _compact(w)),
+            ("last_seen_s", _compact(seen)),
+            ("sightings", _compact(sight)),
         ):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -84,6 +91,14 @@ class RoomModel:
 
     def __len__(self) -> int:
         return len(self.points_xy)
+
+
+def _compact(values: FloatArray) -> FloatArray:
+    """One value repeated (a new model's weights, sightings and time) as a read-only
+    broadcast of that value: 8 bytes instead of 8 a point, the same array to every reader."""
+    if len(values) > 1 and np.all(values == values[0]):
+        return np.broadcast_to(values[:1].copy(), values.shape)
+    return values
 
 
 WEIGHT_SCHEMES: tuple[str, ...] = ("increment", "recency", "time_decay", "use_decay")

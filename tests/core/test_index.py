@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -10,9 +11,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from roomrec_core.geometry import Pose2
-from roomrec_core.index import IndexConfig, RoomIndex, pair_histogram, prerank
+from roomrec_core.index import (
+    IndexConfig,
+    RoomIndex,
+    _spectrum,
+    index_for,
+    pair_histogram,
+    prerank,
+)
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import match
+from roomrec_core.shortlist import HNSW_NEIGHBOURS, DescriptorSearch, invariant_descriptor
 from roomrec_core.sim import make_building, random_pose_in, scan
 from roomrec_eval.truth import is_wrong
 
@@ -148,3 +157,137 @@ def test_estimated_share_is_one_for_a_moved_copy_of_a_model(building) -> None:
     assert ranked[0][0] == room_id
     assert ranked[0][1] == pytest.approx(1.0)
     assert all(share <= 1.0 for _, share in ranked)
+
+
+def _sorted_ranking(index: RoomIndex, data: np.ndarray) -> list[tuple[int, float]]:
+    return sorted(index.rank_scored(data, keep=30), key=lambda r: (-r[1], r[0]))
+
+
+def test_descriptor_stage_keeps_the_true_room_when_the_full_fit_recognizes_it(building) -> None:
+    models, queries = building
+    few = IndexConfig(descriptor_shortlist=8)  # stage zero on: 8 of the 24 rooms go on
+    index = RoomIndex(models, config=few)
+    recognizable = kept = 0
+    for room_id, data, truth in queries:
+        m = match(models[room_id], data)
+        if m is None or m.matched_fraction < 0.7 or is_wrong(m.pose, truth):
+            continue
+        recognizable += 1
+        shortlist = index.descriptor_shortlist(data)
+        assert len(shortlist) == 8
+        kept += room_id in shortlist
+    assert recognizable >= N_ROOMS // 2
+    assert kept == recognizable
+
+
+def test_updating_in_place_equals_building_afresh(building) -> None:
+    models, queries = building
+    ids = list(models)
+    few = IndexConfig(descriptor_shortlist=10)
+    index = RoomIndex({i: models[i] for i in ids[:10]}, config=few)
+    for i in ids[10:]:
+        index.add(i, models[i])
+    for i in ids[:4]:
+        index.remove(i)
+    # a changed model replaces the old one under the same id
+    changed = RoomModel.from_points(models[ids[20]].points_xy[::2])
+    index.add(ids[20], changed)
+    final = {i: models[i] for i in ids[4:]} | {ids[20]: changed}
+    fresh = RoomIndex(final, config=few)
+    assert len(index) == len(fresh) == len(final)
+    assert sorted(index.room_ids.tolist()) == sorted(final)
+    assert index.holds(final) and index.changes(final) == 0
+    for _, data, _ in queries[:8]:
+        assert sorted(index.descriptor_shortlist(data)) == sorted(fresh.descriptor_shortlist(data))
+        got, want = _sorted_ranking(index, data), _sorted_ranking(fresh, data)
+        assert [r for r, _ in got] == [r for r, _ in want]
+        np.testing.assert_allclose([s for _, s in got], [s for _, s in want], atol=1e-9)
+    # update() reaches the same state from any other set, touching only what differs
+    assert index.update(models) == 4 + 1
+    assert index.holds(models)
+
+
+def test_prerank_reuses_its_index_for_a_set_that_differs_by_a_few_rooms(building) -> None:
+    models, queries = building
+    index = index_for(models)
+    fewer = {i: m for i, m in models.items() if i != 105}
+    assert index_for(fewer) is index
+    assert 105 not in index.room_ids
+    room_id, data, _ = queries[3]
+    assert prerank(fewer, data, keep=4) == index.rank(data, keep=4)
+
+
+def test_index_memory_per_room_is_bounded_by_its_parts(building) -> None:
+    models, _ = building
+    cfg = IndexConfig()
+    RoomIndex(dict(list(models.items())[:2]), config=cfg).rank([[0, 0], [1, 2]], keep=1)  # warm
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    index = RoomIndex(models, config=cfg)
+    traced = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    n_k = cfg.angle_bins // 2 + 1
+    spectrum = n_k * 2 * cfg.radial_bins * 4  # float32
+    descriptor = cfg.descriptor_frequencies * ((cfg.radial_bins + 1) // 2) * 4
+    links = HNSW_NEIGHBOURS * 2 * 4
+    per_room = 2 * descriptor + links + 16 + 120  # graph vectors and a copy, ids, slot map
+    # spectra are allocated for at most twice the rooms held (at least 64)
+    bound = max(64, 2 * len(models)) * spectrum + len(models) * per_room
+    assert index.nbytes <= bound
+    # and so does what Python allocated for it (faiss allocates its graph apart), with a
+    # few kB of Python objects: the points are the models' own arrays, not copies
+    assert traced <= bound + 32_000
+
+
+def test_a_new_model_costs_its_points_and_little_more() -> None:
+    rng = np.random.default_rng(3)
+    clouds = [rng.uniform(0.0, 12.0, size=(160, 2)) for _ in range(200)]
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    models = [RoomModel.from_points(c) for c in clouds]
+    used = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    points = sum(m.points_xy.nbytes for m in models)
+    # weights, sightings and times of a new model are one value each (a broadcast)
+    assert used <= points + len(models) * 1200
+    m = models[0]
+    assert np.array_equal(m.weights, np.ones(len(m)))
+    assert np.ascontiguousarray(m.sightings).flags.c_contiguous
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    theta=st.floats(-math.pi, math.pi),
+    shift=st.tuples(st.floats(-20.0, 20.0), st.floats(-20.0, 20.0)),
+)
+def test_descriptor_does_not_change_when_the_points_move(theta, shift) -> None:
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(0.0, 8.0, size=(60, 2))
+    cfg = IndexConfig()
+    desc = invariant_descriptor(
+        _spectrum(pts, cfg), frequencies=cfg.descriptor_frequencies, angle_bins=cfg.angle_bins
+    )
+    moved = Pose2(shift[0], shift[1], theta).apply(pts)
+    got = invariant_descriptor(
+        _spectrum(moved, cfg), frequencies=cfg.descriptor_frequencies, angle_bins=cfg.angle_bins
+    )
+    # soft binning blurs a rotation by a fraction of a bin a little
+    assert float(desc @ got) > 0.98
+    assert float(np.linalg.norm(got)) == pytest.approx(1.0, abs=1e-5)
+
+
+def test_descriptor_search_forgets_dropped_slots_and_compacts() -> None:
+    rng = np.random.default_rng(5)
+    vectors = rng.normal(size=(3000, 16)).astype(np.float32)
+    vectors /= np.linalg.norm(vectors, axis=1, keepdims=True)
+    search = DescriptorSearch(16)
+    search.put(np.arange(3000), vectors)
+    assert search.search(vectors[7], 1).tolist() == [7]
+    search.drop(np.arange(0, 3000, 2))  # half dead: not yet compacted
+    assert len(search) == 1500
+    found = search.search(vectors[8], 50)
+    assert found[0] == 8 and not np.any(found % 2 == 0)
+    search.drop(np.arange(1, 2999, 2))  # only slot 2999 left: rebuilt from the live
+    assert search.search(vectors[8], 5).tolist() == [2999]
+    search.put(np.array([2999]), vectors[:1])  # replaced under the same slot
+    assert search.search(vectors[0], 5).tolist() == [2999]
