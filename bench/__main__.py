@@ -11,6 +11,7 @@ MODULES = [
     "bench.campus",
     "bench.stereo",
     "bench.service",
+    "bench.service_lost",
     "bench.tracking",
     "bench.warmup",
     "bench.bag_import",

@@ -36,9 +36,12 @@ outside Python), and the growth of the process's resident memory.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import statistics
+import tempfile
 import time
 import tracemalloc
 from dataclasses import dataclass
@@ -46,6 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
+import roomrec_core
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.geometry import Pose2
 from roomrec_core.index import index_for
@@ -95,14 +99,9 @@ def load_campus(n_queries: int) -> Campus:
         sources += all_views
         half = len(all_views) // 2
         own = {b * ID_STRIDE + v.index: v for v in all_views[:half]}
-        own_models = {rid: RoomModel.from_points(v.points_xy) for rid, v in own.items()}
         views |= own
-        models |= own_models
-        right = []
-        for q in all_views[half:]:
-            dec = decide(own_models, q.points_xy, THRESHOLD)
-            if _right(dec, q, own) and dec.room_id is not None:
-                right.append(Query(q, b, dec.room_id))
+        models |= {rid: RoomModel.from_points(v.points_xy) for rid, v in own.items()}
+        right = [Query(q, b, rid) for q, rid in _own_right(log, all_views[half:], own)]
         per_building.append(right)
         print(
             f"  {log}: {half} rooms, {len(right)} of {len(all_views) - half} views "
@@ -111,6 +110,33 @@ def load_campus(n_queries: int) -> Campus:
         )
     queries = _spread(per_building, n_queries)
     return Campus(views, models, sources, queries)
+
+
+def _own_right(
+    log: str, queries: list[StationView], own: dict[int, StationView]
+) -> list[tuple[StationView, int]]:
+    """The queries ``decide`` gets right against their own building alone, with the room.
+
+    Cached in the temp dir under a hash of the log and of the core's source (deciding a few
+    hundred views takes minutes on a busy machine): a change of the core decides afresh.
+    """
+    digest = hashlib.blake2b(digest_size=12)
+    digest.update(f"{log} {(DATA / f'{log}-corrected.log.gz').stat().st_size}".encode())
+    for src in sorted(Path(roomrec_core.__file__).parent.rglob("*.py")):
+        digest.update(src.read_bytes())
+    cache = Path(tempfile.gettempdir()) / "roomrec-bench-campus" / f"{digest.hexdigest()}.json"
+    if cache.is_file():
+        found = json.loads(cache.read_text())
+    else:
+        models = {rid: RoomModel.from_points(v.points_xy) for rid, v in own.items()}
+        found = []
+        for n, q in enumerate(queries):
+            dec = decide(models, q.points_xy, THRESHOLD)
+            if _right(dec, q, own) and dec.room_id is not None:
+                found.append([n, dec.room_id])
+        cache.parent.mkdir(exist_ok=True)
+        cache.write_text(json.dumps(found))
+    return [(queries[n], int(rid)) for n, rid in found]
 
 
 def _spread(per_building: list[list[Query]], n: int) -> list[Query]:
