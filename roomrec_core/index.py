@@ -307,14 +307,27 @@ class RoomIndex:
 
     def update(self, models: Mapping[int, RoomModel]) -> int:
         """Hold exactly ``models``: rooms not among them are removed, new or changed ones
-        (another model object) are (re)computed. Returns the number of rooms changed."""
+        (another model object with other points) are (re)computed. Returns the number of
+        rooms removed or computed."""
         with self._lock:
             gone = [rid for rid in self._slot_of if rid not in models]
             for rid in gone:
                 self.remove(rid)
             stale = {rid: m for rid, m in models.items() if self._model_at(rid) is not m}
+            # an equal model read again (a daemon decoding its rooms anew) keeps its entry
+            same = [rid for rid, m in stale.items() if self._same_points(rid, m)]
+            for rid in same:
+                slot, model = self._slot_of[rid], stale.pop(rid)
+                self._refs[slot], self._points[slot] = weakref.ref(model), model.points_xy
             self._store(stale)
             return len(gone) + len(stale)
+
+    def _same_points(self, room_id: int, model: RoomModel) -> bool:
+        slot = self._slot_of.get(room_id)
+        if slot is None:
+            return False
+        held = self._points[slot]
+        return held is model.points_xy or np.array_equal(held, model.points_xy)
 
     def add(self, room_id: int, model: RoomModel) -> None:
         """Add a room, or replace the model of one held."""

@@ -291,3 +291,13 @@ def test_descriptor_search_forgets_dropped_slots_and_compacts() -> None:
     assert search.search(vectors[8], 5).tolist() == [2999]
     search.put(np.array([2999]), vectors[:1])  # replaced under the same slot
     assert search.search(vectors[0], 5).tolist() == [2999]
+
+
+def test_an_equal_model_read_again_keeps_its_entry(building) -> None:
+    models, queries = building
+    index = RoomIndex(models)
+    again = {i: RoomModel(m.points_xy.copy(), m.weights) for i, m in models.items()}
+    assert index.update(again) == 0
+    assert index.holds(again)
+    _, data, _ = queries[0]
+    assert index.rank(data, keep=4) == RoomIndex(again).rank(data, keep=4)
