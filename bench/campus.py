@@ -154,7 +154,8 @@ def distractor(source: StationView, rng: np.random.Generator) -> RoomModel:
     pts = source.points_xy * np.array([-1.0, 1.0])
     pts = pts[rng.random(len(pts)) < rng.uniform(0.7, 0.95)]
     pts = pts + rng.normal(scale=0.03, size=pts.shape)
-    pose = Pose2(*rng.uniform(-5.0, 5.0, 2), rng.uniform(-math.pi, math.pi))
+    x, y = rng.uniform(-5.0, 5.0, 2)
+    pose = Pose2(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
     return RoomModel.from_points(pose.apply(pts))
 
 

@@ -93,7 +93,9 @@ def main() -> None:
     queries = [v.points_xy.tolist() for v in views[half:]]
     with tempfile.TemporaryDirectory(prefix="roomrec-bench-lost-") as tmp:
         tmp_path = Path(tmp)
-        with daemon_process(db_path=tmp_path / "bench.db", log_path=tmp_path / "daemon.log") as d:
+        with daemon_process(
+            db_path=tmp_path / "bench.db", log_path=tmp_path / "daemon.log", startup_timeout_s=300.0
+        ) as d:
             with httpx.Client(base_url=d.base_url, timeout=60.0) as client:
                 for v in views[:half]:
                     body = {

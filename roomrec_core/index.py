@@ -642,7 +642,7 @@ class RoomIndex:
         spacing = 2.0 * float(np.max(np.abs(flat))) + 100.0
         n_side = max(1, int(math.ceil(math.sqrt(len(unique)))))
         slot = np.arange(len(unique))
-        offsets = np.stack([slot % n_side, slot // n_side], axis=1) * spacing
+        offsets = (np.stack([slot % n_side, slot // n_side], axis=1) * spacing).astype(np.float64)
         return cKDTree(flat + np.repeat(offsets, counts, axis=0)), offsets, position
 
 
