@@ -91,7 +91,6 @@ class DescriptorSearch:
         self.dim = dim
         self._lock = threading.Lock()
         self._graph = self._new_graph()
-        self._vectors = np.empty((0, dim), np.float32)  # by graph label, for rebuilds
         self._slot_of_label = np.empty(0, np.int64)  # -1: dead
         self._label_of_slot: dict[int, int] = {}
 
@@ -105,9 +104,10 @@ class DescriptorSearch:
 
     @property
     def nbytes(self) -> int:
-        """Bytes held: the vectors (twice: graph and rebuild copy) and the graph's links."""
-        links = self._graph.ntotal * HNSW_NEIGHBOURS * 2 * 4  # int32 ids, level 0 holds 2M
-        return 2 * self._vectors.nbytes + links + self._slot_of_label.nbytes
+        """Bytes held: the graph's vectors and links (level 0 holds ``2 M`` int32 ids a
+        node), and the slot of each node."""
+        per_node = 4 * self.dim + HNSW_NEIGHBOURS * 2 * 4
+        return self._graph.ntotal * per_node + self._slot_of_label.nbytes
 
     def put(self, slots: NDArray[np.int64], vectors: NDArray[np.float32]) -> None:
         """Set the descriptors of ``slots`` (S,) to ``vectors`` (S, dim), replacing any held."""
@@ -117,7 +117,6 @@ class DescriptorSearch:
             self._kill(slots)
             start = self._graph.ntotal
             self._graph.add(vectors)
-            self._vectors = np.concatenate([self._vectors, vectors])
             self._slot_of_label = np.concatenate([self._slot_of_label, slots])
             for n, slot in enumerate(slots.tolist()):
                 self._label_of_slot[slot] = start + n
@@ -140,10 +139,11 @@ class DescriptorSearch:
         if dead <= max(len(self._label_of_slot), 1024):
             return
         live = self._slot_of_label >= 0
-        vectors, slots = self._vectors[live], self._slot_of_label[live]
+        vectors = self._graph.reconstruct_n(0, self._graph.ntotal)[live]
+        slots = self._slot_of_label[live]
         self._graph = self._new_graph()
         self._graph.add(vectors)
-        self._vectors, self._slot_of_label = vectors, slots
+        self._slot_of_label = slots
         self._label_of_slot = {s: n for n, s in enumerate(slots.tolist())}
 
     def search(self, vector: NDArray[np.float32], k: int) -> NDArray[np.int64]:

@@ -230,7 +230,7 @@ def test_index_memory_per_room_is_bounded_by_its_parts(building) -> None:
     spectrum = n_k * 2 * cfg.radial_bins * 4  # float32
     descriptor = cfg.descriptor_frequencies * ((cfg.radial_bins + 1) // 2) * 4
     links = HNSW_NEIGHBOURS * 2 * 4
-    per_room = 2 * descriptor + links + 16 + 120  # graph vectors and a copy, ids, slot map
+    per_room = descriptor + links + 16 + 120  # graph vectors and links, ids, slot map
     # spectra are allocated for at most twice the rooms held (at least 64)
     bound = max(64, 2 * len(models)) * spectrum + len(models) * per_room
     assert index.nbytes <= bound
@@ -285,8 +285,8 @@ def test_descriptor_search_forgets_dropped_slots_and_compacts() -> None:
     assert search.search(vectors[7], 1).tolist() == [7]
     search.drop(np.arange(0, 3000, 2))  # half dead: not yet compacted
     assert len(search) == 1500
-    found = search.search(vectors[8], 50)
-    assert found[0] == 8 and not np.any(found % 2 == 0)
+    found = search.search(vectors[9], 50)
+    assert found[0] == 9 and len(found) == 50 and not np.any(found % 2 == 0)
     search.drop(np.arange(1, 2999, 2))  # only slot 2999 left: rebuilt from the live
     assert search.search(vectors[8], 5).tolist() == [2999]
     search.put(np.array([2999]), vectors[:1])  # replaced under the same slot

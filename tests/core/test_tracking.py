@@ -20,14 +20,17 @@ def corridor(rng: np.random.Generator) -> np.ndarray:
     walls 3 m apart, irregularly spaced, plus some clutter."""
     xs = np.cumsum(rng.uniform(0.6, 1.6, size=int(LENGTH_M)))
     xs = xs[xs < LENGTH_M]
-    walls = [np.column_stack((xs, np.full(len(xs), y) + rng.normal(0, 0.05, len(xs)))) for y in
-             (-1.5, 1.5)]
+    walls = [
+        np.column_stack((xs, np.full(len(xs), y) + rng.normal(0, 0.05, len(xs))))
+        for y in (-1.5, 1.5)
+    ]
     clutter = rng.uniform([0.0, -1.2], [LENGTH_M, 1.2], size=(int(LENGTH_M / 3), 2))
     return np.concatenate([*walls, clutter])
 
 
-def view(world_xy: np.ndarray, world_from_scan: Pose2, rng: np.random.Generator,
-         reach_m: float = 8.0) -> np.ndarray:
+def view(
+    world_xy: np.ndarray, world_from_scan: Pose2, rng: np.random.Generator, reach_m: float = 8.0
+) -> np.ndarray:
     """What a robot at ``world_from_scan`` sees: features within ``reach_m``, scan frame."""
     local = world_from_scan.inverse().apply(world_xy)
     local = local[np.hypot(local[:, 0], local[:, 1]) <= reach_m]
@@ -46,8 +49,9 @@ def _step(hyps, motion, pts, models, edges, serial=0):
     res = tr.step(hyps, motion, pts, models, edges, serial=serial)
     if res is None:
         d = decide(models, pts, 0.7) if models else None
-        res = tr.step(hyps, motion, pts, models, edges, serial=serial,
-                      global_decision=d or decide({}, pts))
+        res = tr.step(
+            hyps, motion, pts, models, edges, serial=serial, global_decision=d or decide({}, pts)
+        )
     return res
 
 
@@ -59,14 +63,16 @@ def world() -> np.ndarray:
 def test_a_view_past_the_modelled_end_is_not_recognized_along_the_corridor(world):
     rng = np.random.default_rng(0)
     # the model covers the first 16 m (views at 0..8 m); the robot walks on to 14 m
-    model = RoomModel.from_points(np.concatenate(
-        [at(x).apply(view(world, at(x), rng)) for x in (4.0, 6.0, 8.0)]))
+    model = RoomModel.from_points(
+        np.concatenate([at(x).apply(view(world, at(x), rng)) for x in (4.0, 6.0, 8.0)])
+    )
     room_from_scan = at(12.0)
     hyps = [tr.Hypothesis(1, at(10.0), 1.0, True, 0.9)]
     pts = view(world, room_from_scan, rng)
     # the corridor slides: the model fits this view best somewhere it is not
     slid = [
-        c for c in decide({1: model}, pts, 0.7).fits
+        c
+        for c in decide({1: model}, pts, 0.7).fits
         if c.match.pose.distance_to(room_from_scan)[0] > 1.0
     ]
     assert slid, "the simulated corridor does not alias; the test would prove nothing"
@@ -128,8 +134,9 @@ def test_overlapping_neighbours_linked_by_the_map_are_not_rivals(world):
 
 def test_a_false_fix_is_overruled_within_five_scans(world):
     rng = np.random.default_rng(4)
-    model = RoomModel.from_points(np.concatenate(
-        [at(x).apply(view(world, at(x), rng)) for x in (10.0, 14.0, 18.0)]))
+    model = RoomModel.from_points(
+        np.concatenate([at(x).apply(view(world, at(x), rng)) for x in (10.0, 14.0, 18.0)])
+    )
     # the robot believes it is 6 m further along than it is
     hyps = [tr.Hypothesis(1, at(16.0), 1.0, True, 0.9)]
     models = {1: model}
@@ -161,8 +168,11 @@ def test_a_false_fix_is_overruled_within_five_scans(world):
 
 def test_a_lost_robot_keeps_its_scans_pending_until_the_next_confirm_them(world):
     rng = np.random.default_rng(5)
-    model = RoomModel.from_points(np.concatenate(
-        [at(x).apply(view(world, at(x), rng)) for x in (16.0, 20.0, 24.0, 28.0, 32.0)]))
+    model = RoomModel.from_points(
+        np.concatenate(
+            [at(x).apply(view(world, at(x), rng)) for x in (16.0, 20.0, 24.0, 28.0, 32.0)]
+        )
+    )
     prev = at(18.0)
     res = _step([], None, view(world, prev, rng), {1: model}, [], serial=1)
     # answered (ambiguous, or recognized when one place fits), but nothing merged yet
@@ -171,8 +181,14 @@ def test_a_lost_robot_keeps_its_scans_pending_until_the_next_confirm_them(world)
     pending = {1: res.pending}
     for k, x in enumerate((20.0, 22.0, 24.0, 26.0), start=2):
         here = at(x)
-        res = _step(list(res.hypotheses), odometry(prev, here), view(world, here, rng),
-                    {1: model}, [], serial=k)
+        res = _step(
+            list(res.hypotheses),
+            odometry(prev, here),
+            view(world, here, rng),
+            {1: model},
+            [],
+            serial=k,
+        )
         if res.outcome == "recognized" and res.merge_now:
             break
         pending[k] = res.pending

@@ -87,9 +87,7 @@ def test_the_threshold_and_the_match_radius_reach_decide(
     assert calls, "the scan never reached roomrec_core.decide"
     assert all(call["config"] == RecognitionConfig(0.9, radius_m=0.5) for call in calls), calls
     assert steps, "the scan never reached the tracker"
-    assert all(
-        (call["config"].threshold, call["config"].radius_m) == (0.9, 0.5) for call in steps
-    )
+    assert all((call["config"].threshold, call["config"].radius_m) == (0.9, 0.5) for call in steps)
 
 
 def test_the_match_radius_reaches_match_in_extend_room(
