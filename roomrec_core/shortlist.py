@@ -154,7 +154,7 @@ class DescriptorSearch:
             k = min(k, len(self._label_of_slot))
             if k <= 0:
                 return np.empty(0, np.int64)
-            params = faiss.SearchParametersHNSW()  # type: ignore[attr-defined]
+            params = faiss.SearchParametersHNSW()
             params.efSearch = 2 * k
             live = self._slot_of_label >= 0
             if not live.all():
