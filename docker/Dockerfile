@@ -18,14 +18,20 @@ RUN ln -s migrations /src/roomrec_migrations \
 
 # ---- runtime ----------------------------------------------------------------------------------
 FROM python:3.11.11-slim-bookworm AS runtime
+# The commit built (docker build --build-arg GIT_SHA=$(git rev-parse HEAD) ...), shown in
+# roomrec_build_info and GET /v1/version; "unknown" without it.
+ARG GIT_SHA=""
 # NUMBA_CPU_NAME=generic: the kernels cached at build time stay valid on any x86-64 host
-# (numba would otherwise recompile them for the host's CPU at the first start).
+# (numba would otherwise recompile them for the host's CPU at the first start). Logs: JSON
+# lines whether or not the container has a terminal (docker run -t).
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     ROOMREC_HOST=0.0.0.0 \
     ROOMREC_PORT=8080 \
+    ROOMREC_LOG_FORMAT=json \
+    ROOMREC_GIT_SHA=${GIT_SHA} \
     NUMBA_CACHE_DIR=/opt/roomrec/numba-cache \
     NUMBA_CPU_NAME=generic
 

@@ -14,6 +14,8 @@ services:
     build:
       context: ..
       dockerfile: docker/Dockerfile
+      args:
+        GIT_SHA: ${GIT_SHA:-}  # GIT_SHA=$(git rev-parse HEAD) docker compose ... build
     env_file: .env
     ports:
       - "8080:8080"
@@ -39,6 +41,8 @@ services:
     build:
       context: ..
       dockerfile: docker/Dockerfile
+      args:
+        GIT_SHA: ${GIT_SHA:-}  # GIT_SHA=$(git rev-parse HEAD) docker compose ... build
     profiles: ["fleet"]
     env_file: .env  # ROOMREC_DB_URL: the shared PostgreSQL database
     command: ["roomrec", "serve", "--host", "0.0.0.0", "--port", "8080"]

@@ -16,6 +16,7 @@ log = logging.getLogger("roomrec")
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from service import logs
     from service.api.app import create_app
     from service.settings import Settings
 
@@ -29,9 +30,7 @@ def _serve(args: argparse.Namespace) -> int:
     if args.port is not None:
         overrides["port"] = args.port
     settings = Settings(**overrides)
-    logging.basicConfig(
-        level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s %(message)s"
-    )
+    logs.configure(level=settings.log_level, log_format=settings.log_format)
     if not _may_serve(settings, insecure=args.insecure):
         return 2
     app = create_app(settings)

@@ -112,6 +112,10 @@ class JobGuard:
         interval_s = min(MAX_RENEW_S, self.ttl_s / 3)
         while not done.wait(interval_s):
             if not lease.renew():
-                log.warning('{"event": "job_lease_lost", "job": "%s"}', job)
+                log.warning(
+                    "job %s lost its lease: it stops at its next step",
+                    job,
+                    extra={"event": "job_lease_lost", "job": job},
+                )
                 lost.set()
                 return

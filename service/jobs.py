@@ -15,6 +15,7 @@ import asyncio
 import logging
 import os
 import socket
+import time
 import uuid
 from collections.abc import Callable
 from datetime import datetime
@@ -113,14 +114,13 @@ class Jobs:
                 # in job_runs never overlap.
                 return self._hold_and_run(name, trigger, body, run)
         except JobBusy as exc:
-            log.info('{"event": "job", "job": "%s", "status": "refused"}', name)
             self._record(name, trigger, "refused", {"running": exc.holder}, self.store.clock())
             raise
 
     def _hold_and_run(
         self, name: str, trigger: str, body: Callable[[], dict[str, Any]], run: Run
     ) -> dict[str, Any]:
-        started = self.store.clock()
+        started, t0 = self.store.clock(), time.perf_counter()
         status, detail = "failed", {}
         try:
             detail = body()
@@ -135,12 +135,22 @@ class Jobs:
         finally:
             if self.guard.stop.is_set():
                 detail = {**detail, "stopped": True}
-            self._record(name, trigger, status, detail, started)
+            self._record(name, trigger, status, detail, started, time.perf_counter() - t0)
 
     def _record(
-        self, name: str, trigger: str, status: str, detail: dict[str, Any], started: datetime
+        self,
+        name: str,
+        trigger: str,
+        status: str,
+        detail: dict[str, Any],
+        started: datetime,
+        duration_s: float | None = None,
     ) -> None:
-        self.metrics.job_runs.labels(job=name, status=status).inc()
+        """Record one run (``duration_s`` None: refused, it did not run): in ``job_runs``,
+        the metrics and the log."""
+        self.metrics.job_run(
+            name, status, duration_s=duration_s, ended_at_s=self.store.clock().timestamp()
+        )
         try:
             self.store.record_job_run(
                 job=name,
@@ -152,12 +162,10 @@ class Jobs:
             )
         except Exception:
             log.exception("could not record the run of job %s", name)
-        log.info(
-            '{"event": "job", "job": "%s", "status": "%s", "trigger": "%s"}',
-            name,
-            status,
-            trigger,
-        )
+        fields: dict[str, Any] = {"event": "job", "job": name, "status": status, "trigger": trigger}
+        if duration_s is not None:
+            fields["duration_s"] = round(duration_s, 3)
+        log.info("job %s: %s", name, status, extra={**fields, "detail": detail})
 
     def _stopping(self, job: str) -> bool:
         """Between two steps: True when the job must stop (after the test pause, if set)."""
@@ -203,10 +211,10 @@ class Jobs:
             self.store.edge_transforms(), sid, aid, tf, self.settings.tracking_config()
         ):
             log.info(
-                '{"event": "merge_refused", "survivor": %d, "absorbed": %d, '
-                '"why": "the map relates the two rooms by another transform"}',
+                "merge of rooms %d and %d refused: the map relates them by another transform",
                 sid,
                 aid,
+                extra={"event": "merge_refused", "survivor": sid, "absorbed": aid},
             )
             return "refused_by_map"
         survivor, absorbed = states[sid], states[aid]
@@ -221,7 +229,12 @@ class Jobs:
         fresh = self.store.models_of([sid])
         if sid in fresh:
             states[sid] = fresh[sid]
-        log.info('{"event": "merge", "survivor": %d, "absorbed": %d}', sid, aid)
+        log.info(
+            "room %d merged into room %d",
+            aid,
+            sid,
+            extra={"event": "merge", "survivor": sid, "absorbed": aid},
+        )
         return "merged"
 
     def decay_and_prune(self) -> dict[str, Any]:

@@ -4,7 +4,6 @@ pipeline as if just received; one that cannot be processed now is marked ``faile
 
 from __future__ import annotations
 
-import json
 import logging
 from datetime import datetime
 from typing import Literal, cast
@@ -31,7 +30,12 @@ class Recovery:
             for scan in batch:
                 counts[self._one(scan)] += 1
         if any(counts.values()):
-            log.info(json.dumps({"event": "recovery", **counts}, sort_keys=True))
+            log.info(
+                "recovery: %d pending scans processed, %d failed",
+                counts["processed"],
+                counts["failed"],
+                extra={"event": "recovery", **counts},
+            )
         return counts
 
     def _one(self, scan: ScanRecord) -> Literal["processed", "failed"]:
@@ -46,10 +50,10 @@ class Recovery:
             reason = f"internal error ({type(exc).__name__})"
         self.store.fail_scan(scan.id)
         log.warning(
-            json.dumps(
-                {"event": "scan_failed", "scan_id": scan.id, "outcome": FAILED, "reason": reason},
-                sort_keys=True,
-            )
+            "pending scan %d failed: %s",
+            scan.id,
+            reason,
+            extra={"event": "scan_failed", "scan_id": scan.id, "outcome": FAILED, "reason": reason},
         )
         return "failed"
 

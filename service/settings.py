@@ -40,6 +40,18 @@ class Settings(BaseSettings):
     log_level: Literal["debug", "info", "warning", "error"] = Field(
         "info", description="Log level of the daemon's structured logs."
     )
+    log_format: Literal["auto", "json", "text"] = Field(
+        "auto",
+        description="Log lines: `json` (one object a line: timestamp, level, logger, message, "
+        "request_id and the event's fields), `text` (for a person), `auto`: text on a "
+        "terminal, JSON otherwise (a container, a file, a pipe).",
+    )
+    git_sha: str | None = Field(
+        None,
+        description="The commit the daemon was built from, in `roomrec_build_info` and "
+        "`GET /v1/version` (an image build sets it); unset: read from git when the daemon "
+        "runs from a checkout, else `unknown`.",
+    )
     sqlite_busy_timeout_ms: int = Field(
         10000, ge=0, description="How long SQLite waits for a lock before failing, ms."
     )

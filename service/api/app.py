@@ -17,14 +17,16 @@ from starlette.concurrency import run_in_threadpool
 
 from service import db, health
 from service.access import LOOPBACK_NAMES, Access, is_loopback
-from service.api import errors
+from service.api import errors, observe
 from service.api.body_limit import BodySizeLimit
 from service.api.deps import AppState
-from service.api.guards import HostCheck, KeyToCookie, SecurityHeaders, redact_access_log
+from service.api.guards import HostCheck, KeyToCookie, SecurityHeaders
 from service.api.routes import ROUTERS
 from service.api.schemas import StereoMeta
+from service.build import build_info
 from service.health import Readiness
 from service.jobs import Jobs
+from service.logs import redact_access_log
 from service.metrics import Metrics
 from service.pipeline import Pipeline
 from service.recovery import Recovery
@@ -51,16 +53,20 @@ def operation_id(route: APIRoute) -> str:
     return f"{tag}-{route.name.replace('_', '-')}"
 
 
-def build_state(settings: Settings, *, clock: Clock = utc_now) -> AppState:
+def build_state(
+    settings: Settings, *, clock: Clock = utc_now, metrics: Metrics | None = None
+) -> AppState:
     """Build what the routes use over a new engine (nothing connects yet; the lifespan
-    migrates)."""
+    migrates); ``metrics``: the app's, which outlive one lifespan (new ones by default)."""
     engine = db.make_engine(
         settings.db_url,
         busy_timeout_ms=settings.sqlite_busy_timeout_ms,
         synchronous=settings.sqlite_synchronous,
     )
     store = Store(engine, clock=clock)
-    metrics = Metrics(count_rooms=store.count_active_rooms)
+    build = build_info(settings.git_sha)
+    metrics = metrics if metrics is not None else Metrics(build=build)
+    metrics.count_rooms = store.count_active_rooms
     workers = Workers(count=settings.workers, kind=settings.worker_kind)
     pipeline = Pipeline(store=store, settings=settings, workers=workers, metrics=metrics)
     jobs = Jobs(store=store, settings=settings, metrics=metrics)
@@ -72,6 +78,7 @@ def build_state(settings: Settings, *, clock: Clock = utc_now) -> AppState:
     )
     return AppState(
         settings=settings,
+        build=build,
         engine=engine,
         store=store,
         workers=workers,
@@ -114,10 +121,13 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
     scheduled jobs run while it is up. ``clock`` replaces the system clock (tests).
     """
     settings = settings if settings is not None else Settings()
+    # The HTTP metrics' middleware is added now, before the app starts: the registry is the
+    # app's from here on, through every lifespan.
+    metrics = Metrics(build=build_info(settings.git_sha))
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        state = build_state(settings, clock=clock)
+        state = build_state(settings, clock=clock, metrics=metrics)
         # The first try before serving: routes find the schema they expect, or answer 503
         # while the start-up tries again in the background.
         state.readiness.migrated = await run_in_threadpool(health.try_migrate, state.engine)
@@ -151,16 +161,18 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
     )
     app.state.retry_after_s = settings.retry_after_s
     _add_guards(app, settings)
+    observe.instrument(app, metrics.registry)  # outermost: every answer has its request id
     errors.install(app)
     for router in ROUTERS:
         app.include_router(router)
-    _document_stereo_meta(app)
+    _document(app)
     return app
 
 
 def _add_guards(app: FastAPI, settings: Settings) -> None:
     """The middleware, innermost first: the body limit, ``?key=`` to a cookie, the Host
-    check (on loopback), the security headers (outermost: on every answer)."""
+    check (on loopback), the security headers (on every answer; the request id and the HTTP
+    metrics go round them, see :func:`service.api.observe.instrument`)."""
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(KeyToCookie, pages=("/dashboard", "/docs"))
     if is_loopback(settings.host):
@@ -194,9 +206,10 @@ def _log_access_mode(state: AppState) -> None:
         )
 
 
-def _document_stereo_meta(app: FastAPI) -> None:
-    """Add the stereo upload's ``meta`` part (read from the form, not a body model) to the
-    OpenAPI components, so clients can validate it."""
+def _document(app: FastAPI) -> None:
+    """Add to the OpenAPI document the stereo upload's ``meta`` part (read from the form,
+    not a body model) in the components, so clients can validate it, and the
+    ``X-Request-ID`` header of every answer."""
     build = app.openapi
 
     def openapi() -> dict[str, Any]:
@@ -207,6 +220,7 @@ def _document_stereo_meta(app: FastAPI) -> None:
         components = doc.setdefault("components", {}).setdefault("schemas", {})
         components.update(schema.pop("$defs", {}))
         components["StereoMeta"] = schema
+        observe.document_request_id(doc)
         app.openapi_schema = doc
         return doc
 

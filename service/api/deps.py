@@ -10,6 +10,7 @@ from sqlalchemy import Engine
 
 from service.access import Access
 from service.api.schemas import MAX_ID
+from service.build import BuildInfo
 from service.health import Readiness
 from service.jobs import Jobs
 from service.metrics import Metrics
@@ -25,6 +26,7 @@ class AppState:
     """Everything one running app holds (built in the lifespan, torn down after)."""
 
     settings: Settings
+    build: BuildInfo
     engine: Engine
     store: Store
     workers: Workers

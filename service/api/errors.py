@@ -17,6 +17,7 @@ from fastapi.responses import JSONResponse, Response
 from sqlalchemy import exc as sa
 from starlette.exceptions import HTTPException
 
+from service.api.observe import REQUEST_ID_HEADER, current_request_id
 from service.api.schemas import ErrorOut
 from service.jobs import JobFailed
 from service.store import Conflict, Invalid, NotFound, VersionConflict
@@ -179,7 +180,10 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error on %s %s", request.method, request.url.path)
+        # Starlette answers this one outside every middleware: the request id goes on here.
+        request_id = current_request_id()
         return JSONResponse(
             status_code=500,
             content={"detail": f"internal error ({type(exc).__name__}); see the daemon's log"},
+            headers={REQUEST_ID_HEADER: request_id} if request_id else None,
         )

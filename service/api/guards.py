@@ -1,5 +1,5 @@
-"""ASGI guards round the app: the Host check, the security headers, ``?key=`` to a cookie,
-and the access log's redaction of keys.
+"""ASGI guards round the app: the Host check, the security headers, ``?key=`` to a cookie
+(the access log's redaction of keys is in :mod:`service.logs`).
 
 - :class:`HostCheck`: a daemon on loopback answers only requests addressed to a loopback name
   (400 otherwise), so a web page whose DNS name was rebound to 127.0.0.1 cannot talk to it.
@@ -13,7 +13,6 @@ and the access log's redaction of keys.
 from __future__ import annotations
 
 import json
-import logging
 import re
 from collections.abc import Iterable
 from urllib.parse import parse_qsl, urlencode
@@ -27,7 +26,6 @@ STRICT_CSP = (
     "form-action 'none'; frame-ancestors 'none'"
 )
 COOKIE_SAFE = re.compile(r"[A-Za-z0-9._~+/=-]{1,512}")
-KEY_IN_QUERY = re.compile(r"([?&]key=)[^&\s]*")
 
 
 async def _answer(
@@ -122,23 +120,3 @@ class KeyToCookie:
             cookie = f"{KEY_COOKIE}={keys[-1]}; Path=/; HttpOnly; SameSite=Strict{secure}"
             headers.append((b"set-cookie", cookie.encode()))
         await _answer(send, 303, b"", headers)
-
-
-class RedactKeys(logging.Filter):
-    """Replace ``key=...`` in access-log lines (uvicorn's) with ``key=***``."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        if isinstance(record.args, tuple):
-            record.args = tuple(
-                KEY_IN_QUERY.sub(r"\1***", a) if isinstance(a, str) else a for a in record.args
-            )
-        elif isinstance(record.msg, str):
-            record.msg = KEY_IN_QUERY.sub(r"\1***", record.msg)
-        return True
-
-
-def redact_access_log(logger_name: str = "uvicorn.access") -> None:
-    """Install :class:`RedactKeys` on the access logger, once."""
-    logger = logging.getLogger(logger_name)
-    if not any(isinstance(f, RedactKeys) for f in logger.filters):
-        logger.addFilter(RedactKeys())

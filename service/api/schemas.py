@@ -342,3 +342,12 @@ class ReadyOut(BaseModel):
     checks: dict[str, str] = Field(
         description='Each readiness check (migrations, kernels, recovery, database) and "ok".'
     )
+
+
+class VersionOut(BaseModel):
+    version: str = Field(description="The roomrec package's version.")
+    python: str = Field(description="The Python the daemon runs on, e.g. `3.11.7`.")
+    git_sha: str = Field(
+        description="The commit it was built from (`ROOMREC_GIT_SHA`, or the checkout's), "
+        "or `unknown`."
+    )

@@ -14,7 +14,6 @@ One scan goes through these steps:
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import time
 
@@ -355,16 +354,16 @@ class Pipeline:
         """Another writer updated the room first: count it; the caller recognizes again."""
         self.metrics.update_conflicts.inc()
         log.info(
-            json.dumps(
-                {
-                    "event": "update_conflict",
-                    "robot_id": scan.robot_id,
-                    "room_id": room_id,
-                    "read_version": version,
-                    "attempt": attempt,
-                },
-                sort_keys=True,
-            )
+            "room %d changed during the update (attempt %d); recognizing again",
+            room_id,
+            attempt,
+            extra={
+                "event": "update_conflict",
+                "robot_id": scan.robot_id,
+                "room_id": room_id,
+                "read_version": version,
+                "attempt": attempt,
+            },
         )
 
     def _log_scan(
@@ -375,22 +374,25 @@ class Pipeline:
         attempts: int,
         timings: dict[str, float],
     ) -> None:
+        """The per-scan record: who, how, the outcome, and the time of each step (ms)."""
         log.info(
-            json.dumps(
-                {
-                    "event": "scan",
-                    "scan_id": result.scan_id,
-                    "robot_id": scan.robot_id,
-                    "mode": scan.mode,
-                    "hint": scan.hint.text,
-                    "searched": result.searched,
-                    "outcome": result.outcome,
-                    "room_id": result.room_id,
-                    "points": n_points,
-                    "candidates": len(result.candidates),
-                    "attempts": attempts,
-                    **{k: round(v, 2) for k, v in timings.items()},
-                },
-                sort_keys=True,
-            )
+            "scan %s of %s (%s): %s",
+            result.scan_id,
+            scan.robot_id,
+            scan.mode,
+            result.outcome,
+            extra={
+                "event": "scan",
+                "scan_id": result.scan_id,
+                "robot_id": scan.robot_id,
+                "mode": scan.mode,
+                "hint": scan.hint.text,
+                "searched": result.searched,
+                "outcome": result.outcome,
+                "room_id": result.room_id,
+                "points": n_points,
+                "candidates": len(result.candidates),
+                "attempts": attempts,
+                **{k: round(v, 2) for k, v in timings.items()},
+            },
         )

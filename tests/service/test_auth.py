@@ -45,6 +45,7 @@ EXPECTED_ROLES: dict[tuple[str, str], set[str] | None] = {
     ("GET", "/v1/admin/merges"): {"viewer"},
     ("GET", "/v1/admin/stats"): {"viewer"},
     ("GET", "/metrics"): {"viewer"},
+    ("GET", "/v1/version"): {"viewer"},
     ("GET", "/dashboard"): {"viewer"},
     ("GET", "/docs"): {"viewer"},
     ("GET", "/openapi.json"): {"viewer"},

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from service.api.guards import RedactKeys, host_name
+from service.api.guards import host_name
+from service.logs import RedactKeys
 from tests.support import make_client
 
 

@@ -1,4 +1,4 @@
-"""Liveness, readiness and metrics."""
+"""Liveness, readiness, metrics and the build."""
 
 from __future__ import annotations
 
@@ -49,5 +49,13 @@ def readyz(request: Request) -> s.ReadyOut:
     },
 )
 def metrics(state: StateDep) -> Response:
-    """Prometheus metrics: scans by outcome, recognition latency, rooms, job runs."""
+    """Prometheus metrics: HTTP requests, scans by outcome, recognition latency, rooms, job
+    runs, the build, the process (the list is in the README, Operations)."""
     return Response(state.metrics.render(), media_type=CONTENT_TYPE_LATEST)
+
+
+@router.get("/v1/version", dependencies=[VIEWER], responses={**AUTH_ERRORS, **UNAVAILABLE})
+async def version(state: StateDep) -> s.VersionOut:
+    """What the daemon was built from: version, Python, git commit."""
+    b = state.build
+    return s.VersionOut(version=b.version, python=b.python, git_sha=b.git_sha)
