@@ -3,6 +3,7 @@ subprocess answers /healthz and a scan."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import socket
@@ -150,8 +151,13 @@ def test_roomrec_serve_subprocess_answers_healthz_and_a_scan(tmp_path: Path) -> 
             time.sleep(0.1)
         assert ready.json()["status"] == "ready"
         pts = separated_points(np.random.default_rng(1), 20).tolist()
-        r = httpx.post(f"{url}/v1/scans", json={"robot_id": "r1", "points": pts}, timeout=30)
-        assert r.status_code == 201
+        r = httpx.post(
+            f"{url}/v1/scans",
+            json={"robot_id": "r1", "points": pts},
+            headers={"X-Request-ID": "e2e-scan-1"},
+            timeout=30,
+        )
+        assert r.status_code == 201 and r.headers["x-request-id"] == "e2e-scan-1"
         assert r.json()["outcome"] == "new_room"
         assert (tmp_path / "sub.db").is_file()
     finally:
@@ -161,4 +167,10 @@ def test_roomrec_serve_subprocess_answers_healthz_and_a_scan(tmp_path: Path) -> 
         except subprocess.TimeoutExpired:
             proc.kill()
             out, _ = proc.communicate()
-    assert b'"event": "scan"' in out  # the structured per-scan log line
+    # stdout is a pipe: JSON lines (ROOMREC_LOG_FORMAT=auto), uvicorn's among them; the scan's
+    # record and its access line carry the request's id
+    records = [json.loads(line) for line in out.decode().splitlines() if line.strip()]
+    of_scan = [x for x in records if x["request_id"] == "e2e-scan-1"]
+    assert [x["logger"] for x in of_scan] == ["roomrec.scans", "uvicorn.access"]
+    assert of_scan[0]["event"] == "scan" and of_scan[0]["outcome"] == "new_room"
+    assert "POST /v1/scans" in of_scan[1]["message"]
