@@ -91,11 +91,15 @@ def resolve(log_format: LogFormat, stream: IO[str]) -> Literal["json", "text"]:
     return "text" if stream.isatty() else "json"
 
 
+class DaemonHandler(logging.StreamHandler):
+    """The handler :func:`configure` installs (told apart from others on the root logger)."""
+
+
 def handler(log_format: LogFormat, stream: IO[str] | None = None) -> logging.Handler:
     """A handler writing ``log_format`` lines to ``stream`` (stderr), with the request id
     and keys redacted in every record it writes."""
     out = stream if stream is not None else sys.stderr
-    h = logging.StreamHandler(out)
+    h = DaemonHandler(out)
     h.setFormatter(json_formatter() if resolve(log_format, out) == "json" else TextFormatter())
     h.addFilter(CorrelationIdFilter())
     h.addFilter(RedactKeys())
@@ -104,9 +108,10 @@ def handler(log_format: LogFormat, stream: IO[str] | None = None) -> logging.Han
 
 def configure(*, level: str, log_format: LogFormat, stream: IO[str] | None = None) -> None:
     """Send every logger's records (the daemon's, uvicorn's) to one :func:`handler` on the
-    root logger, at ``level``."""
+    root logger, at ``level`` (replacing the one an earlier call installed; handlers others
+    installed, e.g. a test's, stay)."""
     root = logging.getLogger()
-    for old in list(root.handlers):
+    for old in [h for h in root.handlers if isinstance(h, DaemonHandler)]:
         root.removeHandler(old)
     root.addHandler(handler(log_format, stream))
     root.setLevel(level.upper())

@@ -210,6 +210,43 @@ def test_keys_never_reach_the_logs(tmp_path: Path, json_logs: Captured) -> None:
     assert access["logger"] == "uvicorn.access" and "/dashboard?key=***&x=1" in access["message"]
 
 
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_auto_is_text_on_a_terminal_and_json_elsewhere() -> None:
+    assert logs.resolve("auto", _Terminal()) == "text"
+    assert logs.resolve("auto", io.StringIO()) == "json"
+    assert logs.resolve("json", _Terminal()) == "json"
+    assert logs.resolve("text", io.StringIO()) == "text"
+
+
+def test_configure_replaces_its_own_handler_and_leaves_others() -> None:
+    root = logging.getLogger()
+    before, level = list(root.handlers), root.level
+    first, second = io.StringIO(), io.StringIO()
+    try:
+        logs.configure(level="warning", log_format="json", stream=first)
+        logs.configure(level="info", log_format="json", stream=second)
+        ours = [h for h in root.handlers if isinstance(h, logs.DaemonHandler)]
+        assert len(ours) == 1 and [h for h in root.handlers if h not in ours] == before
+        logging.getLogger("roomrec.test").info("hello", extra={"event": "x", "n": 3})
+        assert first.getvalue() == ""
+        line = json.loads(second.getvalue())
+        assert (line["message"], line["event"], line["n"], line["level"]) == (
+            "hello",
+            "x",
+            3,
+            "INFO",
+        )
+        assert line["request_id"] is None  # outside a request
+    finally:
+        for h in [h for h in root.handlers if isinstance(h, logs.DaemonHandler)]:
+            root.removeHandler(h)
+        root.setLevel(level)
+
+
 # ---- metrics --------------------------------------------------------------------------------
 
 
