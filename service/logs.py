@@ -106,12 +106,22 @@ def handler(log_format: LogFormat, stream: IO[str] | None = None) -> logging.Han
     return h
 
 
-def configure(*, level: str, log_format: LogFormat, stream: IO[str] | None = None) -> None:
+def configure(
+    *,
+    level: str,
+    log_format: LogFormat,
+    stream: IO[str] | None = None,
+    root: logging.Logger | None = None,
+) -> bool:
     """Send every logger's records (the daemon's, uvicorn's) to one :func:`handler` on the
-    root logger, at ``level`` (replacing the one an earlier call installed; handlers others
-    installed, e.g. a test's, stay)."""
-    root = logging.getLogger()
-    for old in [h for h in root.handlers if isinstance(h, DaemonHandler)]:
+    root logger, at ``level``; True when it did. Like ``logging.basicConfig``, it leaves a
+    root logger that another handler writes for alone (an embedding program's, a test
+    runner's); a handler an earlier call installed is replaced."""
+    root = root if root is not None else logging.getLogger()
+    if any(not isinstance(h, DaemonHandler) for h in root.handlers):
+        return False
+    for old in list(root.handlers):
         root.removeHandler(old)
     root.addHandler(handler(log_format, stream))
     root.setLevel(level.upper())
+    return True

@@ -131,6 +131,7 @@ def create_app(settings: Settings | None = None, *, clock: Clock = utc_now) -> F
         # The first try before serving: routes find the schema they expect, or answer 503
         # while the start-up tries again in the background.
         state.readiness.migrated = await run_in_threadpool(health.try_migrate, state.engine)
+        await run_in_threadpool(observe.warm_up, app)
         app.state.roomrec = state
         task = _start_up(state)
         log.info("roomrec up on %s", state.engine.url.render_as_string(hide_password=True))

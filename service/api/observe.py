@@ -18,7 +18,8 @@ from typing import Any
 from asgi_correlation_id import CorrelationIdMiddleware, correlation_id
 from fastapi import FastAPI
 from prometheus_client import CollectorRegistry
-from prometheus_fastapi_instrumentator import Instrumentator
+from prometheus_fastapi_instrumentator import Instrumentator, routing
+from starlette.requests import HTTPConnection
 
 REQUEST_ID_HEADER = "X-Request-ID"
 REQUEST_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._:=+/-]{0,127}")
@@ -53,6 +54,14 @@ def instrument(app: FastAPI, registry: CollectorRegistry) -> None:
     app.add_middleware(
         CorrelationIdMiddleware, header_name=REQUEST_ID_HEADER, validator=valid_request_id
     )
+
+
+def warm_up(app: FastAPI) -> None:
+    """Resolve every route once, as the HTTP metrics do for each request: FastAPI builds the
+    routes' contexts on first use, for every router at once when the metrics look a path up
+    (0.7 s on a loaded machine), which the first request would otherwise wait for."""
+    scope = {"type": "http", "path": "/", "method": "GET", "root_path": "", "headers": []}
+    routing.get_route_name(HTTPConnection({**scope, "app": app}), should_include_root_path=False)
 
 
 def document_request_id(doc: dict[str, Any]) -> None:

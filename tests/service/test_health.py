@@ -100,6 +100,8 @@ def test_a_database_lost_after_the_start_gives_503_not_500(tmp_path: Path) -> No
         for method, path in _every_route(client):
             if path in ("/metrics", "/v1/admin/jobs/merge-duplicates", "/v1/admin/jobs/decay"):
                 continue  # they hold the old store
+            if path == "/v1/version":
+                continue  # it asks nothing of the database (the build is known at start)
             r = client.request(method, path, json=body([[1.0, 2.0]] * 3, mode="new_room"))
             assert r.status_code in (503, 422), (method, path, r.text)
             if r.status_code == 503:

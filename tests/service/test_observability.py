@@ -222,29 +222,23 @@ def test_auto_is_text_on_a_terminal_and_json_elsewhere() -> None:
     assert logs.resolve("text", io.StringIO()) == "text"
 
 
-def test_configure_replaces_its_own_handler_and_leaves_others() -> None:
-    root = logging.getLogger()
-    before, level = list(root.handlers), root.level
+def test_configure_installs_one_handler_and_leaves_a_configured_root_alone() -> None:
+    root = logging.Logger("a-root")  # outside the hierarchy: the test runner's root stays
     first, second = io.StringIO(), io.StringIO()
-    try:
-        logs.configure(level="warning", log_format="json", stream=first)
-        logs.configure(level="info", log_format="json", stream=second)
-        ours = [h for h in root.handlers if isinstance(h, logs.DaemonHandler)]
-        assert len(ours) == 1 and [h for h in root.handlers if h not in ours] == before
-        logging.getLogger("roomrec.test").info("hello", extra={"event": "x", "n": 3})
-        assert first.getvalue() == ""
-        line = json.loads(second.getvalue())
-        assert (line["message"], line["event"], line["n"], line["level"]) == (
-            "hello",
-            "x",
-            3,
-            "INFO",
-        )
-        assert line["request_id"] is None  # outside a request
-    finally:
-        for h in [h for h in root.handlers if isinstance(h, logs.DaemonHandler)]:
-            root.removeHandler(h)
-        root.setLevel(level)
+    assert logs.configure(level="warning", log_format="json", stream=first, root=root)
+    assert logs.configure(level="info", log_format="json", stream=second, root=root)
+    assert [type(h) for h in root.handlers] == [logs.DaemonHandler]
+    root.info("hello", extra={"event": "x", "n": 3})
+    assert first.getvalue() == ""
+    line = json.loads(second.getvalue())
+    assert (line["message"], line["event"], line["n"], line["level"]) == ("hello", "x", 3, "INFO")
+    assert line["request_id"] is None  # outside a request
+
+    theirs = logging.Logger("their-root")
+    foreign = logging.StreamHandler(io.StringIO())
+    theirs.addHandler(foreign)
+    assert not logs.configure(level="info", log_format="json", root=theirs)
+    assert theirs.handlers == [foreign]
 
 
 # ---- metrics --------------------------------------------------------------------------------
