@@ -151,3 +151,18 @@ def found_room(store: Store, points: np.ndarray, *, robot: str = "r1", seen_s: f
     )
     assert room_id is not None
     return room_id
+
+
+# ---- drawings ------------------------------------------------------------------------
+
+
+def placed_cells(group: Any) -> np.ndarray:
+    """The corners ``(u, v)`` (SVG units) of the cell squares of a building room group
+    (``<g class="room" transform="matrix(...)">`` of ``M x y`` paths), placed by its
+    transform."""
+    import re
+
+    a, b, c, d, e, f = map(float, re.findall(r"-?[\d.e+-]+", group.get("transform", ""))[:6])
+    path = "".join(p.get("d", "") for p in group.iter("{http://www.w3.org/2000/svg}path"))
+    xy = np.array([[float(x), float(y)] for x, y in re.findall(r"M(-?\d+) (-?\d+)", path)])
+    return np.column_stack([a * xy[:, 0] + c * xy[:, 1] + e, b * xy[:, 0] + d * xy[:, 1] + f])

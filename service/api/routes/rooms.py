@@ -81,13 +81,15 @@ def delete_room(room_id: IdPath, store: StoreDep) -> Response:
     responses={200: {"content": {"image/svg+xml": {}}, "description": "the model, SVG"}},
 )
 def room_image_svg(room_id: IdPath, store: StoreDep, settings: SettingsDep) -> Response:
-    """The weighted model as SVG, darker = heavier."""
+    """The weighted model as SVG, darker = heavier, with the origin and axes (x red, y
+    green), a scale bar in metres, a legend of the weights and the annotations."""
     state, weights = _current_weights(store, settings, room_id)
     svg = images.room_svg(
         state.model.points_xy,
         weights,
         cell_size_m=state.model.cell_size_m,
         title=state.record.name or f"room {room_id}",
+        annotations=store.annotations(room_id),
     )
     return Response(svg, media_type="image/svg+xml")
 
@@ -104,7 +106,7 @@ def room_image_png(
     settings: SettingsDep,
     px_per_m: float = Query(40.0, gt=0, le=400, description="Pixels per metre."),
 ) -> Response:
-    """The weighted model as PNG, darker = heavier."""
+    """The weighted model as PNG, darker = heavier, with the axes and a scale bar."""
     state, weights = _current_weights(store, settings, room_id)
     png = images.room_png(
         state.model.points_xy,
