@@ -3,9 +3,9 @@
 ``scans`` (the per-scan fast path), ``scan_log`` (reading scans: one, the paged list, their
 reports), ``rooms`` (rooms and annotations), ``history`` (each room's versions), ``map``
 (edges and robots), ``maintenance`` (merges, job runs, statistics), ``leases`` (one run of a
-job at a time), ``recovery`` (pending scans, the write check) and ``keys`` (API keys) share
-one engine, one model cache and one set of prebuilt statements (``base``); ``records`` and
-``pages`` are what they take in and hand out.
+job at a time), ``recovery`` (pending scans, the write check), ``keys`` (API keys) and
+``usage`` (the database's size) share one engine, one model cache and one set of prebuilt
+statements (``base``); ``records`` and ``pages`` are what they take in and hand out.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ from service.store.recovery import FAILED, RecoveryStore
 from service.store.rooms import RoomStore
 from service.store.scan_log import PENDING, ScanLogStore
 from service.store.scans import ScanStore
+from service.store.usage import UsageStore
 
 
 class Store(
@@ -68,6 +69,7 @@ class Store(
     LeaseStore,
     RecoveryStore,
     KeyStore,
+    UsageStore,
 ):
     """Persistence of the world model over one SQLAlchemy engine: every public method is
     one transaction (see the aggregates for what each holds).

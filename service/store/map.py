@@ -12,7 +12,7 @@ from roomrec_core.tracking import EdgeTransform
 from service.store import cursors
 from service.store import tables as t
 from service.store.base import StoreBase
-from service.store.codecs import decode_track, edge_record, edge_transform, pose, room_record
+from service.store.codecs import decode_track, edge_record, edge_transform, pose
 from service.store.errors import Conflict, Invalid, NotFound
 from service.store.pages import (
     Page,
@@ -30,12 +30,18 @@ class MapStore(StoreBase):
     """The map (active rooms and edges) and where each robot is."""
 
     def world_map(self) -> tuple[list[RoomRecord], list[EdgeRecord]]:
-        with self.reading() as s:
-            rooms = s.scalars(
-                select(t.Room).where(t.Room.merged_into.is_(None)).order_by(t.Room.id)
-            ).all()
-            edges = s.scalars(select(t.Edge).order_by(t.Edge.id)).all()
-            return [room_record(r) for r in rooms], [edge_record(e) for e in edges]
+        """The active rooms (their records, not their models) and every edge, by id (plain
+        rows, no ORM objects: the building page reads a thousand of each)."""
+        with self._reading_core() as conn:
+            rooms = conn.execute(_ROOMS.where(t.Room.merged_into.is_(None)).order_by(t.Room.id))
+            edges = conn.execute(_EDGES.order_by(t.Edge.id))
+            return (
+                [RoomRecord(*row) for row in rooms],
+                [
+                    EdgeRecord(*row[:5], pose(*row[5:8]), row[8], row[9], row[10] or 0)
+                    for row in edges
+                ],
+            )
 
     def edge_transforms(self) -> list[EdgeTransform]:
         """Every edge whose transform has been measured, for the tracker's checks."""
@@ -96,6 +102,32 @@ class MapStore(StoreBase):
         more = len(rows) > limit
         return Page(items, count, cursors.encode(ROBOTS, items[-1].robot_id) if more else None)
 
+
+# a room's record (the fields of RoomRecord, in order), an edge's (EdgeRecord's, the
+# transform in three columns)
+_ROOMS = select(
+    t.Room.id,
+    t.Room.name,
+    t.Room.n_points,
+    t.Room.version,
+    t.Room.origin_scan_id,
+    t.Room.created_at,
+    t.Room.updated_at,
+    t.Room.merged_into,
+)
+_EDGES = select(
+    t.Edge.id,
+    t.Edge.a,
+    t.Edge.b,
+    t.Edge.kind,
+    t.Edge.traversals,
+    t.Edge.tx,
+    t.Edge.ty,
+    t.Edge.ttheta,
+    t.Edge.sigma_m,
+    t.Edge.sigma_rad,
+    t.Edge.observations,
+)
 
 # a robot (not its last scan's cells) and the time its last scan was taken
 _ROBOTS = select(
