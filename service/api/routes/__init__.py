@@ -2,7 +2,17 @@
 
 from fastapi import APIRouter
 
-from service.api.routes import admin, dashboard, docs, map, robots, rooms, scans, system
+from service.api.routes import (
+    admin,
+    dashboard,
+    docs,
+    map,
+    robots,
+    rooms,
+    scans,
+    static,
+    system,
+)
 
 ROUTERS: tuple[APIRouter, ...] = (
     scans.router,
@@ -13,6 +23,7 @@ ROUTERS: tuple[APIRouter, ...] = (
     system.router,
     dashboard.router,
     docs.router,
+    static.router,
 )
 
 __all__ = ["ROUTERS"]
