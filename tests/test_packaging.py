@@ -123,6 +123,8 @@ def test_the_wheel_ships_the_migrations_and_its_daemon_serves(tmp_path: Path) ->
         f"roomrec_migrations/versions/{p.name}" for p in ROOT.glob("migrations/versions/*.py")
     }
     assert {"roomrec_migrations/env.py", "roomrec_migrations/script.py.mako"} | versions <= names
+    pages = {f"service/api/{p.relative_to(ROOT / 'service' / 'api')}" for p in _page_files()}
+    assert pages and pages <= names, sorted(pages - names)  # the dashboard's templates, files
     env = {k: v for k, v in os.environ.items() if not k.startswith(("ROOMREC_", "PYTHON"))}
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
     where = _run(
@@ -134,6 +136,20 @@ def test_the_wheel_ships_the_migrations_and_its_daemon_serves(tmp_path: Path) ->
         env=env,
     ).split()
     assert all(Path(p).is_relative_to(venv) for p in where), where
+    # the pages' templates and files load from the installed package (Swagger UI's from
+    # fastapi-offline's)
+    loaded = _run(
+        venv / "bin" / "python",
+        "-c",
+        "from service.api.pages import environment; from service.api.routes import static; "
+        "names = environment().list_templates(); "
+        "sizes = [len(static.asset(n)[0]) for n in static.ASSETS]; "
+        "print(len(names), min(sizes), static.__file__)",
+        cwd=tmp_path,
+        env=env,
+    ).split()
+    assert int(loaded[0]) == len(list((ROOT / "service/api/templates").glob("*.html")))
+    assert int(loaded[1]) > 0 and Path(loaded[2]).is_relative_to(venv), loaded
     port, db_path = free_port(), tmp_path / "wheel.db"
     with open(tmp_path / "serve.log", "wb") as log:
         proc = subprocess.Popen(
@@ -154,6 +170,12 @@ def test_the_wheel_ships_the_migrations_and_its_daemon_serves(tmp_path: Path) ->
     with sqlite3.connect(db_path) as conn:
         tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master")}
     assert {"alembic_version", "rooms", "scans"} <= tables
+
+
+def _page_files() -> list[Path]:
+    """The dashboard's templates and static files in the source tree."""
+    api = ROOT / "service" / "api"
+    return sorted([*api.glob("templates/*.html"), *api.glob("static/*")])
 
 
 def _healthz(proc: subprocess.Popen[bytes], base_url: str, timeout_s: float = 120.0) -> int | None:

@@ -72,14 +72,15 @@ def test_metrics_count_scans_rooms_and_jobs_per_app(tmp_path: Path) -> None:
         assert 'outcome="new_room"' not in other
 
 
-def test_dashboard_shows_rooms_with_their_pictures(client: TestClient) -> None:
+def test_dashboard_shows_rooms_drawn_and_linked_and_the_latest_scans(client: TestClient) -> None:
     out = client.post(
         "/v1/scans", json=body(room_points(np.random.default_rng(1)), mode="new_room")
     ).json()
     page = client.get("/dashboard")
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
-    assert f"/v1/rooms/{out['room_id']}/image.svg" in page.text
-    assert f"/v1/scans/{out['scan_id']}" in page.text
+    assert f'<g class="room" data-room="{out["room_id"]}" ' in page.text  # drawn in the building
+    assert f'href="/dashboard/rooms/{out["room_id"]}"' in page.text
+    assert f'href="/dashboard/scans/{out["scan_id"]}"' in page.text
 
 
 def _wait_for(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:

@@ -46,10 +46,15 @@ EXPECTED_ROLES: dict[tuple[str, str], set[str] | None] = {
     ("GET", "/v1/admin/stats"): {"viewer"},
     ("GET", "/metrics"): {"viewer"},
     ("GET", "/dashboard"): {"viewer"},
+    ("GET", "/dashboard/rooms/{room_id}"): {"viewer"},
+    ("GET", "/dashboard/scans"): {"viewer"},
+    ("GET", "/dashboard/scans/{scan_id}"): {"viewer"},
+    ("GET", "/dashboard/jobs"): {"viewer"},
     ("GET", "/docs"): {"viewer"},
     ("GET", "/openapi.json"): {"viewer"},
     ("GET", "/healthz"): None,  # public
     ("GET", "/readyz"): None,  # public, like /healthz
+    ("GET", "/static/{name}"): None,  # public: the pages' script, style, Swagger UI's files
 }
 PATH_VALUES = {
     "scan_id": "1",
@@ -57,6 +62,7 @@ PATH_VALUES = {
     "robot_id": "r1",
     "annotation_id": "1",
     "edge_id": "1",
+    "name": "dashboard.css",
 }
 
 
@@ -223,6 +229,7 @@ def test_html_pages_take_the_key_once_as_a_query_and_then_a_cookie(
     assert client.get("/dashboard").status_code == 200
     assert client.get("/docs").status_code == 200
     assert client.get("/openapi.json").status_code == 200  # what Swagger UI fetches
+    assert client.get("/dashboard/scans").status_code == 200  # every page of the dashboard
     assert client.get("/v1/rooms/1/image.svg").status_code == 404  # the dashboard's pictures
     # never for a change: another site's page could make the browser send it (CSRF)
     assert client.post("/v1/admin/jobs/decay").status_code == 401

@@ -64,25 +64,48 @@ def _sha256(text: str) -> str:
     return "'sha256-" + base64.b64encode(hashlib.sha256(text.encode()).digest()).decode() + "'"
 
 
-def test_the_dashboard_allows_only_its_own_style_and_pictures(client: TestClient) -> None:
-    r = client.get("/dashboard")
-    csp = r.headers["content-security-policy"]
-    style = re.search(r"<style>(.*?)</style>", r.text, flags=re.S)
-    assert style is not None
-    assert f"style-src {_sha256(style.group(1))}" in csp
-    assert "default-src 'none'" in csp and "img-src 'self'" in csp
-    assert "frame-ancestors 'none'" in csp and "script-src" not in csp
+PAGES = ["/dashboard", "/dashboard/scans", "/dashboard/jobs", "/docs"]
 
 
-def test_the_docs_allow_swagger_ui_from_its_cdn_and_its_inline_script(client: TestClient) -> None:
-    r = client.get("/docs")
-    assert r.status_code == 200 and "swagger-ui" in r.text
+@pytest.mark.parametrize("path", PAGES)
+def test_the_pages_load_nothing_from_anywhere_but_the_daemon(client: TestClient, path: str) -> None:
+    r = client.get(path)
+    assert r.status_code == 200
     csp = r.headers["content-security-policy"]
-    inline = re.findall(r"<script>(.*?)</script>", r.text, flags=re.S)
-    assert len(inline) == 1
-    assert "script-src https://cdn.jsdelivr.net " + _sha256(inline[0]) in csp
-    assert "connect-src 'self'" in csp and "'unsafe-eval'" not in csp
+    policy = dict(part.strip().split(" ", 1) for part in csp.split(";"))
+    assert policy["default-src"] == "'none'" and policy["frame-ancestors"] == "'none'"
+    assert policy["script-src"] == "'self'"  # no inline script, no other origin
+    assert all("http" not in v and "*" not in v for v in policy.values()), csp
+    assert "'unsafe-eval'" not in csp
+    # nothing inline a strict policy would refuse, and every file is one the daemon serves
+    assert "<script>" not in r.text and " style=" not in r.text and "<style" not in r.text
+    for url in re.findall(r'(?:src|href)="(/static/[^"]+)"', r.text):
+        assert client.get(url).status_code == 200, url
+    assert not re.findall(r'(?:src|href)="https?://', r.text)
+
+
+def test_only_the_dashboards_own_styles_are_allowed_and_swagger_ui_may_style_inline(
+    client: TestClient,
+) -> None:
+    dashboard = client.get("/dashboard").headers["content-security-policy"]
+    assert "style-src 'self';" in dashboard and "form-action 'self'" in dashboard
+    docs = client.get("/docs")
+    assert "swagger-ui" in docs.text
+    assert "style-src 'self' 'unsafe-inline'" in docs.headers["content-security-policy"]
     assert client.get("/redoc").status_code == 404
+
+
+def test_static_files_are_the_listed_ones_with_their_types(client: TestClient) -> None:
+    css = client.get("/static/dashboard.css")
+    assert css.headers["content-type"].startswith("text/css")
+    assert css.headers["x-content-type-options"] == "nosniff"
+    js = client.get("/static/swagger-ui-bundle.js")
+    assert js.headers["content-type"].startswith("text/javascript") and len(js.content) > 10**5
+    again = client.get("/static/dashboard.css", headers={"If-None-Match": css.headers["etag"]})
+    assert again.status_code == 304
+    missing = client.get("/static/pages.py")
+    assert missing.status_code == 404 and "dashboard.css" in missing.json()["detail"]
+    assert client.get("/static/..%2Fpages.py").status_code == 404
 
 
 def test_keys_in_the_access_log_are_redacted() -> None:
