@@ -38,6 +38,9 @@ from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_
 
 DEFAULT_LOG = Path(__file__).resolve().parents[1] / "examples" / "intel-corrected.log.gz"
 SIM_VISITS = ("lab", "office", "store", "lab", "office", "store", "office")
+# How long the daemon may take to be ready (its kernels loaded or compiled): a minute on an
+# idle machine is plenty, a busy shared one can take several.
+STARTUP_TIMEOUT_S = 300.0
 
 
 @dataclass
@@ -290,7 +293,11 @@ def run_demo(
     env["ROOMREC_LOG_LEVEL"] = "warning"
     say(f"Starting the daemon on {db_path} ...")
     with daemon_process(
-        db_path=db_path, log_path=work / "daemon.log", port=port, settings_env=env
+        db_path=db_path,
+        log_path=work / "daemon.log",
+        port=port,
+        settings_env=env,
+        startup_timeout_s=STARTUP_TIMEOUT_S,
     ) as daemon:
         say(f"daemon up at {daemon.base_url}")
         say()
