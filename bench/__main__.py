@@ -16,6 +16,7 @@ MODULES = [
     "bench.warmup",
     "bench.bag_import",
     "bench.dashboard_lists",
+    "bench.dashboard",
 ]
 
 
