@@ -507,7 +507,9 @@ def step(
     if tracked is not None:
         k = list(hypotheses).index(tracked)
         own = [f for f in fits if f.parent == k]
-        return _tracked(tracked, motion, len(cells), own, edges, global_decision, config, serial)
+        carried = _carried(hypotheses, fits, k, motion, config)
+        scan = _TrackedScan(tracked, motion, len(cells), own, carried, serial)
+        return _tracked(scan, edges, global_decision, config)
     return _confirming(hypotheses, fits, len(cells), edges, global_decision, config, serial)
 
 
@@ -523,6 +525,42 @@ def _moved(parent: Hypothesis, f: LocalFit, *, confirmed: bool) -> Hypothesis:
     )
 
 
+@dataclass(frozen=True)
+class _TrackedScan:
+    """A scan of a tracked robot: its hypothesis, the motion, the fits the motion allows in
+    its room and neighbours (``own``), and the loop-closure candidates carried along."""
+
+    tracked: Hypothesis
+    motion: Motion
+    n_cells: int
+    own: list[LocalFit]
+    carried: list[Hypothesis]
+    serial: int
+
+    @property
+    def own_share(self) -> float:
+        return self.own[0].share if self.own else 0.0
+
+
+def _carried(
+    hypotheses: Sequence[Hypothesis],
+    fits: Sequence[LocalFit],
+    tracked_at: int,
+    motion: Motion,
+    config: TrackingConfig,
+) -> list[Hypothesis]:
+    """A tracked robot's loop-closure candidates (its unconfirmed hypotheses) moved by a
+    measured motion to where they still fit; a bound cannot follow them: they are dropped."""
+    if motion.source == "bound":
+        return []
+    out = []
+    for j, h in enumerate(hypotheses):
+        mine = [f for f in fits if f.parent == j and f.room_id == h.room_id]
+        if j != tracked_at and mine and mine[0].share >= config.drop_below:
+            out.append(_moved(h, mine[0], confirmed=False))
+    return out
+
+
 def _crossing(
     tracked: Hypothesis, motion: Motion, room_id: int, pose: Pose2
 ) -> EdgeTransform | None:
@@ -533,36 +571,87 @@ def _crossing(
 
 
 def _tracked(
-    tracked: Hypothesis,
-    motion: Motion,
-    n_cells: int,
-    own: list[LocalFit],
+    scan: _TrackedScan,
     edges: Sequence[EdgeTransform],
     global_decision: Decision | None,
     config: TrackingConfig,
-    serial: int = 0,
 ) -> TrackResult | None:
     """A tracked robot: its own room or a neighbour where the motion puts it; a loop closure
-    the map agrees with; a stale fix; else a new room linked by the motion."""
+    the map agrees with, or one that two consecutive scans agree on; a stale fix; else a new
+    room linked by the motion."""
+    tracked, motion, own = scan.tracked, scan.motion, scan.own
     if own and own[0].share >= config.threshold:
-        return _recognized_nearby(tracked, motion, n_cells, own, edges, config)
+        res = _recognized_nearby(tracked, motion, scan.n_cells, own, edges, config)
+        return _with_candidates(res, scan.carried, config)
     if global_decision is None:
         return None
     if motion.source != "bound":  # a bound checks no jump
         closed = _loop_closure(tracked, motion, global_decision, edges, config)
+        if closed is None:
+            closed = _confirmed_closure(scan, global_decision, edges, config)
         if closed is not None:
             return closed
-    own_share = own[0].share if own else 0.0
     hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
-    if hits and own_share < config.drop_below and motion.source != "bound":
-        return _stale(tracked, motion, own_share, hits, edges, config, serial)
+    if hits and scan.own_share < config.drop_below and motion.source != "bound":
+        return _stale(tracked, motion, scan.own_share, hits, edges, config, scan.serial)
     # nothing explains the scan where the robot is: a new room, linked by the motion
     h = Hypothesis(-1, Pose2.identity(), tracked.evidence, True, 1.0, tracked.scans + 1)
     edge = None
     if motion.source != "bound":
         room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
         edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
-    return TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
+    res = TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
+    candidate = _closure_candidate(scan, global_decision, edges, config)
+    return _with_candidates(res, [] if candidate is None else [candidate], config)
+
+
+def _with_candidates(
+    res: TrackResult, candidates: Sequence[Hypothesis], config: TrackingConfig
+) -> TrackResult:
+    """A tracked robot's result that goes on carrying loop-closure candidates."""
+    if res.outcome not in ("recognized", "new_room") or not candidates:
+        return res
+    keep = config.max_hypotheses - len(res.hypotheses)
+    return replace(res, hypotheses=(*res.hypotheses, *candidates[: max(keep, 0)]))
+
+
+def _closure_candidate(
+    scan: _TrackedScan,
+    decision: Decision,
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+) -> Hypothesis | None:
+    """The search of every room pinned a place in a room the map does not link to the
+    robot's: a loop-closure candidate, for the next scan to confirm along the motion."""
+    if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
+        return None
+    m = decision.match
+    if path_transform(edges, scan.tracked.room_id, decision.room_id) is not None:
+        return None  # the map relates the two rooms: _loop_closure judged it
+    return _unconfirmed([Candidate(decision.room_id, m)], scan.serial)[0]
+
+
+def _confirmed_closure(
+    scan: _TrackedScan,
+    decision: Decision,
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+) -> TrackResult | None:
+    """A loop closure two consecutive scans agree on: the search of every room pins the
+    place that a candidate from the previous scans, moved by the measured motion, fits
+    (the same room, within one fit's accuracy). Recognized there, and the edge from the
+    robot's room measured."""
+    if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
+        return None
+    m = decision.match
+    for c in scan.carried:
+        if c.room_id != decision.room_id:
+            continue
+        if _within(m.pose, c.pose, config.gate_m, config.gate_rad):
+            share = m.matched_fraction
+            h = Hypothesis(c.room_id, m.pose, c.evidence + share, True, share, c.scans, c.lineage)
+            return _confirmed_here(scan.tracked, scan.motion, h, "closure")
+    return None
 
 
 def _recognized_nearby(
@@ -658,7 +747,18 @@ def _stale(
     scans tell which; the robot dead-reckons meanwhile."""
     predicted = tracked.pose @ motion.delta
     dead = Hypothesis(tracked.room_id, predicted, own_share, False, own_share, 1, tracked.lineage)
-    others = [
+    others = _unconfirmed(hits[: config.max_hypotheses], serial)
+    res = _ambiguous([*others, dead], edges, config, reason="stale")
+    return replace(res, dead_reckoned=(tracked.room_id, predicted))
+
+
+LINEAGES_PER_SCAN = 64  # a scan starts at most this many lines of hypotheses
+
+
+def _unconfirmed(hits: Sequence[Candidate], serial: int) -> list[Hypothesis]:
+    """Fits of a search of every room as new hypotheses for the next scans to confirm, each
+    its own line (``serial * LINEAGES_PER_SCAN + k``: unique per scan ``serial``)."""
+    return [
         Hypothesis(
             c.room_id,
             c.match.pose,
@@ -666,12 +766,10 @@ def _stale(
             False,
             c.match.matched_fraction,
             1,
-            serial * 64 + k,
+            serial * LINEAGES_PER_SCAN + k,
         )
-        for k, c in enumerate(hits[: config.max_hypotheses])
+        for k, c in enumerate(hits[:LINEAGES_PER_SCAN])
     ]
-    res = _ambiguous([*others, dead], edges, config, reason="stale")
-    return replace(res, dead_reckoned=(tracked.room_id, predicted))
 
 
 def _ambiguous(
@@ -745,19 +843,8 @@ def _lost(
     if best < config.threshold:
         h = Hypothesis(-1, Pose2.identity(), 1.0, True, 1.0, 1)
         return TrackResult("new_room", None, None, 0.0, (h,), lost=True, reason="lost-new")
-    hyps = [
-        Hypothesis(
-            c.room_id,
-            c.match.pose,
-            c.match.matched_fraction,
-            False,
-            c.match.matched_fraction,
-            1,
-            serial * 64 + k,
-        )
-        for k, c in enumerate(decision.fits)
-        if c.match.matched_fraction >= max(config.start_below, config.keep_ratio * best)
-    ]
+    floor = max(config.start_below, config.keep_ratio * best)
+    hyps = _unconfirmed([c for c in decision.fits if c.match.matched_fraction >= floor], serial)
     alive = _dedupe(hyps, edges, config)
     if len(alive) == 1 and decision.outcome == "recognized":
         # one place fits: the answer, but the model waits for the next scan to confirm it

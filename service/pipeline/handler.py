@@ -155,7 +155,7 @@ class Pipeline:
             nonlocal lock_room
             with self.locks.hold(lock_room):
                 if self.settings.tracking:
-                    result, lock_room = self.tracker.once(scan, scan_id, points, timings)
+                    result, lock_room = self.tracker.once(scan, scan_id, points, hint_room, timings)
                 else:
                     result, lock_room = self._localize_once(
                         scan, scan_id, points, hint_room, n_cells, timings, n

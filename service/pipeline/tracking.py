@@ -52,16 +52,20 @@ class TrackingLocalizer:
         scan: ScanInput,
         scan_id: int | None,
         points: FloatArray,
+        hint_room: int | None,
         timings: dict[str, float],
     ) -> tuple[ScanResult | None, int | None]:
-        """One pass; ``(None, room)`` when the room changed under us."""
+        """One pass; ``(None, room)`` when the room changed under us. ``hint_room`` is the
+        active room the scan's hint names, after merges (``Pipeline.store_scan``)."""
         ctx = self.store.search_context(scan.robot_id)
         cells = occupied_cells(points)
         t = time.perf_counter()
         hyps, motion = self._start(scan, ctx, cells)
         models = self.store.models_at(ctx.keys_of(_rooms_near(hyps, ctx)))
-        res = _hinted(self._step(hyps, motion, points, models, ctx, scan, scan_id), scan, ctx)
-        searched = "hint" if res.reason in ("tracked", "confirmed", "extend") else "all"
+        stepped, searched = self._step(hyps, motion, points, models, ctx, scan_id, hint_room)
+        res = _hinted(stepped, scan, ctx)
+        if res.reason in ("tracked", "confirmed", "extend"):
+            searched = "hint"  # where the robot's own track put it
         timings["recognize_ms"] = timings.get("recognize_ms", 0.0) + (time.perf_counter() - t) * 1e3
         if scan.mode == "query":  # nothing is stored, the robot's track included
             if res.outcome == "new_room":
@@ -110,43 +114,47 @@ class TrackingLocalizer:
         points: FloatArray,
         models: dict[int, VersionedModel],
         ctx: SearchContext,
-        scan: ScanInput,
         scan_id: int | None,
-    ) -> tr.TrackResult:
+        hint_room: int | None,
+    ) -> tuple[tr.TrackResult, str]:
+        """The tracker's result, and which rooms were searched (``"hint"``: the robot's
+        track, or its hinted room and neighbours, sufficed; ``"all"``)."""
         plain = {rid: vm.model for rid, vm in models.items()}
         serial = scan_id if scan_id is not None else int(time.time() * 1000) % 1_000_000_000
         res = self.workers.track(
             hyps, motion, points, plain, ctx.transforms, None, serial, self.config
         )
         if res is not None:
-            return res
-        decision = self._search(scan, ctx, points, models)
+            return res, "hint"
+        decision, searched = self._search(hint_room, ctx, points, models)
         res = self.workers.track(
             hyps, motion, points, plain, ctx.transforms, decision, serial, self.config
         )
         assert res is not None
-        return res
+        return res, searched
 
     def _search(
         self,
-        scan: ScanInput,
+        hint_room: int | None,
         ctx: SearchContext,
         points: FloatArray,
         models: dict[int, VersionedModel],
-    ) -> Decision:
-        """``decide`` over the hinted room and its neighbours, then (when nothing fits there
-        and ``search_all_when_unrecognized``) over every room; over every room without a
-        hint. The models read are added to ``models``."""
-        searches = [list(ctx.keys)]
-        if scan.hint.kind == "room" and scan.hint.room_id in ctx.room_ids:
+    ) -> tuple[Decision, str]:
+        """``decide`` over the hinted room (resolved through merges) and its neighbours, then
+        (when nothing fits there and ``search_all_when_unrecognized``) over every room; over
+        every room without a hint. The models read are added to ``models``. Returns the
+        decision and which search made it (``"hint"`` or ``"all"``)."""
+        searches = [(list(ctx.keys), "all")]
+        if hint_room is not None and hint_room in ctx.room_ids:
             ids, _ = world.rooms_to_search(
-                hint_room_id=scan.hint.room_id, all_room_ids=ctx.room_ids, edges=ctx.edges
+                hint_room_id=hint_room, all_room_ids=ctx.room_ids, edges=ctx.edges
             )
-            searches.insert(0, ctx.keys_of(ids))
+            searches.insert(0, (ctx.keys_of(ids), "hint"))
             if not self.settings.search_all_when_unrecognized or len(ids) == len(ctx.keys):
                 searches = searches[:1]
-        decision = UNRECOGNIZED
-        for keys in searches:
+        decision, searched = UNRECOGNIZED, searches[0][1]
+        for keys, how in searches:
+            searched = how
             found = self.store.models_at(keys)
             models.update(found)
             if not found or len(occupied_cells(points)) < 3:
@@ -158,7 +166,7 @@ class TrackingLocalizer:
             )
             if decision.outcome != "unrecognized":
                 break
-        return decision
+        return decision, searched
 
     # ---- the answer -----------------------------------------------------------------------
 
