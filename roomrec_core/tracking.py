@@ -35,7 +35,7 @@ from typing import Literal
 
 import numpy as np
 
-from roomrec_core import fit
+from roomrec_core import align, fit
 from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
@@ -233,14 +233,24 @@ def odometry_motion(delta: Pose2, config: TrackingConfig = DEFAULT_TRACKING) -> 
     )
 
 
+def scan_model(points_xy: ArrayLike) -> RoomModel:
+    """A scan as :func:`scan_motion` matches it: its occupied cells as a one-view model.
+
+    Build it once per scan and keep it for the next scan's motion (its lookup and lines are
+    then built once too).
+    """
+    return RoomModel.from_points(as_points(points_xy))
+
+
 def scan_motion(
-    previous_xy: ArrayLike,
-    points_xy: ArrayLike,
+    previous: RoomModel,
+    here: RoomModel,
     *,
     dt_s: float | None,
     config: TrackingConfig = DEFAULT_TRACKING,
 ) -> Motion | None:
-    """The motion between two scans from their overlap; ``None`` when it cannot be trusted.
+    """The motion between two scans (:func:`scan_model` of each) from their overlap;
+    ``None`` when it cannot be trusted.
 
     Each scan is matched against the other (one direction alone can miss the true fit); every
     fit within the motion bound (top speed times ``dt_s``, or ``max_scan_motion_m``) is
@@ -248,26 +258,27 @@ def scan_motion(
     counts if the new scan matches the previous at ``scan_motion_min_share`` or more and no
     other distinct fit scores nearly as well (a corridor that slides).
     """
-    prev_cells = occupied_cells(as_points(previous_xy))
-    cells = occupied_cells(as_points(points_xy))
+    prev_cells, cells = previous.points_xy, here.points_xy
     if len(prev_cells) < 3 or len(cells) < 3:
         return None
-    prev, here = RoomModel.from_points(prev_cells), RoomModel.from_points(cells)
     bound = config.max_scan_motion_m
     if dt_s is not None and dt_s > 0:
         bound = min(bound, config.max_speed_m_s * dt_s + config.gate_m)
     r = config.radius_m
-    guesses = [m.pose for m in match_hypotheses(prev, cells, radius_m=r, data_are_cells=True)]
-    guesses += [
-        m.pose.inverse()
-        for m in match_hypotheses(here, prev_cells, radius_m=r, data_are_cells=True)
-    ]
+    # a scan model's points are its cells: its cached lines are the data's lines
+    forward = match_hypotheses(
+        previous, cells, radius_m=r, data_lines=align.model_lines(here), data_are_cells=True
+    )
+    backward = match_hypotheses(
+        here, prev_cells, radius_m=r, data_lines=align.model_lines(previous), data_are_cells=True
+    )
+    guesses = [m.pose for m in forward] + [m.pose.inverse() for m in backward]
     back = fit.model_lookup(here)
     scored: list[tuple[float, float, Pose2]] = []
     for guess in guesses:
         if math.hypot(guess.x, guess.y) > bound:
             continue
-        pose, share = local_fit(prev, cells, guess, radius_m=r)
+        pose, share = local_fit(previous, cells, guess, radius_m=r)
         if math.hypot(pose.x, pose.y) > bound:
             continue
         back_share = fit.fit_quality(back, prev_cells, pose.inverse(), radius_m=r).matched_fraction

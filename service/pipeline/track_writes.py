@@ -20,6 +20,7 @@ from service.pipeline.outcomes import Outcomes, came_from
 from service.pipeline.scan import ScanInput, match_record, scan_report
 from service.settings import Settings
 from service.store import (
+    MatchRecord,
     ModelUpdate,
     NewRoom,
     PendingScan,
@@ -52,6 +53,13 @@ class Tracked:
     # what the answer names, kept with the scan (its report)
     candidates: tuple[Candidate, ...] = ()
     discriminating: FloatArray | None = None
+    match: Match | None = None  # a recognition's quality, described once (None otherwise)
+
+    @property
+    def match_record(self) -> MatchRecord:
+        found = match_record(self.match)
+        assert found is not None, "a recognized scan carries its described match"
+        return found
 
     @property
     def old_pending(self) -> tuple[int, ...]:
@@ -129,7 +137,7 @@ class TrackWrites:
             t.searched,
             res.room_id,
             res.pose,
-            match_record(describe(state.model, t.cells, res.pose, self.config)),
+            t.match_record,
             ModelUpdate(res.room_id, state.version, model),
             RobotFixed(came_from=previous),
             track=self._track(t),
@@ -150,7 +158,6 @@ class TrackWrites:
         the scan for the robot to go on in."""
         res = t.res
         assert res.room_id is not None and res.pose is not None
-        m = describe(t.models[res.room_id].model, t.cells, res.pose, self.config)
         model = RoomModel.from_points(t.points, seen_at_s=t.scan.taken_at.timestamp())
         return self.store.record_outcome(
             ScanOutcome(
@@ -160,7 +167,7 @@ class TrackWrites:
                 t.searched,
                 res.room_id,
                 res.pose,
-                match_record(m),
+                t.match_record,
                 NewRoom(model),
                 RobotFixed(came_from=came_from(t.ctx.robot_room_id, None)),
                 track=self._track(t),
@@ -215,9 +222,7 @@ class TrackWrites:
         if recognized:
             assert res.room_id is not None and res.pose is not None
             robot = RobotFixed(came_from=None)
-            match = match_record(
-                describe(t.models[res.room_id].model, t.cells, res.pose, self.config)
-            )
+            match = t.match_record
         if res.dead_reckoned is not None:
             room, at = res.dead_reckoned
             robot = RobotDeadReckoned(room, at, t.ctx.robot_travel_m + _travel(t.scan))

@@ -10,13 +10,17 @@ merged) or refutes it (then it is discarded): no model changes on one unconfirme
 
 from __future__ import annotations
 
+import hashlib
 import math
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
 
-from roomrec_core import Candidate, Decision, Match, Pose2, occupied_cells, world
+from roomrec_core import Candidate, Decision, Match, Pose2, RoomModel, occupied_cells, world
 from roomrec_core import tracking as tr
 from roomrec_core.geometry import FloatArray
 from roomrec_core.recognize import differences
@@ -34,6 +38,47 @@ from service.workers import Workers
 UNRECOGNIZED = Decision(outcome="unrecognized", room_id=None, match=None)
 
 
+class RecentScans:
+    """Each robot's last scan as :func:`roomrec_core.tracking.scan_model` built it, kept
+    between its scans (the ``size`` robots seen last), so that the next scan's motion is
+    matched against it as built. Keyed by the scan's cells: a robot whose last scan another
+    daemon processed gets its model built from the cells the database holds."""
+
+    def __init__(self, size: int = 256) -> None:
+        self._size = size
+        self._items: OrderedDict[str, tuple[bytes, RoomModel]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def _key(cells: FloatArray) -> bytes:
+        data = np.ascontiguousarray(cells, dtype=np.float64).tobytes()
+        return hashlib.blake2b(data, digest_size=16).digest()
+
+    def model(self, robot_id: str, cells: FloatArray) -> RoomModel:
+        """The model of the robot's scan with these cells (built when not kept)."""
+        with self._lock:
+            found = self._items.get(robot_id)
+        if found is not None and found[0] == self._key(cells):
+            return found[1]
+        return tr.scan_model(cells)
+
+    def keep(self, robot_id: str, cells: FloatArray, model: RoomModel) -> None:
+        with self._lock:
+            self._items[robot_id] = (self._key(cells), model)
+            self._items.move_to_end(robot_id)
+            while len(self._items) > self._size:
+                self._items.popitem(last=False)
+
+
+class Decided(NamedTuple):
+    """What a tracked scan's answer names, worked out once: it is answered and kept with the
+    scan (its report). ``match``: the memo's quality of a recognition (``None`` otherwise)."""
+
+    candidates: tuple[Candidate, ...]
+    discriminating: FloatArray
+    match: Match | None
+
+
 class TrackingLocalizer:
     """One attempt at a tracked scan: read, track, write (the caller retries on conflict)."""
 
@@ -46,6 +91,7 @@ class TrackingLocalizer:
         self.outcomes = outcomes
         self.config = settings.tracking_config()
         self.writes = TrackWrites(store=store, outcomes=outcomes, settings=settings)
+        self.recent = RecentScans()
 
     def once(
         self,
@@ -104,7 +150,10 @@ class TrackingLocalizer:
             return hyps, tr.odometry_motion(scan.odometry, self.config)
         if track.last_cells is None or not hyps:
             return hyps, None
-        motion = tr.scan_motion(track.last_cells, cells, dt_s=dt_s, config=self.config)
+        previous = self.recent.model(scan.robot_id, track.last_cells)
+        here = tr.scan_model(cells)
+        self.recent.keep(scan.robot_id, cells, here)
+        motion = tr.scan_motion(previous, here, dt_s=dt_s, config=self.config)
         return hyps, motion if motion is not None else tr.bounded_motion(dt_s, self.config)
 
     def _step(
@@ -172,31 +221,37 @@ class TrackingLocalizer:
 
     def _decided(
         self, res: tr.TrackResult, cells: FloatArray, models: dict[int, VersionedModel]
-    ) -> tuple[tuple[Candidate, ...], FloatArray]:
-        """The candidates the answer names (none for a new room) and, when ambiguous, the
-        discriminating places."""
+    ) -> Decided:
+        """The candidates the answer names (none for a new room), when ambiguous the
+        discriminating places, when recognized the memo's quality of the fit."""
+        none = np.empty((0, 2))
         if res.outcome == "new_room":
-            return (), np.empty((0, 2))
+            return Decided((), none, None)
         candidates = tuple(
             Candidate(h.room_id, Match(h.pose, h.share, 0, len(cells), math.nan))
             for h in res.candidates
             if h.room_id in models
         )
+        if res.outcome == "recognized" and res.room_id in models and res.pose is not None:
+            assert res.room_id is not None
+            match = describe(models[res.room_id].model, cells, res.pose, self.config)
+            return Decided(candidates, none, match)
         if res.outcome in ("unrecognized", "recognized"):
-            return candidates, np.empty((0, 2))
-        return candidates, _discriminating(res.candidates, models, cells, self.config.radius_m)
+            return Decided(candidates, none, None)
+        places = _discriminating(res.candidates, models, cells, self.config.radius_m)
+        return Decided(candidates, places, None)
 
     def _answer(
         self,
         scan_id: int | None,
         res: tr.TrackResult,
-        decided: tuple[tuple[Candidate, ...], FloatArray],
+        decided: Decided,
         cells: FloatArray,
         models: dict[int, VersionedModel],
         searched: str,
         written: int = NOTHING_WRITTEN,
     ) -> ScanResult:
-        candidates, places = decided
+        candidates, places, match = decided
         if res.outcome == "unrecognized":
             return ScanResult(scan_id, "unrecognized", None, None, None, candidates, searched)
         if res.outcome == "new_room":
@@ -205,15 +260,14 @@ class TrackingLocalizer:
                 scan_id, "new_room", room_id, Pose2(0.0, 0.0, 0.0), None, (), searched
             )
         if res.outcome == "recognized":
-            assert res.room_id is not None and res.pose is not None
-            m = describe(models[res.room_id].model, cells, res.pose, self.config)
+            assert res.room_id is not None and res.pose is not None and match is not None
             return self.outcomes.annotated(
                 ScanResult(
                     scan_id,
                     "recognized",
                     res.room_id,
                     res.pose,
-                    match_record(m),
+                    match_record(match),
                     candidates,
                     searched,
                     pending=not res.merge_now and not res.found,
