@@ -843,7 +843,40 @@ def _confirming(
             candidates=(h,),
             reason="confirmed",
         )
-    return _ambiguous(alive, edges, config, reason="confirming")
+    if global_decision is None:
+        return None  # no place is left alone: the search of every room goes on
+    return _ambiguous(
+        _searched_on(alive, global_decision, edges, config, serial),
+        edges,
+        config,
+        reason="confirming",
+    )
+
+
+def _searched_on(
+    alive: Sequence[Hypothesis],
+    decision: Decision,
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+    serial: int,
+) -> list[Hypothesis]:
+    """A lost robot's hypotheses when none is left alone: the places the search of every
+    room finds now join them (the true place may not have been among the first ones), those
+    that fit as well as the best (``keep_ratio`` of its share). The hypotheses carried stay
+    as they were judged along the motion: a new place has not been tested by one yet."""
+    top = max(
+        [h.share for h in alive] + [c.match.matched_fraction for c in decision.fits],
+        default=0.0,
+    )
+    floor = max(config.start_below, config.keep_ratio * top)
+    fresh = _unconfirmed([c for c in decision.fits if c.match.matched_fraction >= floor], serial)
+    kept = list(alive)
+    for h in fresh:
+        if not any(same_place(edges, k, h, config) for k in kept):
+            kept.append(h)
+    # at most max_hypotheses: the places that fit this scan best
+    best = sorted(kept, key=lambda h: -h.share)[: config.max_hypotheses]
+    return sorted(best, key=lambda h: (-h.evidence, -h.share))
 
 
 def _lost(

@@ -4,6 +4,7 @@ from a false fix, pending scans, and the transforms the map learns."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -208,3 +209,100 @@ def test_path_transform_composes_edges():
     dt, dr = three_from_one.distance_to(one_from_three.inverse())
     assert dt < 1e-9 and dr < 1e-9 and length == pytest.approx(3.0)
     assert tr.path_transform(edges, 1, 4) is None
+
+
+def _walk(hyps, models, edges, frames, world, rng, xs, start):
+    """A robot walking the corridor from ``start`` through ``xs`` with odometry, the caller's
+    part played here: rooms founded where the tracker says, hypotheses carried. Yields
+    ``(here, result)`` for every scan."""
+    prev = at(start)
+    for k, x in enumerate(xs):
+        here = at(float(x))
+        pts = view(world, here, rng)
+        res = _step(hyps, odometry(prev, here), pts, models, edges, serial=k + 1)
+        hyps = list(res.hypotheses)
+        new_id = max(models) + 1
+        if res.outcome == "new_room" or res.found:
+            models[new_id] = RoomModel.from_points(pts)
+            frames[new_id] = here
+            hyps = [replace(h, room_id=new_id) if h.room_id == -1 else h for h in hyps]
+        if res.new_edge is not None:
+            b = new_id if res.new_edge.b == -1 else res.new_edge.b
+            edges.append(replace(res.new_edge, b=b))
+        yield here, res, hyps
+        prev = here
+
+
+def test_a_known_room_the_map_does_not_link_is_recognized_once_two_scans_agree(world):
+    rng = np.random.default_rng(9)
+    # room 1 models the corridor from 18 m to 44 m; the robot is tracked in room 2, founded
+    # at 10 m, which the map does not link to room 1
+    known = RoomModel.from_points(np.concatenate(
+        [at(x).apply(view(world, at(x), rng)) for x in (26.0, 30.0, 34.0, 38.0)]))
+    models = {1: known, 2: RoomModel.from_points(view(world, at(10.0), rng))}
+    frames = {1: Pose2.identity(), 2: at(10.0)}
+    edges: list[tr.EdgeTransform] = []
+    hyps = [tr.Hypothesis(2, Pose2.identity(), 1.0, True, 1.0)]  # at 10 m: its origin
+    pinned_once = False
+    walk = _walk(hyps, models, edges, frames, world, rng, np.arange(12.0, 40.0, 2.0), 10.0)
+    for here, res, carried in walk:
+        if res.outcome == "recognized" and res.room_id == 1:
+            assert pinned_once, "recognized in the unlinked room on its first sight"
+            assert res.reason == "closure" and res.merge_now
+            assert res.pose.distance_to(here)[0] < 0.3
+            edge = res.new_edge
+            assert edge is not None and edge.b == 1
+            truth = frames[edge.a].inverse() @ frames[1]
+            dt, dr = edge.a_from_b.distance_to(truth)
+            assert dt < 0.1 and dr < math.radians(1.0)
+            return
+        if res.outcome == "recognized":  # where it is tracked: right
+            assert res.pose.distance_to(frames[res.room_id].inverse() @ here)[0] < 0.3
+        pinned_once |= any(h.room_id == 1 and not h.confirmed for h in carried)
+    pytest.fail("the robot never came back into room 1")
+
+
+def test_a_lost_robot_whose_places_all_fall_short_searches_on(world):
+    rng = np.random.default_rng(10)
+    area = np.concatenate([at(x).apply(view(world, at(x), rng)) for x in (16.0, 20.0, 24.0)])
+    # room 1 holds one wall of the place (its frame: the world's), room 2 all of it (its
+    # frame: the world's at 20 m); the lost robot's first search saw room 1 only
+    models = {
+        1: RoomModel.from_points(area[area[:, 1] < 0.0]),
+        2: RoomModel.from_points(at(20.0).inverse().apply(area)),
+    }
+    hyps = [tr.Hypothesis(1, at(18.0), 0.5, False, 0.5, 1, lineage=7)]
+    prev = at(18.0)
+    for k, x in enumerate((19.0, 20.0, 21.0), start=1):
+        here = at(x)
+        res = _step(hyps, odometry(prev, here), view(world, here, rng), models, [], serial=k)
+        assert not (res.outcome == "recognized" and res.room_id == 1)
+        if res.outcome == "recognized":
+            assert res.room_id == 2 and res.confirm is not None
+            assert res.pose.distance_to(at(20.0).inverse() @ here)[0] < 0.3
+            return
+        assert any(h.room_id == 1 for h in res.hypotheses), "a place the motion explains"
+        hyps, prev = list(res.hypotheses), here
+    pytest.fail("the place the robot is in never joined its hypotheses")
+
+
+def test_scan_motion_recovers_the_motion_between_two_views(world):
+    rng = np.random.default_rng(11)
+    a, b = Pose2(10.0, 0.1, 0.05), Pose2(11.8, 0.4, 0.12)
+    first = tr.scan_model(view(world, a, rng))
+    second = tr.scan_model(view(world, b, rng))
+    motion = tr.scan_motion(first, second, dt_s=2.0)
+    assert motion is not None and motion.source == "scan"
+    dt, dr = motion.delta.distance_to(a.inverse() @ b)
+    assert dt < 0.1 and dr < math.radians(1.0)
+
+
+def test_a_lost_robots_hypotheses_each_start_a_line_of_their_own(world):
+    rng = np.random.default_rng(12)
+    model = RoomModel.from_points(np.concatenate(
+        [at(x).apply(view(world, at(x), rng)) for x in (16.0, 20.0, 24.0, 28.0)]))
+    few = view(world, at(20.0), rng)[::6]  # a sparse view: several places fit it
+    res = _step([], None, few, {1: model}, [], serial=3)
+    lineages = [h.lineage for h in res.hypotheses]
+    assert len(set(lineages)) == len(lineages)
+    assert all(3 * tr.LINEAGES_PER_SCAN <= n < 4 * tr.LINEAGES_PER_SCAN for n in lineages)

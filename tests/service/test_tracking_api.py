@@ -184,3 +184,42 @@ def test_an_ambiguous_answer_names_its_rivals_and_distinct_places_nearest_first(
         assert places and len(set(places)) == len(places)
         ranges = [math.hypot(x, y) for x, y in places]
         assert ranges == sorted(ranges)
+
+
+def test_a_hint_naming_a_merged_room_searches_the_room_it_became(
+    tmp_path: Path, hall: np.ndarray
+) -> None:
+    with make_client(tmp_path) as c:
+        origin = Pose2(10.0, 0.0, 0.0)
+        pts = _view(hall, origin)
+        kept = c.post("/v1/scans", json=body(pts, mode="new_room", robot_id="a")).json()
+        twin = c.post("/v1/scans", json=body(pts, mode="new_room", robot_id="b")).json()
+        merged = c.post("/v1/admin/jobs/merge-duplicates").json()
+        assert merged["merged"] == 1, merged
+        survivor = c.get("/v1/map").json()["rooms"][0]["id"]
+        absorbed = ({kept["room_id"], twin["room_id"]} - {survivor}).pop()
+        here = Pose2(10.5, 0.2, 0.1)
+        ans = c.post(
+            "/v1/scans", json=body(_view(hall, here), robot_id="c", hint={"room_id": absorbed})
+        ).json()
+        # the hint is followed through the merge: the room it names now, not every room
+        assert ans["searched"] == "hint"
+        assert ans["outcome"] == "recognized" and ans["room_id"] == survivor
+        assert Pose2(**ans["pose"]).distance_to(origin.inverse() @ here)[0] < 0.3
+
+
+def test_a_robots_last_scan_model_is_kept_for_its_next_scan(hall: np.ndarray) -> None:
+    from roomrec_core import occupied_cells
+    from roomrec_core import tracking as tr
+    from service.pipeline.tracking import RecentScans
+
+    recent = RecentScans(size=1)
+    cells = occupied_cells(_view(hall, Pose2(10.0, 0.0, 0.0)))
+    model = tr.scan_model(cells)
+    recent.keep("r1", cells, model)
+    assert recent.model("r1", cells.copy()) is model  # the same cells, as the database holds
+    other = occupied_cells(_view(hall, Pose2(12.0, 0.0, 0.0)))
+    rebuilt = recent.model("r1", other)  # another daemon saw the robot's last scan
+    assert rebuilt is not model and np.array_equal(rebuilt.points_xy, other)
+    recent.keep("r2", other, rebuilt)  # one robot kept: r1 makes way
+    assert recent.model("r1", cells) is not model
