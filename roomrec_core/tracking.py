@@ -371,15 +371,19 @@ def local_fits(
     models: Mapping[int, RoomModel],
     edges: Sequence[EdgeTransform],
     config: TrackingConfig = DEFAULT_TRACKING,
+    *,
+    with_neighbours: bool = True,
 ) -> list[LocalFit]:
-    """Every hypothesis moved by ``motion``, fitted in its room and its linked neighbours:
-    the fits that stay within the motion's gate of their prediction, best share first."""
+    """Every hypothesis moved by ``motion``, fitted in its room and (``with_neighbours``) its
+    linked neighbours: the fits that stay within the motion's gate of their prediction, best
+    share first."""
     out: list[LocalFit] = []
     gate_m, gate_rad = _gate(motion, config)
     for k, h in enumerate(hypotheses):
         predicted = h.pose @ motion.delta
         tried = [(h.room_id, predicted)]
-        tried += [(nb, nb_from @ predicted) for nb, nb_from in neighbours(edges, h.room_id)]
+        if with_neighbours:
+            tried += [(nb, nb_from @ predicted) for nb, nb_from in neighbours(edges, h.room_id)]
         if motion.source == "bound":
             found = _bounded_fit(tried, models, cells, motion, config)
             if found is not None:
@@ -513,14 +517,14 @@ def step(
     cells = occupied_cells(as_points(points_xy))
     if motion is None or not hypotheses:
         return None if global_decision is None else _lost(global_decision, edges, config, serial)
-    fits = local_fits(hypotheses, motion, cells, models, edges, config)
     tracked = next((h for h in hypotheses if h.confirmed), None)
     if tracked is not None:
-        k = list(hypotheses).index(tracked)
-        own = [f for f in fits if f.parent == k]
-        carried = _carried(hypotheses, fits, k, motion, config)
+        own = local_fits([tracked], motion, cells, models, edges, config)
+        others = [h for h in hypotheses if h is not tracked]
+        carried = _carried(others, motion, cells, models, config)
         scan = _TrackedScan(tracked, motion, len(cells), own, carried, serial)
         return _tracked(scan, edges, global_decision, config)
+    fits = local_fits(hypotheses, motion, cells, models, edges, config)
     return _confirming(hypotheses, fits, len(cells), edges, global_decision, config, serial)
 
 
@@ -554,20 +558,22 @@ class _TrackedScan:
 
 
 def _carried(
-    hypotheses: Sequence[Hypothesis],
-    fits: Sequence[LocalFit],
-    tracked_at: int,
+    candidates: Sequence[Hypothesis],
     motion: Motion,
+    cells: FloatArray,
+    models: Mapping[int, RoomModel],
     config: TrackingConfig,
 ) -> list[Hypothesis]:
     """A tracked robot's loop-closure candidates (its unconfirmed hypotheses) moved by a
-    measured motion to where they still fit; a bound cannot follow them: they are dropped."""
-    if motion.source == "bound":
+    measured motion to where they still fit in their room; a bound cannot follow them: they
+    are dropped."""
+    if motion.source == "bound" or not candidates:
         return []
+    fits = local_fits(candidates, motion, cells, models, (), config, with_neighbours=False)
     out = []
-    for j, h in enumerate(hypotheses):
-        mine = [f for f in fits if f.parent == j and f.room_id == h.room_id]
-        if j != tracked_at and mine and mine[0].share >= config.drop_below:
+    for j, h in enumerate(candidates):
+        mine = [f for f in fits if f.parent == j]
+        if mine and mine[0].share >= config.drop_below:
             out.append(_moved(h, mine[0], confirmed=False))
     return out
 
