@@ -15,8 +15,10 @@ a small set of hypotheses ``(room, pose, evidence)`` and updates them with each 
    explains is not a recognition).
 4. **Global search**, when no local fit reaches the threshold: a hit in a room the map
    links to the robot's (by a path of edge transforms) must agree with that path's
-   transform within its drift; a hit in an unlinked room, or any hit of a lost robot, is a
-   new hypothesis that the next scans must confirm.
+   transform within its drift; a pinned hit in an unlinked room is a loop-closure candidate,
+   confirmed when the next search pins it again where the measured motion puts it; any hit
+   of a lost robot is a new hypothesis that the next scans must confirm (while none is left
+   alone, the search goes on and the places it finds join them).
 5. **Outcome.** ``recognized`` only for a confirmed hypothesis (tracked, or confirmed by
    a following scan along the motion); a confirmed robot whose scan no room explains founds
    a room linked to its own by the measured transform; an unconfirmed robot is answered
@@ -605,7 +607,7 @@ def _tracked(
     if motion.source != "bound":  # a bound checks no jump
         closed = _loop_closure(tracked, motion, global_decision, edges, config)
         if closed is None:
-            closed = _confirmed_closure(scan, global_decision, edges, config)
+            closed = _confirmed_closure(scan, global_decision, config)
         if closed is not None:
             return closed
     hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
@@ -618,7 +620,7 @@ def _tracked(
         room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
         edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
     res = TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
-    candidate = _closure_candidate(scan, global_decision, edges, config)
+    candidate = _closure_candidate(scan, global_decision, edges)
     return _with_candidates(res, [] if candidate is None else [candidate], config)
 
 
@@ -633,10 +635,7 @@ def _with_candidates(
 
 
 def _closure_candidate(
-    scan: _TrackedScan,
-    decision: Decision,
-    edges: Sequence[EdgeTransform],
-    config: TrackingConfig,
+    scan: _TrackedScan, decision: Decision, edges: Sequence[EdgeTransform]
 ) -> Hypothesis | None:
     """The search of every room pinned a place in a room the map does not link to the
     robot's: a loop-closure candidate, for the next scan to confirm along the motion."""
@@ -649,10 +648,7 @@ def _closure_candidate(
 
 
 def _confirmed_closure(
-    scan: _TrackedScan,
-    decision: Decision,
-    edges: Sequence[EdgeTransform],
-    config: TrackingConfig,
+    scan: _TrackedScan, decision: Decision, config: TrackingConfig
 ) -> TrackResult | None:
     """A loop closure two consecutive scans agree on: the search of every room pins the
     place that a candidate from the previous scans, moved by the measured motion, fits

@@ -13,43 +13,53 @@ from pathlib import Path
 
 import pytest
 
-from roomrec_eval.replay import replay
+from roomrec_eval.replay import ReplayReport, replay
 
 BUILDINGS = ["intel", "aces", "csail", "freiburg-101"]
 RECALL = 0.9
 
 # Measured (README, Results): without odometry the robot's motion comes from its own scans'
-# overlap, which ACES's long featureless corridors often leave ambiguous; the tracker then
-# founds a room rather than guess (0 wrong), and a place it knows under another room is found
-# only when the merge job joins the two.
-ACES_WITHOUT_ODOMETRY = pytest.mark.xfail(
-    reason="measured recall 0.80 (120 of 150) in ACES without odometry: the scans' overlap "
-    "leaves the motion along its corridors ambiguous (README, Results)",
-    strict=True,
-)
+# overlap, which ACES's long bare corridors leave ambiguous along their length; the tracker
+# then founds a room rather than guess. 21 of ACES's 150 scans whose place is in the map have
+# neither a unique scan-to-scan motion nor a one-view fit that a perfect map of the views
+# before them pins down. Everything else is still checked for these cases (no wrong
+# recognition, no false merge, the kidnaps recovered); only the recall is expected to fall
+# short, and a recall that reaches the target fails the test until its entry goes.
+SHORT_OF_RECALL = {
+    ("aces", False, 0): "measured recall 0.83 (124 of 150) in ACES without odometry: the "
+    "scans' overlap leaves the motion along its bare corridors ambiguous (README, Results)",
+    ("aces", False, 25): "measured recall 0.76 (78 of 102) in ACES without odometry, with "
+    "kidnaps: the corridors as above (README, Results)",
+}
 
 
-def _cases(kidnap: bool) -> list[object]:
-    out: list[object] = []
-    for name in BUILDINGS:
-        for odometry in (False, True):
-            if kidnap and odometry:
-                continue  # the hardest case only: no odometry at all
-            marks = [ACES_WITHOUT_ODOMETRY] if name == "aces" and not odometry else []
-            ident = f"{name}-{'odometry' if odometry else 'views'}"
-            out.append(pytest.param(name, odometry, marks=marks, id=ident))
-    return out
+def _check_recall(report: ReplayReport, key: tuple[str, bool, int]) -> None:
+    reason = SHORT_OF_RECALL.get(key)
+    if reason is None:
+        assert report.recall >= RECALL, (report.recognized_in_map, report.in_map)
+    elif report.recall >= RECALL:
+        pytest.fail(f"{key} now reaches recall {report.recall:.2f}: drop it from SHORT_OF_RECALL")
+    else:
+        pytest.xfail(f"{reason}; this run: {report.recognized_in_map} of {report.in_map}")
+
+
+def _cases() -> list[object]:
+    return [
+        pytest.param(name, odometry, id=f"{name}-{'odometry' if odometry else 'views'}")
+        for name in BUILDINGS
+        for odometry in (False, True)
+    ]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "odometry"), _cases(kidnap=False))
+@pytest.mark.parametrize(("name", "odometry"), _cases())
 def test_a_whole_log_is_recognized_and_never_wrong(
     carmen_log: Callable[[str], Path], name: str, odometry: bool
 ) -> None:
     report = replay(carmen_log(name), odometry=odometry)
     assert not report.wrong, [str(w) for w in report.wrong]
     assert report.false_merges == 0
-    assert report.recall >= RECALL, (report.recognized_in_map, report.in_map)
+    _check_recall(report, (name, odometry, 0))
 
 
 @pytest.mark.slow
@@ -57,8 +67,10 @@ def test_a_whole_log_is_recognized_and_never_wrong(
 def test_a_kidnapped_robot_is_recognized_again(
     carmen_log: Callable[[str], Path], name: str
 ) -> None:
+    # the hardest case only: no odometry at all
     report = replay(carmen_log(name), kidnap_every=25)
     assert not report.wrong, [str(w) for w in report.wrong]
     assert report.false_merges == 0
     assert report.kidnaps > 0
     assert report.recovered >= RECALL * report.kidnaps, (report.recovered, report.kidnaps)
+    _check_recall(report, (name, False, 25))
