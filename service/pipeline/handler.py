@@ -169,13 +169,9 @@ class Pipeline:
             "send the scan again",
         )
 
-    # Without tracking (ROOMREC_TRACKING=false) a scan is decided alone: the memo's one-view
-    # rule with the odometry check. It stays beside TrackingLocalizer rather than folded into
-    # it because it is a documented setting for clients whose scans do not follow one robot's
-    # continuous motion (views sent out of order, several robots under one id), where carrying
-    # hypotheses from scan to scan would be wrong, and it keeps the one-view decision that
-    # tracking is measured against reachable through the API. Folding it in means dropping
-    # that setting: a change of the configuration, not of this code.
+    # ROOMREC_TRACKING=false: each scan decided alone (the memo's rule, the odometry check). A
+    # documented setting, kept for scans that do not follow one robot's motion and as the
+    # baseline of tracking: folding it into tracking means dropping the setting.
     def _localize_once(
         self,
         scan: ScanInput,
@@ -186,8 +182,7 @@ class Pipeline:
         timings: dict[str, float],
         attempt: int,
     ) -> tuple[ScanResult | None, int | None]:
-        """One pass of steps 2-4 without tracking; ``(None, room)`` when the room changed
-        under us."""
+        """One untracked pass of steps 2-4; ``(None, room)`` when the room changed under us."""
         # 2. Which rooms to search.
         ctx = self.store.search_context(scan.robot_id)
         if scan.hint.kind == "absent":
