@@ -15,8 +15,10 @@ a small set of hypotheses ``(room, pose, evidence)`` and updates them with each 
    explains is not a recognition).
 4. **Global search**, when no local fit reaches the threshold: a hit in a room the map
    links to the robot's (by a path of edge transforms) must agree with that path's
-   transform within its drift; a hit in an unlinked room, or any hit of a lost robot, is a
-   new hypothesis that the next scans must confirm.
+   transform within its drift; a pinned hit in an unlinked room is a loop-closure candidate,
+   confirmed when the next search pins it again where the measured motion puts it; any hit
+   of a lost robot is a new hypothesis that the next scans must confirm (while none is left
+   alone, the search goes on and the places it finds join them).
 5. **Outcome.** ``recognized`` only for a confirmed hypothesis (tracked, or confirmed by
    a following scan along the motion); a confirmed robot whose scan no room explains founds
    a room linked to its own by the measured transform; an unconfirmed robot is answered
@@ -35,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from roomrec_core import fit
+from roomrec_core import align, fit
 from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
@@ -233,14 +235,24 @@ def odometry_motion(delta: Pose2, config: TrackingConfig = DEFAULT_TRACKING) -> 
     )
 
 
+def scan_model(points_xy: ArrayLike) -> RoomModel:
+    """A scan as :func:`scan_motion` matches it: its occupied cells as a one-view model.
+
+    Build it once per scan and keep it for the next scan's motion (its lookup and lines are
+    then built once too).
+    """
+    return RoomModel.from_points(as_points(points_xy))
+
+
 def scan_motion(
-    previous_xy: ArrayLike,
-    points_xy: ArrayLike,
+    previous: RoomModel,
+    here: RoomModel,
     *,
     dt_s: float | None,
     config: TrackingConfig = DEFAULT_TRACKING,
 ) -> Motion | None:
-    """The motion between two scans from their overlap; ``None`` when it cannot be trusted.
+    """The motion between two scans (:func:`scan_model` of each) from their overlap;
+    ``None`` when it cannot be trusted.
 
     Each scan is matched against the other (one direction alone can miss the true fit); every
     fit within the motion bound (top speed times ``dt_s``, or ``max_scan_motion_m``) is
@@ -248,26 +260,27 @@ def scan_motion(
     counts if the new scan matches the previous at ``scan_motion_min_share`` or more and no
     other distinct fit scores nearly as well (a corridor that slides).
     """
-    prev_cells = occupied_cells(as_points(previous_xy))
-    cells = occupied_cells(as_points(points_xy))
+    prev_cells, cells = previous.points_xy, here.points_xy
     if len(prev_cells) < 3 or len(cells) < 3:
         return None
-    prev, here = RoomModel.from_points(prev_cells), RoomModel.from_points(cells)
     bound = config.max_scan_motion_m
     if dt_s is not None and dt_s > 0:
         bound = min(bound, config.max_speed_m_s * dt_s + config.gate_m)
     r = config.radius_m
-    guesses = [m.pose for m in match_hypotheses(prev, cells, radius_m=r, data_are_cells=True)]
-    guesses += [
-        m.pose.inverse()
-        for m in match_hypotheses(here, prev_cells, radius_m=r, data_are_cells=True)
-    ]
+    # a scan model's points are its cells: its cached lines are the data's lines
+    forward = match_hypotheses(
+        previous, cells, radius_m=r, data_lines=align.model_lines(here), data_are_cells=True
+    )
+    backward = match_hypotheses(
+        here, prev_cells, radius_m=r, data_lines=align.model_lines(previous), data_are_cells=True
+    )
+    guesses = [m.pose for m in forward] + [m.pose.inverse() for m in backward]
     back = fit.model_lookup(here)
     scored: list[tuple[float, float, Pose2]] = []
     for guess in guesses:
         if math.hypot(guess.x, guess.y) > bound:
             continue
-        pose, share = local_fit(prev, cells, guess, radius_m=r)
+        pose, share = local_fit(previous, cells, guess, radius_m=r)
         if math.hypot(pose.x, pose.y) > bound:
             continue
         back_share = fit.fit_quality(back, prev_cells, pose.inverse(), radius_m=r).matched_fraction
@@ -360,15 +373,19 @@ def local_fits(
     models: Mapping[int, RoomModel],
     edges: Sequence[EdgeTransform],
     config: TrackingConfig = DEFAULT_TRACKING,
+    *,
+    with_neighbours: bool = True,
 ) -> list[LocalFit]:
-    """Every hypothesis moved by ``motion``, fitted in its room and its linked neighbours:
-    the fits that stay within the motion's gate of their prediction, best share first."""
+    """Every hypothesis moved by ``motion``, fitted in its room and (``with_neighbours``) its
+    linked neighbours: the fits that stay within the motion's gate of their prediction, best
+    share first."""
     out: list[LocalFit] = []
     gate_m, gate_rad = _gate(motion, config)
     for k, h in enumerate(hypotheses):
         predicted = h.pose @ motion.delta
         tried = [(h.room_id, predicted)]
-        tried += [(nb, nb_from @ predicted) for nb, nb_from in neighbours(edges, h.room_id)]
+        if with_neighbours:
+            tried += [(nb, nb_from @ predicted) for nb, nb_from in neighbours(edges, h.room_id)]
         if motion.source == "bound":
             found = _bounded_fit(tried, models, cells, motion, config)
             if found is not None:
@@ -502,12 +519,14 @@ def step(
     cells = occupied_cells(as_points(points_xy))
     if motion is None or not hypotheses:
         return None if global_decision is None else _lost(global_decision, edges, config, serial)
-    fits = local_fits(hypotheses, motion, cells, models, edges, config)
     tracked = next((h for h in hypotheses if h.confirmed), None)
     if tracked is not None:
-        k = list(hypotheses).index(tracked)
-        own = [f for f in fits if f.parent == k]
-        return _tracked(tracked, motion, len(cells), own, edges, global_decision, config, serial)
+        own = local_fits([tracked], motion, cells, models, edges, config)
+        others = [h for h in hypotheses if h is not tracked]
+        carried = _carried(others, motion, cells, models, config)
+        scan = _TrackedScan(tracked, motion, len(cells), own, carried, serial)
+        return _tracked(scan, edges, global_decision, config)
+    fits = local_fits(hypotheses, motion, cells, models, edges, config)
     return _confirming(hypotheses, fits, len(cells), edges, global_decision, config, serial)
 
 
@@ -523,6 +542,44 @@ def _moved(parent: Hypothesis, f: LocalFit, *, confirmed: bool) -> Hypothesis:
     )
 
 
+@dataclass(frozen=True)
+class _TrackedScan:
+    """A scan of a tracked robot: its hypothesis, the motion, the fits the motion allows in
+    its room and neighbours (``own``), and the loop-closure candidates carried along."""
+
+    tracked: Hypothesis
+    motion: Motion
+    n_cells: int
+    own: list[LocalFit]
+    carried: list[Hypothesis]
+    serial: int
+
+    @property
+    def own_share(self) -> float:
+        return self.own[0].share if self.own else 0.0
+
+
+def _carried(
+    candidates: Sequence[Hypothesis],
+    motion: Motion,
+    cells: FloatArray,
+    models: Mapping[int, RoomModel],
+    config: TrackingConfig,
+) -> list[Hypothesis]:
+    """A tracked robot's loop-closure candidates (its unconfirmed hypotheses) moved by a
+    measured motion to where they still fit in their room; a bound cannot follow them: they
+    are dropped."""
+    if motion.source == "bound" or not candidates:
+        return []
+    fits = local_fits(candidates, motion, cells, models, (), config, with_neighbours=False)
+    out = []
+    for j, h in enumerate(candidates):
+        mine = [f for f in fits if f.parent == j]
+        if mine and mine[0].share >= config.drop_below:
+            out.append(_moved(h, mine[0], confirmed=False))
+    return out
+
+
 def _crossing(
     tracked: Hypothesis, motion: Motion, room_id: int, pose: Pose2
 ) -> EdgeTransform | None:
@@ -533,36 +590,81 @@ def _crossing(
 
 
 def _tracked(
-    tracked: Hypothesis,
-    motion: Motion,
-    n_cells: int,
-    own: list[LocalFit],
+    scan: _TrackedScan,
     edges: Sequence[EdgeTransform],
     global_decision: Decision | None,
     config: TrackingConfig,
-    serial: int = 0,
 ) -> TrackResult | None:
     """A tracked robot: its own room or a neighbour where the motion puts it; a loop closure
-    the map agrees with; a stale fix; else a new room linked by the motion."""
+    the map agrees with, or one that two consecutive scans agree on; a stale fix; else a new
+    room linked by the motion."""
+    tracked, motion, own = scan.tracked, scan.motion, scan.own
     if own and own[0].share >= config.threshold:
-        return _recognized_nearby(tracked, motion, n_cells, own, edges, config)
+        res = _recognized_nearby(tracked, motion, scan.n_cells, own, edges, config)
+        return _with_candidates(res, scan.carried, config)
     if global_decision is None:
         return None
     if motion.source != "bound":  # a bound checks no jump
         closed = _loop_closure(tracked, motion, global_decision, edges, config)
+        if closed is None:
+            closed = _confirmed_closure(scan, global_decision, config)
         if closed is not None:
             return closed
-    own_share = own[0].share if own else 0.0
     hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
-    if hits and own_share < config.drop_below and motion.source != "bound":
-        return _stale(tracked, motion, own_share, hits, edges, config, serial)
+    if hits and scan.own_share < config.drop_below and motion.source != "bound":
+        return _stale(tracked, motion, scan.own_share, hits, edges, config, scan.serial)
     # nothing explains the scan where the robot is: a new room, linked by the motion
     h = Hypothesis(-1, Pose2.identity(), tracked.evidence, True, 1.0, tracked.scans + 1)
     edge = None
     if motion.source != "bound":
         room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
         edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
-    return TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
+    res = TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
+    candidate = _closure_candidate(scan, global_decision, edges)
+    return _with_candidates(res, [] if candidate is None else [candidate], config)
+
+
+def _with_candidates(
+    res: TrackResult, candidates: Sequence[Hypothesis], config: TrackingConfig
+) -> TrackResult:
+    """A tracked robot's result that goes on carrying loop-closure candidates."""
+    if res.outcome not in ("recognized", "new_room") or not candidates:
+        return res
+    keep = config.max_hypotheses - len(res.hypotheses)
+    return replace(res, hypotheses=(*res.hypotheses, *candidates[: max(keep, 0)]))
+
+
+def _closure_candidate(
+    scan: _TrackedScan, decision: Decision, edges: Sequence[EdgeTransform]
+) -> Hypothesis | None:
+    """The search of every room pinned a place in a room the map does not link to the
+    robot's: a loop-closure candidate, for the next scan to confirm along the motion."""
+    if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
+        return None
+    m = decision.match
+    if path_transform(edges, scan.tracked.room_id, decision.room_id) is not None:
+        return None  # the map relates the two rooms: _loop_closure judged it
+    return _unconfirmed([Candidate(decision.room_id, m)], scan.serial)[0]
+
+
+def _confirmed_closure(
+    scan: _TrackedScan, decision: Decision, config: TrackingConfig
+) -> TrackResult | None:
+    """A loop closure two consecutive scans agree on: the search of every room pins the
+    place that a candidate from the previous scans, moved by the measured motion, fits
+    (the same room, within one fit's accuracy). Recognized there, and the edge from the
+    robot's room measured."""
+    if decision.outcome != "recognized" or decision.room_id is None or decision.match is None:
+        return None
+    m = decision.match
+    for c in scan.carried:
+        if c.room_id != decision.room_id:
+            continue
+        if _within(m.pose, c.pose, config.gate_m, config.gate_rad):
+            share = m.matched_fraction
+            h = Hypothesis(c.room_id, m.pose, c.evidence + share, True, share, c.scans, c.lineage)
+            return _confirmed_here(scan.tracked, scan.motion, h, "closure")
+    return None
 
 
 def _recognized_nearby(
@@ -658,7 +760,18 @@ def _stale(
     scans tell which; the robot dead-reckons meanwhile."""
     predicted = tracked.pose @ motion.delta
     dead = Hypothesis(tracked.room_id, predicted, own_share, False, own_share, 1, tracked.lineage)
-    others = [
+    others = _unconfirmed(hits[: config.max_hypotheses], serial)
+    res = _ambiguous([*others, dead], edges, config, reason="stale")
+    return replace(res, dead_reckoned=(tracked.room_id, predicted))
+
+
+LINEAGES_PER_SCAN = 64  # a scan starts at most this many lines of hypotheses
+
+
+def _unconfirmed(hits: Sequence[Candidate], serial: int) -> list[Hypothesis]:
+    """Fits of a search of every room as new hypotheses for the next scans to confirm, each
+    its own line (``serial * LINEAGES_PER_SCAN + k``: unique per scan ``serial``)."""
+    return [
         Hypothesis(
             c.room_id,
             c.match.pose,
@@ -666,12 +779,10 @@ def _stale(
             False,
             c.match.matched_fraction,
             1,
-            serial * 64 + k,
+            serial * LINEAGES_PER_SCAN + k,
         )
-        for k, c in enumerate(hits[: config.max_hypotheses])
+        for k, c in enumerate(hits[:LINEAGES_PER_SCAN])
     ]
-    res = _ambiguous([*others, dead], edges, config, reason="stale")
-    return replace(res, dead_reckoned=(tracked.room_id, predicted))
 
 
 def _ambiguous(
@@ -734,7 +845,40 @@ def _confirming(
             candidates=(h,),
             reason="confirmed",
         )
-    return _ambiguous(alive, edges, config, reason="confirming")
+    if global_decision is None:
+        return None  # no place is left alone: the search of every room goes on
+    return _ambiguous(
+        _searched_on(alive, global_decision, edges, config, serial),
+        edges,
+        config,
+        reason="confirming",
+    )
+
+
+def _searched_on(
+    alive: Sequence[Hypothesis],
+    decision: Decision,
+    edges: Sequence[EdgeTransform],
+    config: TrackingConfig,
+    serial: int,
+) -> list[Hypothesis]:
+    """A lost robot's hypotheses when none is left alone: the places the search of every
+    room finds now join them (the true place may not have been among the first ones), those
+    that fit as well as the best (``keep_ratio`` of its share). The hypotheses carried stay
+    as they were judged along the motion: a new place has not been tested by one yet."""
+    top = max(
+        [h.share for h in alive] + [c.match.matched_fraction for c in decision.fits],
+        default=0.0,
+    )
+    floor = max(config.start_below, config.keep_ratio * top)
+    fresh = _unconfirmed([c for c in decision.fits if c.match.matched_fraction >= floor], serial)
+    kept = list(alive)
+    for h in fresh:
+        if not any(same_place(edges, k, h, config) for k in kept):
+            kept.append(h)
+    # at most max_hypotheses: the places that fit this scan best
+    best = sorted(kept, key=lambda h: -h.share)[: config.max_hypotheses]
+    return sorted(best, key=lambda h: (-h.evidence, -h.share))
 
 
 def _lost(
@@ -745,19 +889,8 @@ def _lost(
     if best < config.threshold:
         h = Hypothesis(-1, Pose2.identity(), 1.0, True, 1.0, 1)
         return TrackResult("new_room", None, None, 0.0, (h,), lost=True, reason="lost-new")
-    hyps = [
-        Hypothesis(
-            c.room_id,
-            c.match.pose,
-            c.match.matched_fraction,
-            False,
-            c.match.matched_fraction,
-            1,
-            serial * 64 + k,
-        )
-        for k, c in enumerate(decision.fits)
-        if c.match.matched_fraction >= max(config.start_below, config.keep_ratio * best)
-    ]
+    floor = max(config.start_below, config.keep_ratio * best)
+    hyps = _unconfirmed([c for c in decision.fits if c.match.matched_fraction >= floor], serial)
     alive = _dedupe(hyps, edges, config)
     if len(alive) == 1 and decision.outcome == "recognized":
         # one place fits: the answer, but the model waits for the next scan to confirm it

@@ -154,7 +154,7 @@ class Pipeline:
             nonlocal lock_room
             with self.locks.hold(lock_room):
                 if self.settings.tracking:
-                    result, lock_room = self.tracker.once(scan, scan_id, points, timings)
+                    result, lock_room = self.tracker.once(scan, scan_id, points, hint_room, timings)
                 else:
                     result, lock_room = self._localize_once(
                         scan, scan_id, points, hint_room, n_cells, timings, n
@@ -168,6 +168,9 @@ class Pipeline:
             "send the scan again",
         )
 
+    # ROOMREC_TRACKING=false: each scan decided alone (the memo's rule, the odometry check). A
+    # documented setting, kept for scans that do not follow one robot's motion and as the
+    # baseline of tracking: folding it into tracking means dropping the setting.
     def _localize_once(
         self,
         scan: ScanInput,
@@ -178,7 +181,7 @@ class Pipeline:
         timings: dict[str, float],
         attempt: int,
     ) -> tuple[ScanResult | None, int | None]:
-        """One pass of steps 2-4; ``(None, room)`` when the room changed under us."""
+        """One untracked pass of steps 2-4; ``(None, room)`` when the room changed under us."""
         # 2. Which rooms to search.
         ctx = self.store.search_context(scan.robot_id)
         if scan.hint.kind == "absent":
