@@ -14,7 +14,6 @@ One scan goes through these steps:
 from __future__ import annotations
 
 import dataclasses
-import logging
 import time
 
 from roomrec_core import (
@@ -28,6 +27,7 @@ from roomrec_core import (
 from roomrec_core.geometry import FloatArray
 from roomrec_core.odometry import OdometryPrior, check_with_odometry
 from service.metrics import Metrics
+from service.pipeline import scan_log
 from service.pipeline.locks import RoomLocks, retried
 from service.pipeline.outcomes import Outcomes
 from service.pipeline.scan import ScanInput, ScanResult, match_record
@@ -41,8 +41,6 @@ from service.store import (
     VersionedModel,
 )
 from service.workers import Workers
-
-log = logging.getLogger("roomrec.scans")
 
 UNRECOGNIZED = Decision(outcome="unrecognized", room_id=None, match=None)
 
@@ -128,8 +126,7 @@ class Pipeline:
         timings["total_ms"] = total_s * 1000.0
         self.metrics.scans.labels(mode=scan.mode, outcome=result.outcome).inc()
         self.metrics.scan_seconds.observe(total_s)
-        if log.isEnabledFor(logging.INFO):
-            self._log_scan(scan, result, len(points), attempts, timings)
+        scan_log.scan_done(scan, result, len(points), attempts, timings)
         return result
 
     # ---- the modes -------------------------------------------------------------------
@@ -351,51 +348,7 @@ class Pipeline:
             ctx.robot_room_id, ctx.robot_pose, ctx.robot_travel_m, scan.odometry
         )
 
-    # ---- logs ------------------------------------------------------------------------
-
     def _conflict(self, scan: ScanInput, room_id: int, version: int, attempt: int) -> None:
         """Another writer updated the room first: count it; the caller recognizes again."""
         self.metrics.update_conflicts.inc()
-        log.info(
-            "room %d changed during the update (attempt %d); recognizing again",
-            room_id,
-            attempt,
-            extra={
-                "event": "update_conflict",
-                "robot_id": scan.robot_id,
-                "room_id": room_id,
-                "read_version": version,
-                "attempt": attempt,
-            },
-        )
-
-    def _log_scan(
-        self,
-        scan: ScanInput,
-        result: ScanResult,
-        n_points: int,
-        attempts: int,
-        timings: dict[str, float],
-    ) -> None:
-        """The per-scan record: who, how, the outcome, and the time of each step (ms)."""
-        log.info(
-            "scan %s of %s (%s): %s",
-            result.scan_id,
-            scan.robot_id,
-            scan.mode,
-            result.outcome,
-            extra={
-                "event": "scan",
-                "scan_id": result.scan_id,
-                "robot_id": scan.robot_id,
-                "mode": scan.mode,
-                "hint": scan.hint.text,
-                "searched": result.searched,
-                "outcome": result.outcome,
-                "room_id": result.room_id,
-                "points": n_points,
-                "candidates": len(result.candidates),
-                "attempts": attempts,
-                **{k: round(v, 2) for k, v in timings.items()},
-            },
-        )
+        scan_log.update_conflict(scan, room_id, version, attempt)
