@@ -235,6 +235,10 @@ class AsyncClient:
         """``GET /readyz``: raises :class:`~roomrec_client.ServerUnavailable` when not ready."""
         return await self._run(op.ready())
 
+    async def version(self) -> m.VersionOut:
+        """``GET /v1/version``: the daemon's package version, Python and commit."""
+        return await self._run(op.version())
+
     async def metrics(self) -> str:
         """``GET /metrics`` (Prometheus text)."""
         return await self._run(op.metrics())

@@ -237,6 +237,10 @@ class Client:
         """``GET /readyz``: raises :class:`~roomrec_client.ServerUnavailable` when not ready."""
         return self._run(op.ready())
 
+    def version(self) -> m.VersionOut:
+        """``GET /v1/version``: the daemon's package version, Python and commit."""
+        return self._run(op.version())
+
     def metrics(self) -> str:
         """``GET /metrics`` (Prometheus text)."""
         return self._run(op.metrics())

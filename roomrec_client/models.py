@@ -350,6 +350,12 @@ class HealthOut(_Model):
     status: str
 
 
+class VersionOut(_Model):
+    version: str
+    python: str
+    git_sha: str
+
+
 class ReadyOut(_Model):
     status: str
     checks: dict[str, str]

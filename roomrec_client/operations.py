@@ -49,6 +49,7 @@ OPERATIONS: dict[str, str] = {
     "admin-get-stats": "stats",
     "system-healthz": "health",
     "system-readyz": "ready",
+    "system-version": "version",
     "system-metrics": "metrics",
     "dashboard-dashboard": "dashboard",
 }
@@ -321,6 +322,10 @@ def health() -> Call[m.HealthOut]:
 
 def ready() -> Call[m.ReadyOut]:
     return Call("GET", "/readyz", model(m.ReadyOut))
+
+
+def version() -> Call[m.VersionOut]:
+    return Call("GET", "/v1/version", model(m.VersionOut))
 
 
 def metrics() -> Call[str]:
