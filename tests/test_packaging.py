@@ -164,6 +164,9 @@ def test_the_wheel_ships_the_migrations_and_its_daemon_serves(tmp_path: Path) ->
             tmp_path / "serve.log"
         ).read_text()
         assert httpx.get(f"http://127.0.0.1:{port}/v1/rooms").json()["count"] == 0
+        # Ready too: the installed wheel's kernels compile (an empty cache: slow on a busy
+        # machine). A SIGTERM during that compile waits for it (noted in the issues).
+        assert _ready(f"http://127.0.0.1:{port}"), (tmp_path / "serve.log").read_text()
     finally:
         proc.terminate()
         proc.wait(timeout=30)
@@ -176,6 +179,16 @@ def _page_files() -> list[Path]:
     """The dashboard's templates and static files in the source tree."""
     api = ROOT / "service" / "api"
     return sorted([*api.glob("templates/*.html"), *api.glob("static/*")])
+
+
+def _ready(base_url: str, timeout_s: float = 300.0) -> bool:
+    """Whether ``GET /readyz`` answers 200 within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if httpx.get(base_url + "/readyz", timeout=5.0).status_code == 200:
+            return True
+        time.sleep(0.5)
+    return False
 
 
 def _healthz(proc: subprocess.Popen[bytes], base_url: str, timeout_s: float = 120.0) -> int | None:

@@ -191,7 +191,12 @@ def test_text_log_lines_show_the_request_id_and_the_fields(
     assert fields["status"] == "ok" and "request_id" not in fields
 
 
-def test_keys_never_reach_the_logs(tmp_path: Path, json_logs: Captured) -> None:
+def test_keys_never_reach_the_logs(
+    tmp_path: Path, json_logs: Captured, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # uvicorn's own logging config (an earlier in-process server in this run) can stop
+    # uvicorn.access from propagating to the root handler under test: let it through.
+    monkeypatch.setattr(logging.getLogger("uvicorn.access"), "propagate", True)
     with make_client(tmp_path, admin_token=TOKEN) as c:
         bearer = {"Authorization": f"Bearer {TOKEN}"}
         assert c.get(f"/dashboard?key={TOKEN}", follow_redirects=False).status_code == 303
@@ -206,8 +211,8 @@ def test_keys_never_reach_the_logs(tmp_path: Path, json_logs: Captured) -> None:
     )
     text = json_logs.stream.getvalue()
     assert json_logs.records() and TOKEN not in text
-    access = json_logs.records()[-1]
-    assert access["logger"] == "uvicorn.access" and "/dashboard?key=***&x=1" in access["message"]
+    access = [r for r in json_logs.records() if r["logger"] == "uvicorn.access"][-1]
+    assert "/dashboard?key=***&x=1" in access["message"]
 
 
 class _Terminal(io.StringIO):
