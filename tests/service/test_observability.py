@@ -196,7 +196,11 @@ def test_keys_never_reach_the_logs(
 ) -> None:
     # uvicorn's own logging config (an earlier in-process server in this run) can stop
     # uvicorn.access from propagating to the root handler under test: let it through.
-    monkeypatch.setattr(logging.getLogger("uvicorn.access"), "propagate", True)
+    for name in ("uvicorn", "uvicorn.access"):
+        logger = logging.getLogger(name)
+        monkeypatch.setattr(logger, "propagate", True)
+        monkeypatch.setattr(logger, "disabled", False)
+        monkeypatch.setattr(logger, "level", logging.NOTSET)
     with make_client(tmp_path, admin_token=TOKEN) as c:
         bearer = {"Authorization": f"Bearer {TOKEN}"}
         assert c.get(f"/dashboard?key={TOKEN}", follow_redirects=False).status_code == 303
