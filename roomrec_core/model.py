@@ -31,6 +31,11 @@ class RoomModel:
         How many times the model has been used (recognized against) so far.
     cell_size_m : float
         Grid spacing of the representation.
+    viewpoints_xy : ndarray, shape (K, 2)
+        Where the scans the model was built from were taken, room frame, metres (one per
+        spot, closer ones than a cell kept once). Empty for a model that does not know (one
+        stored before viewpoints were kept): recognition then counts every data point
+        against it; see :mod:`roomrec_core.viewpoints`.
 
     Notes
     -----
@@ -46,9 +51,15 @@ class RoomModel:
     sightings: FloatArray = field(default_factory=lambda: np.empty(0))
     uses: int = 0
     cell_size_m: float = CELL_SIZE_M
+    viewpoints_xy: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
 
     def __post_init__(self) -> None:
         n = len(self.points_xy)
+        views = np.array(self.viewpoints_xy, dtype=np.float64).reshape(-1, 2)
+        if not np.all(np.isfinite(views)):
+            raise ValueError("viewpoints_xy holds NaN or infinite values; drop those rows")
+        views.setflags(write=False)
+        object.__setattr__(self, "viewpoints_xy", views)
         pts = as_points(self.points_xy)
         w = np.asarray(self.weights, dtype=np.float64).reshape(-1)
         seen = np.asarray(self.last_seen_s, dtype=np.float64).reshape(-1)
@@ -87,6 +98,7 @@ class RoomModel:
             last_seen_s=np.full(n, float(seen_at_s)),
             sightings=np.ones(n),
             cell_size_m=cell_size_m,
+            viewpoints_xy=np.zeros((1, 2)),
         )
 
     def __len__(self) -> int:
@@ -278,6 +290,9 @@ def merge_scan(
         sightings=np.concatenate([sightings, np.ones(k)]),
         uses=model.uses + 1,
         cell_size_m=model.cell_size_m,
+        viewpoints_xy=_with_viewpoints(
+            model, np.array([[room_from_scan.x, room_from_scan.y]])
+        ),
     )
 
     # 6. Low-weight pruning.
@@ -396,6 +411,11 @@ def merge_models(
         sightings=np.concatenate([s, absorbed.sightings[~into]]),
         uses=survivor.uses + absorbed.uses,
         cell_size_m=survivor.cell_size_m,
+        viewpoints_xy=(
+            _with_viewpoints(survivor, survivor_from_absorbed.apply(absorbed.viewpoints_xy))
+            if len(absorbed.viewpoints_xy)
+            else np.empty((0, 2))
+        ),
     )
     return prune(merged, min_weight=config.prune_below)
 
@@ -425,4 +445,18 @@ def _subset(model: RoomModel, keep: np.ndarray) -> RoomModel:
         sightings=model.sightings[keep],
         uses=model.uses,
         cell_size_m=model.cell_size_m,
+        viewpoints_xy=model.viewpoints_xy,
     )
+
+
+def _with_viewpoints(model: RoomModel, new_xy: FloatArray) -> FloatArray:
+    """The model's viewpoints and the new ones (room frame), a new one closer than a cell
+    to one already kept left out; none when the model has none (it does not know where it
+    was built from, and one spot alone would understate what it saw)."""
+    views = model.viewpoints_xy
+    if len(views) == 0:
+        return views
+    for v in np.asarray(new_xy, dtype=np.float64).reshape(-1, 2):
+        if np.min(np.hypot(*(views - v).T)) >= model.cell_size_m:
+            views = np.vstack([views, v])
+    return views

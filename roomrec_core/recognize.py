@@ -27,18 +27,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from roomrec_core import align, fit, kernels
+from roomrec_core import align, fit, kernels, viewpoints
 from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
 from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
+
+MIN_COMPARABLE_SHARE = 0.5
+"""Least share of the data that must lie in what a model observed for the share to be taken
+over that part alone (else over all the data): a fit never rests on a minority of the data."""
 
 Outcome = Literal["recognized", "ambiguous", "unrecognized"]
 
@@ -105,6 +109,10 @@ class Match:
     variance : float
         Transform variance: sum of squared model-to-nearest-data distances over
         matched model points, divided by (matched_points - 1), in m^2.
+    comparable_points : int or None
+        When the share is viewpoint-aware (``decide`` against a model that knows its
+        viewpoints): the data points in the region the model observed, over which
+        ``matched_fraction`` is taken; ``None`` when it is over all ``data_points``.
     """
 
     pose: Pose2
@@ -112,6 +120,7 @@ class Match:
     matched_points: int
     data_points: int
     variance: float
+    comparable_points: int | None = None
 
 
 @dataclass(frozen=True)
@@ -480,8 +489,69 @@ def _all_fits(
             data_are_cells=True,
         )
         for m in found:
+            m = viewpoint_scored(model, m, data, radius_m=config.radius_m)
             hyps.append(_Hypothesis(rid, m, _predicted_view(model, m.pose, data, 2 * cell)))
     return hyps
+
+
+def viewpoint_scored(
+    model: RoomModel, found: Match, data: FloatArray, *, radius_m: float
+) -> Match:
+    """``found`` with its share taken over what each side could have seen of the other.
+
+    Both ways, the way the memo's share counts data points: the share of the data points
+    in the region the model's viewpoints observed that have a model point within
+    ``radius_m`` (data out of the model's range, or behind what it saw, neither for nor
+    against), and the share of the model points in the region the data observed from its
+    own origin (the robot) that have a data point within ``radius_m``; a matched point
+    always counts (:func:`roomrec_core.viewpoints.comparable_mask`). The fit's share is the
+    smaller of the two: leaving out what one side could not see must not let a model that
+    the data contradicts where it *did* look pass. The share stays over all the data, as
+    the memo has it, when the model knows no viewpoints or when, on either side, fewer
+    points are comparable than ``MIN_COMPARABLE_SHARE`` of the data (a share never rests on
+    a minority of what the robot saw).
+
+    Parameters
+    ----------
+    model : RoomModel
+        The model (room frame), with its ``viewpoints_xy``.
+    found : Match
+        A fit of the model to ``data``.
+    data : ndarray, shape (N, 2)
+        The data's occupied cells, scan frame (origin where the data was taken), metres.
+    radius_m : float
+        Match radius (also the margin of the observed regions), metres.
+    """
+    if len(model.viewpoints_xy) == 0 or len(data) == 0:
+        return found
+    data_room = found.pose.apply(data)
+    data_hit = _matched(data_room, model.points_xy, radius_m)
+    data_seen = data_hit | viewpoints.comparable_mask(
+        model.points_xy, model.viewpoints_xy, data_room, margin_m=radius_m
+    )
+    model_in_data = found.pose.inverse().apply(model.points_xy)
+    model_hit = _matched(model_in_data, data, radius_m)
+    model_seen = model_hit | viewpoints.comparable_mask(
+        data, np.zeros((1, 2)), model_in_data, margin_m=radius_m
+    )
+    n_data, n_model = int(np.count_nonzero(data_seen)), int(np.count_nonzero(model_seen))
+    if min(n_data, n_model) < MIN_COMPARABLE_SHARE * len(data):
+        return found
+    share = min(np.count_nonzero(data_hit) / n_data, np.count_nonzero(model_hit) / n_model)
+    return replace(found, matched_fraction=float(share), comparable_points=n_data)
+
+
+def _matched(query_xy: FloatArray, ref_xy: FloatArray, radius_m: float) -> np.ndarray:
+    """Which query points have a reference point within ``radius_m`` (exact)."""
+    dist, _ = kernels.nearest_within(
+        np.ascontiguousarray(query_xy[:, 0]),
+        np.ascontiguousarray(query_xy[:, 1]),
+        np.ascontiguousarray(ref_xy[:, 0]),
+        np.ascontiguousarray(ref_xy[:, 1]),
+        float(radius_m),
+    )
+    out: np.ndarray = np.isfinite(dist)
+    return out
 
 
 def _slide_rival(

@@ -73,8 +73,10 @@ def decode_model(
     sightings: bytes,
     uses: int,
     cell_size_m: float,
+    viewpoints_xy: bytes | None = None,
 ) -> RoomModel:
-    """A room model from its stored columns."""
+    """A room model from its stored columns (no viewpoints when that column is null: a
+    room stored before they were kept is scored against all the data, as it was)."""
     return RoomModel(
         points_xy=unpack(points_xy, 2),
         weights=unpack(weights),
@@ -82,6 +84,7 @@ def decode_model(
         sightings=unpack(sightings),
         uses=uses,
         cell_size_m=cell_size_m,
+        viewpoints_xy=np.empty((0, 2)) if viewpoints_xy is None else unpack(viewpoints_xy, 2),
     )
 
 
@@ -95,12 +98,19 @@ def model_columns(model: RoomModel) -> dict[str, Any]:
         "n_points": len(model),
         "uses": int(model.uses),
         "cell_size_m": float(model.cell_size_m),
+        "viewpoints_xy": pack(model.viewpoints_xy) if len(model.viewpoints_xy) else None,
     }
 
 
 def room_model(row: t.Room) -> RoomModel:
     return decode_model(
-        row.points_xy, row.weights, row.last_seen_s, row.sightings, row.uses, row.cell_size_m
+        row.points_xy,
+        row.weights,
+        row.last_seen_s,
+        row.sightings,
+        row.uses,
+        row.cell_size_m,
+        row.viewpoints_xy,
     )
 
 

@@ -68,6 +68,7 @@ class ScanStatements:
             room.sightings,
             room.uses,
             room.cell_size_m,
+            room.viewpoints_xy,
         ).where(room.id.in_(bindparam("room_ids", expanding=True)), room.merged_into.is_(None))
         self.annotations = (
             select(ann.id, ann.room_id, ann.kind, ann.label, ann.x, ann.y)

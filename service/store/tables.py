@@ -65,6 +65,8 @@ class Room(Base):
     weights: Mapped[bytes] = mapped_column(LargeBinary)
     last_seen_s: Mapped[bytes] = mapped_column(LargeBinary)
     sightings: Mapped[bytes] = mapped_column(LargeBinary)
+    # where the model's scans were taken (room frame); null: not known (stored before 0007)
+    viewpoints_xy: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime)
 
