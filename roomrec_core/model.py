@@ -88,8 +88,15 @@ class RoomModel:
         *,
         seen_at_s: float = 0.0,
         cell_size_m: float = CELL_SIZE_M,
+        viewpoint_xy: tuple[float, float] | None = None,
     ) -> RoomModel:
-        """A new model from one scan's groundplane points: one point per occupied cell, weight 1."""
+        """A new model from one scan's groundplane points: one point per occupied cell, weight 1.
+
+        ``viewpoint_xy`` is where the scan was taken, in its own frame (the origin for a
+        scan taken from one spot, as a stereo scan turning in place is): the model then
+        knows what it could have seen (``viewpoints_xy``). ``None`` (the default) for data
+        gathered along a path (a laser view pasted over metres of travel has no one spot).
+        """
         cells = occupied_cells(points_xy, cell_size_m=cell_size_m)
         n = len(cells)
         return RoomModel(
@@ -98,7 +105,7 @@ class RoomModel:
             last_seen_s=np.full(n, float(seen_at_s)),
             sightings=np.ones(n),
             cell_size_m=cell_size_m,
-            viewpoints_xy=np.zeros((1, 2)),
+            viewpoints_xy=np.empty((0, 2)) if viewpoint_xy is None else [viewpoint_xy],
         )
 
     def __len__(self) -> int:
@@ -290,9 +297,7 @@ def merge_scan(
         sightings=np.concatenate([sightings, np.ones(k)]),
         uses=model.uses + 1,
         cell_size_m=model.cell_size_m,
-        viewpoints_xy=_with_viewpoints(
-            model, np.array([[room_from_scan.x, room_from_scan.y]])
-        ),
+        viewpoints_xy=_with_viewpoints(model, np.array([[room_from_scan.x, room_from_scan.y]])),
     )
 
     # 6. Low-weight pruning.

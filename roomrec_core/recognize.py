@@ -494,9 +494,7 @@ def _all_fits(
     return hyps
 
 
-def viewpoint_scored(
-    model: RoomModel, found: Match, data: FloatArray, *, radius_m: float
-) -> Match:
+def viewpoint_scored(model: RoomModel, found: Match, data: FloatArray, *, radius_m: float) -> Match:
     """``found`` with its share taken over what each side could have seen of the other.
 
     Both ways, the way the memo's share counts data points: the share of the data points

@@ -44,8 +44,15 @@ from typing import Any
 import numpy as np
 
 from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel, merge_scan, prune
-from roomrec_core.recognize import Decision, decide, match
+from roomrec_core.recognize import (
+    DEFAULT_RECOGNITION,
+    Decision,
+    decide,
+    match,
+    viewpoint_scored,
+)
 from roomrec_core.sim import SimRoom, make_room, random_pose_in, scan
 from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_error
 
@@ -205,6 +212,9 @@ class PaperSetup:
     room another size and shape. The pose-error limits are the project's
     (:mod:`roomrec_eval.truth`) unless set here. ``weighted_min_weight``: the low-weight
     elimination of the weighted models (2: points seen only once are dropped).
+    ``viewpoints``: the models know where their data sets were taken (each from one spot),
+    and ``decide`` takes each fit's share over what either side could have seen
+    (:func:`roomrec_core.recognize.viewpoint_scored`; the weighted models' merge gate too).
     """
 
     n_first: int = 11
@@ -216,6 +226,7 @@ class PaperSetup:
     max_pose_error_m: float = MAX_ERROR_M
     max_pose_error_rad: float = MAX_ERROR_RAD
     weighted_min_weight: float = 2.0
+    viewpoints: bool = False
 
 
 DEFAULT_SETUP = PaperSetup()
@@ -360,6 +371,9 @@ class _Trial:
             left = []
             for j in pending:
                 m = match(model, self.scans[j])
+                if m is not None and self.setup.viewpoints:
+                    cells = occupied_cells(self.scans[j], cell_size_m=model.cell_size_m)
+                    m = viewpoint_scored(model, m, cells, radius_m=DEFAULT_RECOGNITION.radius_m)
                 if m is not None and m.matched_fraction >= self.threshold:
                     clock_s += 1.0
                     model = merge_scan(model, self.scans[j], m.pose, now_s=clock_s)
@@ -423,7 +437,8 @@ def run_trial(
     The ``weighted`` tally is empty unless ``weighted`` is true.
     """
     labels, poses, scans = _data_sets(rng, setup)
-    models = {i: RoomModel.from_points(s) for i, s in enumerate(scans)}
+    spot = (0.0, 0.0) if setup.viewpoints else None
+    models = {i: RoomModel.from_points(s, viewpoint_xy=spot) for i, s in enumerate(scans)}
     trial = _Trial(labels, poses, scans, models, threshold, setup, decide_fn)
     n_similar = setup.n_first + setup.n_second
     similar_ids = list(range(n_similar))
@@ -587,12 +602,21 @@ def add_parser(sub: Any) -> None:
         action="store_true",
         help="also test against weighted models built up over time (memo, Section 8; slower)",
     )
+    p.add_argument(
+        "--viewpoints",
+        action="store_true",
+        help="models know where their data sets were taken: shares over what each side saw",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     result = run_paper_experiment(
-        trials=args.trials, seed=args.seed, threshold=args.threshold, weighted=args.weighted
+        trials=args.trials,
+        seed=args.seed,
+        threshold=args.threshold,
+        weighted=args.weighted,
+        setup=PaperSetup(viewpoints=args.viewpoints),
     )
     print(format_table(result))
     return 0 if result.total.false_positives == 0 else 1

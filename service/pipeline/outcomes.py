@@ -121,7 +121,9 @@ class Outcomes:
     ) -> ScanResult:
         """Found a room from the scan (its frame becomes the room frame); ``candidates``:
         the decision's that fitted too little, kept with the scan."""
-        model = RoomModel.from_points(points, seen_at_s=scan.taken_at.timestamp())
+        model = RoomModel.from_points(
+            points, seen_at_s=scan.taken_at.timestamp(), viewpoint_xy=scan.viewpoint_xy
+        )
         if len(model) < self.min_points:
             self.roomless(scan_id, scan, "unrecognized", searched, candidates=candidates)
             return ScanResult(scan_id, "unrecognized", None, None, None, (), searched)

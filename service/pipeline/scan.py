@@ -40,6 +40,13 @@ class ScanInput:
         """When the robot says it took the scan (``None``: it did not say)."""
         return self.taken_at if self.clock_from_robot else None
 
+    @property
+    def viewpoint_xy(self) -> tuple[float, float] | None:
+        """Where the scan was taken, in its frame, when it was taken from one spot: a stereo
+        scan (segments) turns in place at its origin; groundplane points may be a view
+        pasted along a path, with no one spot (``None``)."""
+        return (0.0, 0.0) if self.feature_kind == "segments" else None
+
     # Recovery (service.recovery): the id of a scan stored before a restart, processed now.
     stored_id: int | None = None
     # when the daemon read the scan (time.perf_counter, s): its latency runs from here

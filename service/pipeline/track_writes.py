@@ -158,7 +158,9 @@ class TrackWrites:
         the scan for the robot to go on in."""
         res = t.res
         assert res.room_id is not None and res.pose is not None
-        model = RoomModel.from_points(t.points, seen_at_s=t.scan.taken_at.timestamp())
+        model = RoomModel.from_points(
+            t.points, seen_at_s=t.scan.taken_at.timestamp(), viewpoint_xy=t.scan.viewpoint_xy
+        )
         return self.store.record_outcome(
             ScanOutcome(
                 t.scan_id,
@@ -179,7 +181,9 @@ class TrackWrites:
 
     def _new_room(self, t: Tracked) -> int | None:
         """Nothing explains the scan: it founds a room (linked by the motion when known)."""
-        model = RoomModel.from_points(t.points, seen_at_s=t.scan.taken_at.timestamp())
+        model = RoomModel.from_points(
+            t.points, seen_at_s=t.scan.taken_at.timestamp(), viewpoint_xy=t.scan.viewpoint_xy
+        )
         if len(model) < self.settings.min_scan_points:
             track = TrackState((), (), t.cells, t.scan.robot_time)
             self.store.record_outcome(
