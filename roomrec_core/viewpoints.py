@@ -24,12 +24,28 @@ import numpy as np
 from roomrec_core.geometry import FloatArray
 
 MIN_RANGE_M = 1e-6
+END_ON_RAD = np.radians(30.0)
+
+
+def _outline(
+    model_points_xy: FloatArray, viewpoint_xy: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """The model's points seen from the viewpoint, by bearing: (bearing, range, xy relative to
+    the viewpoint), or ``None`` when no point is away from the viewpoint."""
+    rel = np.asarray(model_points_xy, dtype=np.float64) - np.asarray(viewpoint_xy).reshape(1, 2)
+    rng = np.hypot(rel[:, 0], rel[:, 1])
+    keep = rng > MIN_RANGE_M
+    if not np.any(keep):
+        return None
+    bearing = np.arctan2(rel[keep, 1], rel[keep, 0])
+    order = np.argsort(bearing, kind="stable")
+    return bearing[order], rng[keep][order], rel[keep][order]
 
 
 def observed_range_m(
     model_points_xy: FloatArray, viewpoint_xy: FloatArray, bearings_rad: FloatArray
 ) -> FloatArray:
-    """Range of one viewpoint's observed region at each bearing, metres.
+    """Range of one viewpoint's observed outline at each bearing, metres.
 
     Parameters
     ----------
@@ -46,14 +62,32 @@ def observed_range_m(
         The model points' range interpolated linearly in bearing (periodic); zeros when the
         model has no point away from the viewpoint.
     """
-    rel = np.asarray(model_points_xy, dtype=np.float64) - np.asarray(viewpoint_xy).reshape(1, 2)
-    rng = np.hypot(rel[:, 0], rel[:, 1])
-    keep = rng > MIN_RANGE_M
-    if not np.any(keep):
+    outline = _outline(model_points_xy, viewpoint_xy)
+    if outline is None:
         return np.zeros(len(bearings_rad))
-    bearing = np.arctan2(rel[keep, 1], rel[keep, 0])
-    out: FloatArray = np.interp(bearings_rad, bearing, rng[keep], period=2.0 * np.pi)
+    bearing, rng, _ = outline
+    out: FloatArray = np.interp(bearings_rad, bearing, rng, period=2.0 * np.pi)
     return out
+
+
+def _end_on(
+    outline: tuple[FloatArray, FloatArray, FloatArray], bearings_rad: FloatArray
+) -> np.ndarray:
+    """Whether the outline's edge at each bearing is seen within ``END_ON_RAD`` of end-on
+    from the viewpoint: the jump from a nearer thing to a farther one behind it, not a
+    surface (a wall seen that obliquely shows the stereo front end no vertical edges)."""
+    bearing, _, rel = outline
+    n = len(bearing)
+    j = np.searchsorted(bearing, bearings_rad, side="right") % n  # the next point by bearing
+    i = (j - 1) % n
+    edge = rel[j] - rel[i]
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    mid = 0.5 * (rel[i] + rel[j])
+    mid_len = np.hypot(mid[:, 0], mid[:, 1])
+    cross = np.abs(edge[:, 0] * mid[:, 1] - edge[:, 1] * mid[:, 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sin_angle = cross / (length * mid_len)
+    return np.asarray((length > MIN_RANGE_M) & (sin_angle < np.sin(END_ON_RAD)))
 
 
 def comparable_mask(
@@ -63,7 +97,7 @@ def comparable_mask(
     *,
     margin_m: float,
 ) -> np.ndarray:
-    """Which data points lie in the region the model's viewpoints observed.
+    """Which data points lie where the model's viewpoints could have seen them.
 
     Parameters
     ----------
@@ -80,16 +114,25 @@ def comparable_mask(
     Returns
     -------
     ndarray of bool, shape (M,)
-        True where some viewpoint's observed range at the point's bearing reaches the
-        point's range less ``margin_m``.
+        False where, from every viewpoint, the point is out of range (farther than any model
+        point, by ``margin_m``) or hidden (outside the outline, behind an edge seen end-on);
+        True elsewhere: inside some viewpoint's outline, or beyond a surface it saw there
+        (a contradiction, as in the memo's share).
     """
     views = np.asarray(viewpoints_xy, dtype=np.float64).reshape(-1, 2)
     if len(views) == 0:
         raise ValueError("viewpoints_xy is empty: a model without viewpoints has no region")
     data = np.asarray(data_room_xy, dtype=np.float64).reshape(-1, 2)
-    inside = np.zeros(len(data), dtype=bool)
+    seen = np.zeros(len(data), dtype=bool)
     for v in views:
+        outline = _outline(model_points_xy, v)
+        if outline is None:
+            continue
         rel = data - v
-        reach = observed_range_m(model_points_xy, v, np.arctan2(rel[:, 1], rel[:, 0]))
-        inside |= np.hypot(rel[:, 0], rel[:, 1]) <= reach + margin_m
-    return inside
+        phi = np.arctan2(rel[:, 1], rel[:, 0])
+        rho = np.hypot(rel[:, 0], rel[:, 1])
+        reach = np.interp(phi, outline[0], outline[1], period=2.0 * np.pi)
+        inside = rho <= reach + margin_m
+        in_range = rho <= outline[1].max() + margin_m
+        seen |= inside | (in_range & ~_end_on(outline, phi))
+    return seen
