@@ -41,8 +41,9 @@ from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
 
 MIN_COMPARABLE_SHARE = 0.5
-"""Least share of the data that must lie in what a model observed for the share to be taken
-over that part alone (else over all the data): a fit never rests on a minority of the data."""
+"""Least number of comparable points on each side, as a share of the data's points, for the
+viewpoint-aware share (else the memo's, over all the data): a fit never rests on a minority
+of what the robot saw."""
 
 Outcome = Literal["recognized", "ambiguous", "unrecognized"]
 
@@ -111,8 +112,9 @@ class Match:
         matched model points, divided by (matched_points - 1), in m^2.
     comparable_points : int or None
         When the share is viewpoint-aware (``decide`` against a model that knows its
-        viewpoints): the data points in the region the model observed, over which
-        ``matched_fraction`` is taken; ``None`` when it is over all ``data_points``.
+        viewpoints, :func:`viewpoint_scored`): the data and model points each side could
+        have seen, over which ``matched_fraction`` is taken; ``None`` when it is the memo's
+        share, over all ``data_points``.
     """
 
     pose: Pose2
@@ -497,17 +499,19 @@ def _all_fits(
 def viewpoint_scored(model: RoomModel, found: Match, data: FloatArray, *, radius_m: float) -> Match:
     """``found`` with its share taken over what each side could have seen of the other.
 
-    Both ways, the way the memo's share counts data points: the share of the data points
-    in the region the model's viewpoints observed that have a model point within
-    ``radius_m`` (data out of the model's range, or behind what it saw, neither for nor
-    against), and the share of the model points in the region the data observed from its
-    own origin (the robot) that have a data point within ``radius_m``; a matched point
-    always counts (:func:`roomrec_core.viewpoints.comparable_mask`). The fit's share is the
-    smaller of the two: leaving out what one side could not see must not let a model that
-    the data contradicts where it *did* look pass. The share stays over all the data, as
-    the memo has it, when the model knows no viewpoints or when, on either side, fewer
-    points are comparable than ``MIN_COMPARABLE_SHARE`` of the data (a share never rests on
-    a minority of what the robot saw).
+    The memo's share counts every data point: one the model could never have seen (out of
+    range of the spots its scans were taken from, or hidden behind what they saw) counts
+    against the match as a contradiction would. Here the share is over the *comparable*
+    points of both sides: the data points in the region the model's viewpoints observed,
+    and the model points in the region the data observed from its own origin (the robot;
+    :func:`roomrec_core.viewpoints.comparable_mask`, a matched point always comparable);
+    the share is the part of them, data and model points together, with a point of the
+    other side within ``radius_m``. Counting the model's side too keeps a model that the
+    data contradicts where it *did* look (its features absent from the data) from passing
+    on the little data it shares. The share stays the memo's, over all the data, when the
+    model knows no viewpoints or when, on either side, fewer points are comparable than
+    ``MIN_COMPARABLE_SHARE`` of the data (a share never rests on a minority of what the
+    robot saw).
 
     Parameters
     ----------
@@ -519,24 +523,36 @@ def viewpoint_scored(model: RoomModel, found: Match, data: FloatArray, *, radius
         The data's occupied cells, scan frame (origin where the data was taken), metres.
     radius_m : float
         Match radius (also the margin of the observed regions), metres.
+
+    Returns
+    -------
+    Match
+        ``found`` with ``matched_fraction`` the share over the comparable points and
+        ``comparable_points`` their number (data and model points); ``found`` itself when
+        the memo's share stands.
     """
     if len(model.viewpoints_xy) == 0 or len(data) == 0:
         return found
+    # 1. the data the model's viewpoints could have seen, and which of it is matched
     data_room = found.pose.apply(data)
     data_hit = _matched(data_room, model.points_xy, radius_m)
     data_seen = data_hit | viewpoints.comparable_mask(
         model.points_xy, model.viewpoints_xy, data_room, margin_m=radius_m
     )
+    # 2. the model the data could have seen from where it was taken, and which is matched
     model_in_data = found.pose.inverse().apply(model.points_xy)
     model_hit = _matched(model_in_data, data, radius_m)
     model_seen = model_hit | viewpoints.comparable_mask(
         data, np.zeros((1, 2)), model_in_data, margin_m=radius_m
     )
+    # 3. the share of both, unless too little is comparable
     n_data, n_model = int(np.count_nonzero(data_seen)), int(np.count_nonzero(model_seen))
     if min(n_data, n_model) < MIN_COMPARABLE_SHARE * len(data):
         return found
-    share = min(np.count_nonzero(data_hit) / n_data, np.count_nonzero(model_hit) / n_model)
-    return replace(found, matched_fraction=float(share), comparable_points=n_data)
+    hits = int(np.count_nonzero(data_hit)) + int(np.count_nonzero(model_hit))
+    return replace(
+        found, matched_fraction=hits / (n_data + n_model), comparable_points=n_data + n_model
+    )
 
 
 def _matched(query_xy: FloatArray, ref_xy: FloatArray, radius_m: float) -> np.ndarray:

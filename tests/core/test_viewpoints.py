@@ -106,10 +106,11 @@ def test_data_the_model_could_not_have_seen_does_not_count_against_it() -> None:
     data = np.vstack([walls[:32], beyond])
     plain = _match_at_identity(len(data))
     scored = viewpoint_scored(model, plain, data, radius_m=0.3)
-    assert scored.comparable_points == 32
-    # both ways: 32 of the 32 comparable data points are matched, and 32 of the model's 40
-    # wall points, all in the region the data saw (the west wall the data missed is)
-    assert scored.matched_fraction == 32 / 40
+    # comparable: the 32 data points the model could have seen, and all 40 model points (the
+    # data stood in the middle); matched: those 32, and 32 of the model's (the data missed
+    # most of the west wall): 64 of 72, where the memo's share is 32 of 44
+    assert scored.comparable_points == 32 + 40
+    assert scored.matched_fraction == 64 / 72
     legacy = RoomModel.from_points(walls)
     assert viewpoint_scored(legacy, plain, data, radius_m=0.3) is plain
 
