@@ -105,7 +105,9 @@ class RoomModel:
             last_seen_s=np.full(n, float(seen_at_s)),
             sightings=np.ones(n),
             cell_size_m=cell_size_m,
-            viewpoints_xy=np.empty((0, 2)) if viewpoint_xy is None else [viewpoint_xy],
+            viewpoints_xy=np.array(
+                [viewpoint_xy] if viewpoint_xy is not None else [], dtype=np.float64
+            ),
         )
 
     def __len__(self) -> int:

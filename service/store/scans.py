@@ -187,7 +187,9 @@ class ScanStore(StoreBase):
             rows = conn.execute(self._sql.models, {"room_ids": missing}).all()
         for row in rows:
             key = ModelKey(row[0], row[1], row[2])
-            model = decode_model(*row[3:])
+            model = decode_model(
+                row[3], row[4], row[5], row[6], row[7], row[8], viewpoints_xy=row[9]
+            )
             self.models.put(key, model)
             found[key.room_id] = VersionedModel(key, model)
         return {k.room_id: found[k.room_id] for k in keys if k.room_id in found}

@@ -144,5 +144,10 @@ def test_stereo_scan_of_a_simulated_room_founds_a_room(tmp_path: Path) -> None:
         scan = c.get(f"/v1/scans/{out['scan_id']}").json()
         assert scan["points"] is None and len(scan["segments"]) > 0
         assert c.get(f"/v1/rooms/{out['room_id']}").json()["n_points"] > 0
+        # a stereo scan turns in place: its room knows the spot it was seen from
+        from service.store import Store
+
+        model = Store(app_engine(c)).get_room(out["room_id"]).model
+        assert model.viewpoints_xy.tolist() == [[0.0, 0.0]]
         kept = dump(app_engine(c))["scan_images"]
         assert len(kept) == 2 * len(views)
