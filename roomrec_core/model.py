@@ -272,7 +272,7 @@ def merge_scan(
         A new model: each model point overlapped by data gains weight per the scheme,
         moves to the running mean of its sightings and is marked seen at ``now_s``;
         data cells that overlap nothing enter with weight 1; ``uses`` grows by one;
-        points below ``config.prune_below`` are dropped.
+        points below ``config.prune_below`` go; the scan's spot joins the viewpoints.
     """
     # 1. The data as the memo's grid cells (in the scan frame), then in the room frame.
     cells = occupied_cells(data_points_xy, cell_size_m=model.cell_size_m)
@@ -291,19 +291,17 @@ def merge_scan(
 
     # 5. New points for the cells that overlap nothing.
     fresh = data_room[owner < 0]
-    k = len(fresh)
+    ones = np.ones(len(fresh))
     merged = RoomModel(
         points_xy=np.vstack([points, fresh]),
-        weights=np.concatenate([w, np.ones(k)]),
-        last_seen_s=np.concatenate([last_seen, np.full(k, float(now_s))]),
-        sightings=np.concatenate([sightings, np.ones(k)]),
+        weights=np.concatenate([w, ones]),
+        last_seen_s=np.concatenate([last_seen, ones * float(now_s)]),
+        sightings=np.concatenate([sightings, ones]),
         uses=model.uses + 1,
         cell_size_m=model.cell_size_m,
         viewpoints_xy=_with_viewpoints(model, np.array([[room_from_scan.x, room_from_scan.y]])),
     )
-
-    # 6. Low-weight pruning.
-    return apply_decay(merged, now_s=now_s, config=config)
+    return apply_decay(merged, now_s=now_s, config=config)  # 6. Low-weight pruning.
 
 
 def _overlap_sums(
