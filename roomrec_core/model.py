@@ -377,7 +377,7 @@ def merge_models(
     sightings, sightings add and ``last_seen_s`` is the later one. Other absorbed
     points are kept as they are. ``uses`` add. Under ``time_decay`` weights are
     first brought to a common time (the later ``last_seen_s``) before adding. Points
-    whose stored weight is below ``config.prune_below`` are dropped.
+    whose stored weight is below ``config.prune_below`` are dropped. The viewpoints join.
 
     Returns
     -------
@@ -416,13 +416,19 @@ def merge_models(
         sightings=np.concatenate([s, absorbed.sightings[~into]]),
         uses=survivor.uses + absorbed.uses,
         cell_size_m=survivor.cell_size_m,
-        viewpoints_xy=(
-            _with_viewpoints(survivor, survivor_from_absorbed.apply(absorbed.viewpoints_xy))
-            if len(absorbed.viewpoints_xy)
-            else np.empty((0, 2))
-        ),
+        viewpoints_xy=_merged_viewpoints(survivor, absorbed, survivor_from_absorbed),
     )
     return prune(merged, min_weight=config.prune_below)
+
+
+def _merged_viewpoints(
+    survivor: RoomModel, absorbed: RoomModel, survivor_from_absorbed: Pose2
+) -> FloatArray:
+    """Both models' viewpoints in the survivor's frame; none when either has none (the
+    merged model would not know all the spots it was seen from)."""
+    if len(absorbed.viewpoints_xy) == 0:
+        return np.empty((0, 2))
+    return _with_viewpoints(survivor, survivor_from_absorbed.apply(absorbed.viewpoints_xy))
 
 
 def _age_to(
