@@ -13,6 +13,10 @@ from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import CELL_SIZE_M, occupied_cells
 
 
+NO_VIEWPOINTS: FloatArray = np.empty((0, 2))
+NO_VIEWPOINTS.setflags(write=False)
+
+
 @dataclass(frozen=True, eq=False)
 class RoomModel:
     """A room model in its own (room) frame.
@@ -51,7 +55,7 @@ class RoomModel:
     sightings: FloatArray = field(default_factory=lambda: np.empty(0))
     uses: int = 0
     cell_size_m: float = CELL_SIZE_M
-    viewpoints_xy: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+    viewpoints_xy: FloatArray = field(default_factory=lambda: NO_VIEWPOINTS)
 
     def __post_init__(self) -> None:
         n = len(self.points_xy)
@@ -59,7 +63,8 @@ class RoomModel:
         if not np.all(np.isfinite(views)):
             raise ValueError("viewpoints_xy holds NaN or infinite values; drop those rows")
         views.setflags(write=False)
-        object.__setattr__(self, "viewpoints_xy", views)
+        # no viewpoints: one shared empty array (a campus of such rooms pays nothing for it)
+        object.__setattr__(self, "viewpoints_xy", views if len(views) else NO_VIEWPOINTS)
         pts = as_points(self.points_xy)
         w = np.asarray(self.weights, dtype=np.float64).reshape(-1)
         seen = np.asarray(self.last_seen_s, dtype=np.float64).reshape(-1)
@@ -105,9 +110,7 @@ class RoomModel:
             last_seen_s=np.full(n, float(seen_at_s)),
             sightings=np.ones(n),
             cell_size_m=cell_size_m,
-            viewpoints_xy=np.array(
-                [viewpoint_xy] if viewpoint_xy is not None else [], dtype=np.float64
-            ),
+            viewpoints_xy=NO_VIEWPOINTS if viewpoint_xy is None else np.array([viewpoint_xy]),
         )
 
     def __len__(self) -> int:
@@ -427,7 +430,7 @@ def _merged_viewpoints(
     """Both models' viewpoints in the survivor's frame; none when either has none (the
     merged model would not know all the spots it was seen from)."""
     if len(absorbed.viewpoints_xy) == 0:
-        return np.empty((0, 2))
+        return NO_VIEWPOINTS
     return _with_viewpoints(survivor, survivor_from_absorbed.apply(absorbed.viewpoints_xy))
 
 
