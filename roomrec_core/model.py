@@ -12,7 +12,6 @@ from scipy.spatial import cKDTree
 from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import CELL_SIZE_M, occupied_cells
 
-
 NO_VIEWPOINTS: FloatArray = np.empty((0, 2))
 NO_VIEWPOINTS.setflags(write=False)
 
