@@ -11,6 +11,7 @@ the first robot has built the map). Targets (issue 9): p50 < 30 ms, >= 50 scans/
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import threading
@@ -21,6 +22,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from bench.service import cpu_ms_per_scan, cpu_seconds
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_eval.launch import daemon_process
 from roomrec_eval.replay import simulated_odometry
@@ -55,14 +57,18 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="roomrec-bench-") as tmp:
         work = Path(tmp)
         with daemon_process(db_path=work / "bench.db", log_path=work / "daemon.log") as d:
+            pid = d.process.pid
             with httpx.Client(base_url=d.base_url, timeout=60.0) as client:
+                cpu0 = cpu_seconds(pid)
                 lat, outcomes = walk(client, views, "walker", np.random.default_rng(0))
+                cpu1 = cpu_seconds(pid)
             p50, p95 = float(np.percentile(lat, 50)), float(np.percentile(lat, 95))
             ok = "met" if p50 < TARGET_P50_MS else "NOT MET"
             print(
                 f"tracking, 1 robot walking {LOG.name} ({len(views)} views, odometry): "
                 f"p50 {p50:.1f} ms, p95 {p95:.1f} ms (target p50 < {TARGET_P50_MS:.0f} ms: "
-                f"{ok}); outcomes {outcomes}",
+                f"{ok}); outcomes {outcomes}; daemon CPU {cpu_ms_per_scan(cpu0, cpu1, len(lat))} "
+                f"ms/scan; load average {os.getloadavg()[0]:.1f}",
                 flush=True,
             )
             quarters = np.array_split(np.arange(len(views)), CLIENTS)
@@ -78,11 +84,13 @@ def main() -> None:
 
             threads = [threading.Thread(target=robot, args=(k,)) for k in range(CLIENTS)]
             t0 = time.perf_counter()
+            cpu2 = cpu_seconds(pid)
             for th in threads:
                 th.start()
             for th in threads:
                 th.join()
             elapsed = time.perf_counter() - t0
+            cpu3 = cpu_seconds(pid)
             if len(results) < CLIENTS:
                 lines = d.log_path.read_text(errors="replace").splitlines()
                 tail = [x for x in lines if "ERROR" in x or "Error" in x or "line" in x][-30:]
@@ -94,7 +102,8 @@ def main() -> None:
             print(
                 f"tracking, {CLIENTS} robots at once: {n} scans in {elapsed:.1f} s = "
                 f"{rate:.1f} scans/s (target >= {TARGET_SCANS_PER_S:.0f}: {ok}); latency "
-                f"under load p50 {statistics.median(under_load):.1f} ms",
+                f"under load p50 {statistics.median(under_load):.1f} ms; daemon CPU "
+                f"{cpu_ms_per_scan(cpu2, cpu3, n)} ms/scan; load average {os.getloadavg()[0]:.1f}",
                 flush=True,
             )
 

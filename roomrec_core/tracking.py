@@ -846,6 +846,10 @@ def _confirming(
             reason="confirmed",
         )
     if global_decision is None:
+        if best.share >= config.threshold and max(h.scans for h in alive) < config.confirm_scans:
+            # a place that fits may still be left alone or outlive its rivals within
+            # confirm_scans: the search of every room waits for that step
+            return _ambiguous(alive, edges, config, reason="confirming")
         return None  # no place is left alone: the search of every room goes on
     return _ambiguous(
         _searched_on(alive, global_decision, edges, config, serial),

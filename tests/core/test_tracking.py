@@ -322,3 +322,39 @@ def test_a_lost_robots_hypotheses_each_start_a_line_of_their_own(world):
     lineages = [h.lineage for h in res.hypotheses]
     assert len(set(lineages)) == len(lineages)
     assert all(3 * tr.LINEAGES_PER_SCAN <= n < 4 * tr.LINEAGES_PER_SCAN for n in lineages)
+
+
+def test_a_lost_robot_searches_every_room_again_only_after_its_confirmation_step(world):
+    rng = np.random.default_rng(13)
+    seen = view(world, at(20.0), rng)
+    # two places look the same: what the robot sees at 20 m, and a copy of it 30 m on
+    twins = np.concatenate([at(20.0).apply(seen), at(50.0).apply(seen)])
+    models = {1: RoomModel.from_points(twins)}
+    hyps = [
+        tr.Hypothesis(1, at(20.0), 0.9, False, 0.9, 1, lineage=1),
+        tr.Hypothesis(1, at(50.0), 0.9, False, 0.9, 1, lineage=2),
+    ]
+    prev = at(20.0)
+    confirm_scans = tr.DEFAULT_TRACKING.confirm_scans
+    for k in range(1, confirm_scans):
+        here = at(20.0 + 0.4 * k)
+        pts = view(twins, here, rng)
+        res = tr.step(hyps, odometry(prev, here), pts, models, [], serial=k)
+        if k < confirm_scans - 1:
+            # both places still fit and may yet be told apart: no search of every room yet
+            assert res is not None and res.outcome == "ambiguous"
+            assert {h.lineage for h in res.hypotheses} == {1, 2}
+            hyps, prev = list(res.hypotheses), here
+        else:
+            # the confirmation step left both: now the search of every room goes on
+            assert res is None
+            searched = tr.step(
+                hyps,
+                odometry(prev, here),
+                pts,
+                models,
+                [],
+                serial=k,
+                global_decision=decide(models, pts, 0.7),
+            )
+            assert searched is not None and searched.outcome == "ambiguous"

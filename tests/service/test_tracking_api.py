@@ -166,6 +166,10 @@ def test_the_migration_keeps_what_an_older_database_holds(tmp_path: Path) -> Non
         edges = c.get("/v1/map").json()["edges"]
         assert edges[0]["traversals"] == 4 and edges[0]["transform"] is None
         assert c.get("/v1/robots/r1").json()["hypotheses"] == []
+        # nothing lost: both rooms are still served, the robot still where it was
+        rooms = c.get("/v1/rooms").json()
+        assert rooms["count"] == 2 and {r["id"] for r in rooms["data"]} == {1, 2}
+        assert c.get("/v1/robots/r1").json()["room_id"] == 2
     create_engine(url).dispose()
 
 
