@@ -20,14 +20,16 @@ RECALL = 0.9
 
 # Measured (README, Results): without odometry the robot's motion comes from its own scans'
 # overlap, which ACES's long bare corridors leave ambiguous along their length; the tracker
-# then founds a room rather than guess. 21 of ACES's 150 scans whose place is in the map have
-# neither a unique scan-to-scan motion nor a one-view fit that a perfect map of the views
-# before them pins down. Everything else is still checked for these cases (no wrong
-# recognition, no false merge, the kidnaps recovered); only the recall is expected to fall
-# short, and a recall that reaches the target fails the test until its entry goes.
+# then founds a room rather than guess. Of ACES's 26 misses, 21 are scans whose every motion
+# from the previous scan lies on one line at one heading (a corridor that slides) and whose
+# fit in the robot's room and its neighbours slides too (`decide` there: ambiguous): no rule
+# that does not guess along the corridor recognizes them when they are sent, which caps the
+# recall near 0.86. Everything else is still checked for these cases (no wrong recognition,
+# no false merge, the kidnaps recovered); only the recall is expected to fall short, and a
+# recall that reaches the target fails the test until its entry goes.
 SHORT_OF_RECALL = {
     ("aces", False, 0): "measured recall 0.83 (124 of 150) in ACES without odometry: the "
-    "scans' overlap leaves the motion along its bare corridors ambiguous (README, Results)",
+    "scans slide along its bare corridors against each other and in the map (README, Results)",
     ("aces", False, 25): "measured recall 0.76 (78 of 102) in ACES without odometry, with "
     "kidnaps: the corridors as above (README, Results)",
 }
