@@ -77,16 +77,20 @@ def test_a_refuted_recognition_is_discarded(tmp_path: Path, hall: np.ndarray) ->
         assert c.get(f"/v1/rooms/{room['room_id']}").json()["version"] == version
 
 
+@pytest.mark.parametrize("odometry", [True, False], ids=["odometry", "scans-overlap"])
 def test_walking_down_the_hall_links_rooms_by_their_true_transforms(
-    tmp_path: Path, hall: np.ndarray
+    tmp_path: Path, hall: np.ndarray, odometry: bool
 ) -> None:
+    # the motion between scans: sent by the robot, or measured from its scans' overlap
     rng = np.random.default_rng(8)
     with make_client(tmp_path) as c:
         frames: dict[int, Pose2] = {}
         previous = None
         for x in np.arange(3.0, 38.0, 1.5):
             here = Pose2(float(x), float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-1, 1)))
-            extra = {} if previous is None else {"odometry": _odometry(previous, here)}
+            extra: dict[str, dict[str, float]] = {}
+            if previous is not None and odometry:
+                extra = {"odometry": _odometry(previous, here)}
             ans = c.post("/v1/scans", json=body(_view(hall, here), **extra)).json()
             if ans["outcome"] == "new_room":
                 frames[ans["room_id"]] = here
