@@ -279,6 +279,50 @@ def polish_pose(
     return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
 
 
+SHARE_SEARCH_HALF_STEPS = 2
+SHARE_SEARCH_LEVELS = 4
+SHARE_SEARCH_MAX_MOVES = 6
+
+
+def maximize_share(
+    lookup: ModelLookup,
+    data_xy: FloatArray,
+    pose: Pose2,
+    *,
+    radius_m: float = 0.3,
+    reach_m: float = 6.0,
+    levels: int = SHARE_SEARCH_LEVELS,
+    half_steps: int = SHARE_SEARCH_HALF_STEPS,
+    max_moves: int = SHARE_SEARCH_MAX_MOVES,
+) -> Pose2:
+    """The pose near ``pose`` that matches the most data points: the memo's quantity.
+
+    Least squares minimizes the distances of the matched pairs, not the number of data
+    points matched, which is what the threshold is applied to; on sparse, noisy data the two
+    optima differ. This is a pattern search (:func:`roomrec_core.kernels.share_search`) over
+    ``(x, y, theta)`` lattices around the pose, coarsest first: a third of the match radius
+    and the rotation that moves a point at ``reach_m`` by as much, then halved ``levels - 1``
+    times. Counts are exact (:func:`fit_quality`'s ``matched_data_points``), ties go to the
+    least sum of squared distances, and the pose only moves to a strictly better one, so the
+    share at the returned pose is never below the share at ``pose``.
+    """
+    step_m = radius_m / 3.0
+    scales = 0.5 ** np.arange(levels)
+    p, _ = kernels.share_search(
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(lookup.points_xy[:, 0]),
+        np.ascontiguousarray(lookup.points_xy[:, 1]),
+        np.array([pose.x, pose.y, pose.theta]),
+        float(radius_m),
+        step_m * scales,
+        (step_m / reach_m) * scales,
+        int(half_steps),
+        int(max_moves),
+    )
+    return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
+
+
 @dataclass(frozen=True)
 class FitQuality:
     """The memo's quality of one fit.

@@ -733,3 +733,114 @@ def pair_counts(
     for c in range(4):
         hist += part[c]
     return hist
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _buckets(
+    px: FloatArray, py: FloatArray, size_m: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, int, int]:
+    """The points bucketed on a ``size_m`` grid as compressed rows: ``starts`` (one per
+    bucket and one past the end) into ``members`` (point indices), the grid's lower-left
+    corner and its width and height in buckets (one empty bucket all around)."""
+    n = len(px)
+    ox, oy = px.min() - size_m, py.min() - size_m
+    width = int((px.max() - ox) / size_m) + 2
+    height = int((py.max() - oy) / size_m) + 2
+    key = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        key[k] = int((py[k] - oy) / size_m) * width + int((px[k] - ox) / size_m)
+    counts = np.zeros(width * height + 1, dtype=np.int64)
+    for k in range(n):
+        counts[key[k] + 1] += 1
+    starts = np.cumsum(counts)
+    members = np.argsort(key, kind="mergesort")
+    return starts, members, ox, oy, width, height
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _share_at(
+    x: FloatArray,
+    y: FloatArray,
+    px: FloatArray,
+    py: FloatArray,
+    grid: tuple[np.ndarray, np.ndarray, float, float, int, int],
+    pose_x: float,
+    pose_y: float,
+    theta: float,
+    radius_m: float,
+) -> tuple[int, float]:
+    """Data points (moved by the pose) with a model point closer than ``radius_m`` (exactly
+    :func:`fit_quality`'s ``matched_data``), and the sum of their squared nearest distances."""
+    starts, members, ox, oy, width, height = grid
+    inv = 1.0 / radius_m
+    r2 = radius_m * radius_m
+    c, s = math.cos(theta), math.sin(theta)
+    count = 0
+    sq = 0.0
+    for i in range(len(x)):
+        mx = c * x[i] - s * y[i] + pose_x
+        my = s * x[i] + c * y[i] + pose_y
+        col = int(math.floor((mx - ox) * inv))
+        row = int(math.floor((my - oy) * inv))
+        if col < 0 or row < 0 or col >= width or row >= height:
+            continue
+        best = r2
+        for rr in range(max(row - 1, 0), min(row + 2, height)):
+            for cc in range(max(col - 1, 0), min(col + 2, width)):
+                b = rr * width + cc
+                for m in range(starts[b], starts[b + 1]):
+                    k = members[m]
+                    d2 = (px[k] - mx) ** 2 + (py[k] - my) ** 2
+                    if d2 < best:
+                        best = d2
+        if best < r2:
+            count += 1
+            sq += best
+    return count, sq
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def share_search(
+    x: FloatArray,
+    y: FloatArray,
+    px: FloatArray,
+    py: FloatArray,
+    pose: FloatArray,
+    radius_m: float,
+    steps_m: FloatArray,
+    steps_rad: FloatArray,
+    half_steps: int,
+    max_moves: int,
+) -> tuple[FloatArray, int]:
+    """Pattern search for the pose matching the most data points (:func:`_share_at`).
+
+    At each scale ``(steps_m[k], steps_rad[k])``, every pose of the ``(2 half_steps + 1)^3``
+    lattice around the current one is evaluated; the search moves to the best one (most
+    matched data points, then the least sum of their squared distances) while that
+    improves, at most ``max_moves`` times, then goes to the next (finer) scale. Returns the
+    pose (3,), angle not wrapped, and its matched count.
+    """
+    grid = _buckets(px, py, radius_m)
+    tx, ty, th = pose[0], pose[1], pose[2]
+    best_n, best_sq = _share_at(x, y, px, py, grid, tx, ty, th, radius_m)
+    for level in range(len(steps_m)):
+        dm, dr = steps_m[level], steps_rad[level]
+        for _ in range(max_moves):
+            cx, cy, ct = tx, ty, th
+            moved = False
+            for a in range(-half_steps, half_steps + 1):
+                for i in range(-half_steps, half_steps + 1):
+                    for j in range(-half_steps, half_steps + 1):
+                        if a == 0 and i == 0 and j == 0:
+                            continue
+                        qx, qy, qt = cx + j * dm, cy + i * dm, ct + a * dr
+                        n, sq = _share_at(x, y, px, py, grid, qx, qy, qt, radius_m)
+                        if n > best_n or (n == best_n and sq < best_sq - 1e-12):
+                            best_n, best_sq = n, sq
+                            tx, ty, th = qx, qy, qt
+                            moved = True
+            if not moved:
+                break
+    out = np.empty(3)
+    out[0], out[1], out[2] = tx, ty, th
+    return out, best_n

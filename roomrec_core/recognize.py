@@ -318,6 +318,7 @@ def _finished(
         pose = Pose2(*map(float, p))
         if k < 2:  # the two best by inliers get the exact finish
             pose = fit.polish_pose(lookup, data, pose, radius_m=knobs.radius_m)
+            pose = fit.maximize_share(lookup, data, pose, radius_m=knobs.radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=knobs.radius_m), pose))
     # the exact finish can bring two refined poses to the same optimum: keep the one that
     # matches more of the data (what decide ranks by)

@@ -155,6 +155,7 @@ def scan_segments(
     *,
     max_range_m: float = 8.0,
     range_noise_m: float = 0.004,
+    range_noise_base_m: float = 0.0,
     bearing_noise_rad: float = 0.002,
     tilt_noise_m: float = 0.01,
     blind_spot_prob: float = 0.1,
@@ -180,6 +181,10 @@ def scan_segments(
     range_noise_m : float
         Standard deviation of the range error at 1 m; it grows with the square of
         the range (stereo), e.g. 0.1 m at 5 m with the default.
+    range_noise_base_m : float
+        A range error added to it at every range (a stereo matcher's floor): the
+        standard deviation is ``range_noise_base_m + range_noise_m * max(r, 1 m)^2``;
+        0.1 m and 0.4 / 36 m give 0.1 m near and 0.5 m at 6 m.
     bearing_noise_rad, tilt_noise_m : float
         Bearing error of a segment, and horizontal wobble of its top end.
     blind_spot_prob : float
@@ -200,10 +205,12 @@ def scan_segments(
     ndarray, shape (N, 6)
         ``x1, y1, z1, x2, y2, z2`` in the scan frame, metres, in random order.
     """
-    _check_scan_options(blind_spot_prob, max_range_m, range_noise_m, hallucinations)
+    _check_scan_options(
+        blind_spot_prob, max_range_m, min(range_noise_m, range_noise_base_m), hallucinations
+    )
     room = move_objects(room, rng, moved_objects)
     sight = (max_range_m, camera_height_m, vertical_fov_rad, blind_spot_prob)
-    noise = (range_noise_m, bearing_noise_rad, tilt_noise_m)
+    noise = (range_noise_m, range_noise_base_m, bearing_noise_rad, tilt_noise_m)
     segs = _seen_segments(room, robot_pose, rng, sight, noise)
     segs += _spurious_segments(rng, hallucinations, distractors, room.height_m, max_range_m)
     out = _break(np.vstack(segs), rng, break_prob)
@@ -225,7 +232,7 @@ def _seen_segments(
     robot_pose: Pose2,
     rng: np.random.Generator,
     sight: tuple[float, float, float, float],
-    noise: tuple[float, float, float],
+    noise: tuple[float, float, float, float],
 ) -> list[FloatArray]:
     """The segments of the room's edges that the scan sees (none or one array).
 
@@ -240,7 +247,7 @@ def _seen_segments(
     sight : tuple of float
         ``max_range_m, camera_height_m, vertical_fov_rad, blind_spot_prob``.
     noise : tuple of float
-        ``range_noise_m, bearing_noise_rad, tilt_noise_m``.
+        ``range_noise_m, range_noise_base_m, bearing_noise_rad, tilt_noise_m``.
 
     Returns
     -------
@@ -287,6 +294,7 @@ def _edge_segments(
     spans: FloatArray,
     rng: np.random.Generator,
     range_noise_m: float,
+    range_noise_base_m: float,
     bearing_noise_rad: float,
     tilt_noise_m: float,
 ) -> FloatArray:
@@ -300,7 +308,7 @@ def _edge_segments(
         Their visible bottom and top heights.
     rng : numpy.random.Generator
         Range, bearing, tilt and height noise, drawn in that order.
-    range_noise_m, bearing_noise_rad, tilt_noise_m : float
+    range_noise_m, range_noise_base_m, bearing_noise_rad, tilt_noise_m : float
         As in :func:`scan_segments`.
 
     Returns
@@ -315,7 +323,8 @@ def _edge_segments(
     n_views = np.maximum(np.sum(np.abs(offsets) < VIEW_FOV_RAD / 2, axis=1), 1)
     which = np.repeat(np.arange(len(xy_scan)), n_views)
     r = rng_m[which]
-    r_noisy = r + rng.normal(0.0, 1.0, len(r)) * range_noise_m * np.maximum(r, 1.0) ** 2
+    sigma_m = range_noise_base_m + range_noise_m * np.maximum(r, 1.0) ** 2
+    r_noisy = r + rng.normal(0.0, 1.0, len(r)) * sigma_m
     b = bearing[which] + rng.normal(0.0, bearing_noise_rad, len(r))
     base = np.column_stack([r_noisy * np.cos(b), r_noisy * np.sin(b)])
     top = base + rng.normal(0.0, tilt_noise_m, base.shape)
@@ -385,6 +394,7 @@ def scan(
     *,
     max_range_m: float = 8.0,
     range_noise_m: float = 0.004,
+    range_noise_base_m: float = 0.0,
     bearing_noise_rad: float = 0.002,
     blind_spot_prob: float = 0.1,
     hallucinations: float = 2.0,
@@ -402,6 +412,7 @@ def scan(
         rng,
         max_range_m=max_range_m,
         range_noise_m=range_noise_m,
+        range_noise_base_m=range_noise_base_m,
         bearing_noise_rad=bearing_noise_rad,
         blind_spot_prob=blind_spot_prob,
         hallucinations=hallucinations,
