@@ -280,8 +280,11 @@ def polish_pose(
 
 
 SHARE_SEARCH_HALF_STEPS = 2
-SHARE_SEARCH_LEVELS = 4
+SHARE_SEARCH_LEVELS = 5
 SHARE_SEARCH_MAX_MOVES = 6
+# the first step of each search, in match radii: one cell, to reach a neighbouring optimum;
+# a third of it, to climb the optimum the polish is in
+SHARE_SEARCH_FIRST_STEPS = (1.0, 1.0 / 3.0)
 
 
 def maximize_share(
@@ -300,26 +303,37 @@ def maximize_share(
     Least squares minimizes the distances of the matched pairs, not the number of data
     points matched, which is what the threshold is applied to; on sparse, noisy data the two
     optima differ. This is a pattern search (:func:`roomrec_core.kernels.share_search`) over
-    ``(x, y, theta)`` lattices around the pose, coarsest first: a third of the match radius
-    and the rotation that moves a point at ``reach_m`` by as much, then halved ``levels - 1``
-    times. Counts are exact (:func:`fit_quality`'s ``matched_data_points``), ties go to the
-    least sum of squared distances, and the pose only moves to a strictly better one, so the
-    share at the returned pose is never below the share at ``pose``.
+    ``(x, y, theta)`` lattices of ``(2 half_steps + 1)^3`` poses around the pose, coarsest
+    first, then halved ``levels - 1`` times: twice from the polished pose, first with steps
+    of one match radius (a neighbouring optimum), then of a third of it (the optimum the
+    polish is in), each rotation step moving a point at ``reach_m`` as far as the
+    translation step; the better end wins. Counts are exact (:func:`fit_quality`'s
+    ``matched_data_points``), ties go to the least sum of squared distances, and the pose
+    only moves to a strictly better one, so the share at the returned pose is never below
+    the share at ``pose``.
     """
-    step_m = radius_m / 3.0
-    scales = 0.5 ** np.arange(levels)
-    p, _ = kernels.share_search(
-        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
-        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
-        np.ascontiguousarray(lookup.points_xy[:, 0]),
-        np.ascontiguousarray(lookup.points_xy[:, 1]),
-        np.array([pose.x, pose.y, pose.theta]),
-        float(radius_m),
-        step_m * scales,
-        (step_m / reach_m) * scales,
-        int(half_steps),
-        int(max_moves),
-    )
+    x = np.ascontiguousarray(data_xy[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(data_xy[:, 1], dtype=np.float64)
+    start = np.array([pose.x, pose.y, pose.theta])
+    best, best_n = start, -1
+    for first in SHARE_SEARCH_FIRST_STEPS:
+        scales = first * radius_m * 0.5 ** np.arange(levels)
+        p, n = kernels.share_search(
+            x,
+            y,
+            np.ascontiguousarray(lookup.points_xy[:, 0]),
+            np.ascontiguousarray(lookup.points_xy[:, 1]),
+            (lookup.cell_dist_m.ravel(), lookup.nearest.ravel(), *grid_args(lookup)),
+            start,
+            float(radius_m),
+            scales,
+            scales / reach_m,
+            int(half_steps),
+            int(max_moves),
+        )
+        if n > best_n:
+            best, best_n = p, n
+    p = best
     return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
 
 

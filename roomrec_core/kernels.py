@@ -763,40 +763,78 @@ def _share_at(
     y: FloatArray,
     px: FloatArray,
     py: FloatArray,
-    grid: tuple[np.ndarray, np.ndarray, float, float, int, int],
-    pose_x: float,
-    pose_y: float,
-    theta: float,
+    lookup: tuple[np.ndarray, np.ndarray, float, float, float, int, int],
+    buckets: tuple[np.ndarray, np.ndarray, float, float, int, int],
+    pose: tuple[float, float, float],
     radius_m: float,
+    at_least: int,
 ) -> tuple[int, float]:
-    """Data points (moved by the pose) with a model point closer than ``radius_m`` (exactly
-    :func:`fit_quality`'s ``matched_data``), and the sum of their squared nearest distances."""
-    starts, members, ox, oy, width, height = grid
+    """Data points (moved by ``pose``) with a model point closer than ``radius_m`` (exactly
+    :func:`fit_quality`'s ``matched_data``), and the sum of their squared distances to the
+    model point nearest their lookup cell's centre (a tie-breaker); ``(-1, inf)`` as soon
+    as fewer than ``at_least`` can match.
+
+    A point whose lookup cell lies wholly inside (or outside) the radius of the cell
+    centre's nearest model point is decided by the cell; only cells across the radius look
+    at the model points of the surrounding ``buckets``.
+    """
+    dist, nearest, ox, oy, inv_cell, width, height = lookup
+    starts, members, bx, by, b_width, b_height = buckets
+    half_diag = 0.7072 / inv_cell  # a cell's half diagonal, rounded up
     inv = 1.0 / radius_m
     r2 = radius_m * radius_m
-    c, s = math.cos(theta), math.sin(theta)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
     count = 0
     sq = 0.0
+    spare = len(x) - at_least  # misses allowed
     for i in range(len(x)):
-        mx = c * x[i] - s * y[i] + pose_x
-        my = s * x[i] + c * y[i] + pose_y
-        col = int(math.floor((mx - ox) * inv))
-        row = int(math.floor((my - oy) * inv))
-        if col < 0 or row < 0 or col >= width or row >= height:
+        if i - count > spare:
+            return -1, np.inf
+        mx = c * x[i] - s * y[i] + pose[0]
+        my = s * x[i] + c * y[i] + pose[1]
+        cell = _cell(mx, my, ox, oy, inv_cell, width, height)
+        d_cell = dist[cell]
+        if d_cell - half_diag >= radius_m:
             continue
-        best = r2
-        for rr in range(max(row - 1, 0), min(row + 2, height)):
-            for cc in range(max(col - 1, 0), min(col + 2, width)):
-                b = rr * width + cc
-                for m in range(starts[b], starts[b + 1]):
-                    k = members[m]
-                    d2 = (px[k] - mx) ** 2 + (py[k] - my) ** 2
-                    if d2 < best:
-                        best = d2
-        if best < r2:
-            count += 1
-            sq += best
+        if d_cell + half_diag >= radius_m and not _within(
+            mx, my, px, py, starts, members, bx, by, b_width, b_height, inv, r2
+        ):
+            continue
+        k = nearest[cell]
+        count += 1
+        sq += (px[k] - mx) ** 2 + (py[k] - my) ** 2
     return count, sq
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _within(
+    mx: float,
+    my: float,
+    px: FloatArray,
+    py: FloatArray,
+    starts: np.ndarray,
+    members: np.ndarray,
+    bx: float,
+    by: float,
+    b_width: int,
+    b_height: int,
+    inv: float,
+    r2: float,
+) -> bool:
+    """Whether a model point is closer than ``sqrt(r2)`` to ``(mx, my)`` (buckets of
+    :func:`_buckets`, of size ``1 / inv``)."""
+    col = int(math.floor((mx - bx) * inv))
+    row = int(math.floor((my - by) * inv))
+    if col < 0 or row < 0 or col >= b_width or row >= b_height:
+        return False
+    for rr in range(max(row - 1, 0), min(row + 2, b_height)):
+        for cc in range(max(col - 1, 0), min(col + 2, b_width)):
+            b = rr * b_width + cc
+            for m in range(starts[b], starts[b + 1]):
+                k = members[m]
+                if (px[k] - mx) ** 2 + (py[k] - my) ** 2 < r2:
+                    return True
+    return False
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -805,6 +843,7 @@ def share_search(
     y: FloatArray,
     px: FloatArray,
     py: FloatArray,
+    lookup: tuple[np.ndarray, np.ndarray, float, float, float, int, int],
     pose: FloatArray,
     radius_m: float,
     steps_m: FloatArray,
@@ -814,15 +853,16 @@ def share_search(
 ) -> tuple[FloatArray, int]:
     """Pattern search for the pose matching the most data points (:func:`_share_at`).
 
-    At each scale ``(steps_m[k], steps_rad[k])``, every pose of the ``(2 half_steps + 1)^3``
-    lattice around the current one is evaluated; the search moves to the best one (most
-    matched data points, then the least sum of their squared distances) while that
-    improves, at most ``max_moves`` times, then goes to the next (finer) scale. Returns the
-    pose (3,), angle not wrapped, and its matched count.
+    ``lookup`` is a :class:`~roomrec_core.fit.ModelLookup`'s ``cell_dist_m`` and
+    ``nearest`` (flat) and grid geometry. At each scale ``(steps_m[k], steps_rad[k])``,
+    every pose of the ``(2 half_steps + 1)^3`` lattice around the current one is evaluated;
+    the search moves to the best one (most matched data points, then the least sum of
+    squared distances) while that improves, at most ``max_moves`` times, then goes to the
+    next (finer) scale. Returns the pose (3,), angle not wrapped, and its matched count.
     """
-    grid = _buckets(px, py, radius_m)
+    buckets = _buckets(px, py, radius_m)
     tx, ty, th = pose[0], pose[1], pose[2]
-    best_n, best_sq = _share_at(x, y, px, py, grid, tx, ty, th, radius_m)
+    best_n, best_sq = _share_at(x, y, px, py, lookup, buckets, (tx, ty, th), radius_m, 0)
     for level in range(len(steps_m)):
         dm, dr = steps_m[level], steps_rad[level]
         for _ in range(max_moves):
@@ -833,11 +873,11 @@ def share_search(
                     for j in range(-half_steps, half_steps + 1):
                         if a == 0 and i == 0 and j == 0:
                             continue
-                        qx, qy, qt = cx + j * dm, cy + i * dm, ct + a * dr
-                        n, sq = _share_at(x, y, px, py, grid, qx, qy, qt, radius_m)
+                        q = (cx + j * dm, cy + i * dm, ct + a * dr)
+                        n, sq = _share_at(x, y, px, py, lookup, buckets, q, radius_m, best_n)
                         if n > best_n or (n == best_n and sq < best_sq - 1e-12):
                             best_n, best_sq = n, sq
-                            tx, ty, th = qx, qy, qt
+                            tx, ty, th = q
                             moved = True
             if not moved:
                 break
