@@ -285,6 +285,7 @@ SHARE_SEARCH_MAX_MOVES = 6
 # the first step of each search, in match radii: one cell, to reach a neighbouring optimum;
 # a third of it, to climb the optimum the polish is in
 SHARE_SEARCH_FIRST_STEPS = (1.0, 1.0 / 3.0)
+SHARE_SEARCH_CONFIDENCE_Z = 3.0
 
 
 def maximize_share(
@@ -297,6 +298,7 @@ def maximize_share(
     levels: int = SHARE_SEARCH_LEVELS,
     half_steps: int = SHARE_SEARCH_HALF_STEPS,
     max_moves: int = SHARE_SEARCH_MAX_MOVES,
+    confidence_z: float = SHARE_SEARCH_CONFIDENCE_Z,
 ) -> Pose2:
     """The pose near ``pose`` that matches the most data points: the memo's quantity.
 
@@ -315,6 +317,7 @@ def maximize_share(
     x = np.ascontiguousarray(data_xy[:, 0], dtype=np.float64)
     y = np.ascontiguousarray(data_xy[:, 1], dtype=np.float64)
     start = np.array([pose.x, pose.y, pose.theta])
+    bound_m, bound_rad = pose_confidence(lookup, data_xy, pose, radius_m=radius_m)
     best, best_n = start, -1
     for first in SHARE_SEARCH_FIRST_STEPS:
         scales = first * radius_m * 0.5 ** np.arange(levels)
@@ -330,11 +333,31 @@ def maximize_share(
             scales / reach_m,
             int(half_steps),
             int(max_moves),
+            confidence_z * bound_m,
+            confidence_z * bound_rad,
         )
         if n > best_n:
             best, best_n = p, n
     p = best
     return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
+
+
+def pose_confidence(
+    lookup: ModelLookup, data_xy: FloatArray, pose: Pose2, *, radius_m: float
+) -> tuple[float, float]:
+    """Standard errors of a least-squares pose, translation (m, per axis) and rotation (rad).
+
+    The residual spread ``sigma`` of the matched pairs over the square root of their number
+    ``n`` for the translation, and over ``sqrt(n)`` times the data's spread about its centroid
+    for the rotation (the textbook errors of a rigid fit with isotropic noise).
+    """
+    q = fit_quality(lookup, data_xy, pose, radius_m=radius_m)
+    if q.matched_model_points < 3 or not math.isfinite(q.variance_m2):
+        return radius_m, radius_m / max(float(np.max(np.hypot(data_xy[:, 0], data_xy[:, 1]))), 1.0)
+    sigma = math.sqrt(q.variance_m2)
+    n = q.matched_model_points
+    spread = float(np.sqrt(np.mean(np.sum((data_xy - data_xy.mean(axis=0)) ** 2, axis=1))))
+    return sigma / math.sqrt(n), sigma / (math.sqrt(n) * max(spread, 1e-3))
 
 
 @dataclass(frozen=True)

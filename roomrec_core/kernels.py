@@ -850,6 +850,8 @@ def share_search(
     steps_rad: FloatArray,
     half_steps: int,
     max_moves: int,
+    bound_m: float,
+    bound_rad: float,
 ) -> tuple[FloatArray, int]:
     """Pattern search for the pose matching the most data points (:func:`_share_at`).
 
@@ -858,7 +860,9 @@ def share_search(
     every pose of the ``(2 half_steps + 1)^3`` lattice around the current one is evaluated;
     the search moves to the best one (most matched data points, then the least sum of
     squared distances) while that improves, at most ``max_moves`` times, then goes to the
-    next (finer) scale. Returns the pose (3,), angle not wrapped, and its matched count.
+    next (finer) scale. Poses farther from ``pose`` than ``bound_m`` in x or y, or
+    ``bound_rad`` in angle, are not considered. Returns the pose (3,), angle not wrapped,
+    and its matched count.
     """
     buckets = _buckets(px, py, radius_m)
     tx, ty, th = pose[0], pose[1], pose[2]
@@ -874,6 +878,12 @@ def share_search(
                         if a == 0 and i == 0 and j == 0:
                             continue
                         q = (cx + j * dm, cy + i * dm, ct + a * dr)
+                        if (
+                            abs(q[0] - pose[0]) > bound_m
+                            or abs(q[1] - pose[1]) > bound_m
+                            or abs(q[2] - pose[2]) > bound_rad
+                        ):
+                            continue
                         n, sq = _share_at(x, y, px, py, lookup, buckets, q, radius_m, best_n)
                         if n > best_n or (n == best_n and sq < best_sq - 1e-12):
                             best_n, best_sq = n, sq

@@ -51,6 +51,15 @@ from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_
 
 DecideFn = Callable[[Mapping[int, RoomModel], FloatArray, float], Decision]
 
+# The scans' range error (roomrec_core.sim.scan): standard deviation
+# ``range_noise_base_m + range_noise_m * max(r, 1 m)^2``. "gentle": 0.004 m at 1 m, 0.14 m at
+# 6 m; "stereo": what a stereo matcher of the memo's kind gives, about 0.1 m near and 0.5 m
+# at 6 m (as the memo's Room 914 data).
+NOISE_MODELS: dict[str, dict[str, float]] = {
+    "gentle": {"range_noise_m": 0.004, "range_noise_base_m": 0.0},
+    "stereo": {"range_noise_m": 0.4 / 36.0, "range_noise_base_m": 0.1},
+}
+
 MEMO_FALSE_NEGATIVE_RATE = 0.10
 MEMO_FALSE_POSITIVE_RATE = 0.0
 
@@ -150,6 +159,8 @@ class PaperResult:
         The recognition threshold (share of data points matched).
     seed : int
         The seed the rooms and scans were drawn from.
+    noise : str
+        The scans' range error (a key of :data:`NOISE_MODELS`).
     """
 
     similar: tuple[Tally, ...]
@@ -158,6 +169,7 @@ class PaperResult:
     threshold: float
     seed: int
     weighted: tuple[Tally, ...] = ()
+    noise: str = "gentle"
 
     @property
     def trials(self) -> int:
@@ -204,7 +216,8 @@ class PaperSetup:
     Sizes in metres; the memo's rooms 914 and 913 have similar dimensions, the third
     room another size and shape. The pose-error limits are the project's
     (:mod:`roomrec_eval.truth`) unless set here. ``weighted_min_weight``: the low-weight
-    elimination of the weighted models (2: points seen only once are dropped).
+    elimination of the weighted models (2: points seen only once are dropped). ``noise``:
+    the scans' range error, a key of :data:`NOISE_MODELS`.
     """
 
     n_first: int = 11
@@ -216,6 +229,11 @@ class PaperSetup:
     max_pose_error_m: float = MAX_ERROR_M
     max_pose_error_rad: float = MAX_ERROR_RAD
     weighted_min_weight: float = 2.0
+    noise: str = "gentle"
+
+    def __post_init__(self) -> None:
+        if self.noise not in NOISE_MODELS:
+            raise ValueError(f"noise must be one of {sorted(NOISE_MODELS)}, got {self.noise!r}")
 
 
 DEFAULT_SETUP = PaperSetup()
@@ -406,7 +424,7 @@ def _data_sets(
             pose = random_pose_in(room, rng)
             labels.append(room.name)
             poses.append(pose)
-            scans.append(scan(room, pose, rng))
+            scans.append(scan(room, pose, rng, **NOISE_MODELS[setup.noise]))
     return labels, poses, scans
 
 
@@ -479,7 +497,8 @@ def run_paper_experiment(
         for t in range(trials)
     ]
     similar, novel, third_own, built = (tuple(group) for group in zip(*tallies, strict=True))
-    return PaperResult(similar, novel, third_own, threshold, seed, built if weighted else ())
+    built_or_none = built if weighted else ()
+    return PaperResult(similar, novel, third_own, threshold, seed, built_or_none, setup.noise)
 
 
 def _pct(x: float) -> str:
@@ -508,7 +527,7 @@ def _memo_table(result: PaperResult) -> list[str]:
     n_pairs = memo_tests.pairs_same + memo_tests.pairs_other
     return [
         f"Memo 1186 experiment on simulated rooms: {result.trials} trials, seed {result.seed}, "
-        f"threshold {result.threshold:.2f}",
+        f"threshold {result.threshold:.2f}, {result.noise} range noise",
         "rooms 914 and 913 of similar size, 11 + 6 data sets each against the other 16; "
         "a third room of another size",
         "",
@@ -583,6 +602,13 @@ def add_parser(sub: Any) -> None:
         "--threshold", type=float, default=0.7, help="share of data points matched (default 0.70)"
     )
     p.add_argument(
+        "--noise",
+        choices=sorted(NOISE_MODELS),
+        default="gentle",
+        help="the scans' range error: gentle (0.14 m at 6 m, the default) or stereo "
+        "(0.1 m near, 0.5 m at 6 m, as the memo's data)",
+    )
+    p.add_argument(
         "--weighted",
         action="store_true",
         help="also test against weighted models built up over time (memo, Section 8; slower)",
@@ -592,7 +618,11 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     result = run_paper_experiment(
-        trials=args.trials, seed=args.seed, threshold=args.threshold, weighted=args.weighted
+        trials=args.trials,
+        seed=args.seed,
+        threshold=args.threshold,
+        setup=PaperSetup(noise=args.noise),
+        weighted=args.weighted,
     )
     print(format_table(result))
     return 0 if result.total.false_positives == 0 else 1
