@@ -66,6 +66,10 @@ class RecognitionConfig:
     slide_ratio : float
         The winner's fit slid away by more than ``same_pose_m`` scoring this share of it
         makes the outcome ambiguous (a corridor).
+    maximize_share : bool
+        Fit with ``match``'s share search (``match_hypotheses(maximize_share=True)``). Off:
+        on the four real logs it raised wrong places' shares more than the right ones'
+        (more ambiguous answers, one false recognition in aces; see the README).
     """
 
     threshold: float = 0.7
@@ -76,6 +80,7 @@ class RecognitionConfig:
     same_pose_m: float = 0.5
     same_pose_rad: float = math.radians(5.0)
     slide_ratio: float = 0.85
+    maximize_share: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold <= 1.0:
@@ -181,6 +186,7 @@ class _Knobs(NamedTuple):
     distinct_rad: float
     min_fraction: float
     max_optima: int
+    maximize_share: bool
 
 
 def match_hypotheses(
@@ -198,6 +204,7 @@ def match_hypotheses(
     max_optima: int = 4,
     data_lines: align.Lines | None = None,
     data_are_cells: bool = False,
+    maximize_share: bool = False,
 ) -> tuple[Match, ...]:
     """Every distinct local optimum of the fit of ``model`` to the data, best first.
 
@@ -221,6 +228,10 @@ def match_hypotheses(
         twice the radius, or no refined fit reaches 90 % of it: the fit cannot reach it.
     data_lines : Lines, optional
         The data's Hough lines when already computed (``decide``: one data set, many rooms).
+    maximize_share : bool
+        After the least-squares polish, move the two best fits to the pose near them that
+        matches the most data points (:func:`roomrec_core.fit.maximize_share`); their share
+        and pose are then that pose's.
 
     Returns
     -------
@@ -237,7 +248,7 @@ def match_hypotheses(
         return ()
     lookup = fit.model_lookup(model)
     search = (radius_m, n_guesses, min_line_guesses, n_vote_rotations, prescore_points)
-    knobs = _Knobs(*search, distinct_m, distinct_rad, min_fraction, max_optima)
+    knobs = _Knobs(*search, distinct_m, distinct_rad, min_fraction, max_optima, maximize_share)
     start = _ranked_guesses(model, lookup, data, data_lines, knobs)
     return () if start is None else _optima(lookup, data, start, knobs)
 
@@ -318,7 +329,8 @@ def _finished(
         pose = Pose2(*map(float, p))
         if k < 2:  # the two best by inliers get the exact finish
             pose = fit.polish_pose(lookup, data, pose, radius_m=knobs.radius_m)
-            pose = fit.maximize_share(lookup, data, pose, radius_m=knobs.radius_m)
+            if knobs.maximize_share:
+                pose = fit.maximize_share(lookup, data, pose, radius_m=knobs.radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=knobs.radius_m), pose))
     # the exact finish can bring two refined poses to the same optimum: keep the one that
     # matches more of the data (what decide ranks by)
@@ -338,6 +350,7 @@ def match(
     data_points_xy: ArrayLike,
     *,
     radius_m: float = DEFAULT_RECOGNITION.radius_m,
+    maximize_share: bool = True,
 ) -> Match | None:
     """Fit ``model`` to the data; ``None`` when no alignment could be formed.
 
@@ -349,13 +362,20 @@ def match(
         Data points in the scan frame, metres (reduced to one point per occupied cell).
     radius_m : float
         Match radius of a model-data pair.
+    maximize_share : bool
+        After the least-squares polish, search the pose's neighbourhood (its 3-sigma
+        confidence box) for the pose matching the most data points, the quantity the
+        memo's threshold is applied to (:func:`roomrec_core.fit.maximize_share`); the
+        reported pose and share are that pose's.
 
     Returns
     -------
     Match or None
         The best fit by the memo's rule; ``Match.pose`` maps data into the model frame.
     """
-    found = match_hypotheses(model, data_points_xy, radius_m=radius_m)
+    found = match_hypotheses(
+        model, data_points_xy, radius_m=radius_m, maximize_share=maximize_share
+    )
     return found[0] if found else None
 
 
@@ -479,6 +499,7 @@ def _all_fits(
             min_fraction=0.8 * config.threshold,
             data_lines=data_lines,
             data_are_cells=True,
+            maximize_share=config.maximize_share,
         )
         for m in found:
             hyps.append(_Hypothesis(rid, m, _predicted_view(model, m.pose, data, 2 * cell)))

@@ -45,7 +45,7 @@ import numpy as np
 
 from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.model import RoomModel, merge_scan, prune
-from roomrec_core.recognize import Decision, decide, match
+from roomrec_core.recognize import Decision, RecognitionConfig, decide, match
 from roomrec_core.sim import SimRoom, make_room, random_pose_in, scan
 from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_error
 
@@ -609,11 +609,25 @@ def add_parser(sub: Any) -> None:
         "(0.1 m near, 0.5 m at 6 m, as the memo's data)",
     )
     p.add_argument(
+        "--maximize-share",
+        action="store_true",
+        help="decide with match's share search (RecognitionConfig.maximize_share; off by "
+        "default: see the README)",
+    )
+    p.add_argument(
         "--weighted",
         action="store_true",
         help="also test against weighted models built up over time (memo, Section 8; slower)",
     )
     p.set_defaults(func=run)
+
+
+def _decide_maximizing(
+    candidates: Mapping[int, RoomModel], data_points_xy: FloatArray, threshold: float
+) -> Decision:
+    """``decide`` with the share search of ``match`` on its fits."""
+    config = RecognitionConfig(threshold=threshold, maximize_share=True)
+    return decide(candidates, data_points_xy, config=config)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -622,6 +636,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         threshold=args.threshold,
         setup=PaperSetup(noise=args.noise),
+        decide_fn=_decide_maximizing if args.maximize_share else decide,
         weighted=args.weighted,
     )
     print(format_table(result))
