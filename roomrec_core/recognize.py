@@ -430,6 +430,7 @@ def decide(
     same_pose_m: float = DEFAULT_RECOGNITION.same_pose_m,
     same_pose_rad: float = DEFAULT_RECOGNITION.same_pose_rad,
     slide_ratio: float = DEFAULT_RECOGNITION.slide_ratio,
+    maximize_share: bool = DEFAULT_RECOGNITION.maximize_share,
     config: RecognitionConfig | None = None,
 ) -> Decision:
     """Recognize the data among ``candidates`` (room id -> model); the steps are in the
@@ -442,7 +443,7 @@ def decide(
     data_points_xy : array_like, shape (N, 2)
         Data points in the scan frame, metres.
     threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m, \
-same_pose_rad, slide_ratio
+same_pose_rad, slide_ratio, maximize_share
         The knobs, as described in :class:`RecognitionConfig` (and with its defaults).
     config : RecognitionConfig, optional
         Every knob at once; the separate arguments must then be left at their defaults
@@ -455,7 +456,7 @@ same_pose_rad, slide_ratio
         its rivals predict different features (where the robot should look).
     """
     knobs = (threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m)
-    loose = RecognitionConfig(*knobs, same_pose_rad, slide_ratio)
+    loose = RecognitionConfig(*knobs, same_pose_rad, slide_ratio, maximize_share)
     if config is None:
         config = loose
     elif loose != DEFAULT_RECOGNITION:
