@@ -738,7 +738,7 @@ def pair_counts(
 @njit(cache=True, nogil=True, error_model="numpy")
 def _buckets(
     px: FloatArray, py: FloatArray, size_m: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, int, int]:
+) -> tuple[np.ndarray, np.ndarray, float, float, int, int]:
     """The points bucketed on a ``size_m`` grid as compressed rows: ``starts`` (one per
     bucket and one past the end) into ``members`` (point indices), the grid's lower-left
     corner and its width and height in buckets (one empty bucket all around)."""

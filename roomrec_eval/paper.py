@@ -424,7 +424,16 @@ def _data_sets(
             pose = random_pose_in(room, rng)
             labels.append(room.name)
             poses.append(pose)
-            scans.append(scan(room, pose, rng, **NOISE_MODELS[setup.noise]))
+            noise = NOISE_MODELS[setup.noise]
+            scans.append(
+                scan(
+                    room,
+                    pose,
+                    rng,
+                    range_noise_m=noise["range_noise_m"],
+                    range_noise_base_m=noise["range_noise_base_m"],
+                )
+            )
     return labels, poses, scans
 
 
