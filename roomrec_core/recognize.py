@@ -229,9 +229,7 @@ def match_hypotheses(
     data_lines : Lines, optional
         The data's Hough lines when already computed (``decide``: one data set, many rooms).
     maximize_share : bool
-        After the least-squares polish, move the two best fits to the pose near them that
-        matches the most data points (:func:`roomrec_core.fit.maximize_share`); their share
-        and pose are then that pose's.
+        Move the two best fits to the nearby pose matching most data (``fit.maximize_share``).
 
     Returns
     -------

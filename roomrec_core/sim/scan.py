@@ -178,13 +178,8 @@ def scan_segments(
         The only source of randomness.
     max_range_m : float
         Edges farther than this are not seen.
-    range_noise_m : float
-        Standard deviation of the range error at 1 m; it grows with the square of
-        the range (stereo), e.g. 0.1 m at 5 m with the default.
-    range_noise_base_m : float
-        A range error added to it at every range (a stereo matcher's floor): the
-        standard deviation is ``range_noise_base_m + range_noise_m * max(r, 1 m)^2``;
-        0.1 m and 0.4 / 36 m give 0.1 m near and 0.5 m at 6 m.
+    range_noise_m, range_noise_base_m : float
+        Range error's standard deviation: ``range_noise_base_m + range_noise_m * max(r, 1)^2``.
     bearing_noise_rad, tilt_noise_m : float
         Bearing error of a segment, and horizontal wobble of its top end.
     blind_spot_prob : float
@@ -205,12 +200,10 @@ def scan_segments(
     ndarray, shape (N, 6)
         ``x1, y1, z1, x2, y2, z2`` in the scan frame, metres, in random order.
     """
-    _check_scan_options(
-        blind_spot_prob, max_range_m, min(range_noise_m, range_noise_base_m), hallucinations
-    )
+    noise = (range_noise_m, range_noise_base_m, bearing_noise_rad, tilt_noise_m)
+    _check_scan_options(blind_spot_prob, max_range_m, min(noise[:2]), hallucinations)
     room = move_objects(room, rng, moved_objects)
     sight = (max_range_m, camera_height_m, vertical_fov_rad, blind_spot_prob)
-    noise = (range_noise_m, range_noise_base_m, bearing_noise_rad, tilt_noise_m)
     segs = _seen_segments(room, robot_pose, rng, sight, noise)
     segs += _spurious_segments(rng, hallucinations, distractors, room.height_m, max_range_m)
     out = _break(np.vstack(segs), rng, break_prob)

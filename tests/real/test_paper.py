@@ -82,3 +82,16 @@ def test_memo_experiment_misses_at_most_5_percent(five_trials: PaperResult) -> N
 def test_weighted_models_built_over_time_miss_at_most_5_percent(five_trials: PaperResult) -> None:
     # The memo, Section 8: the error rates are even lower with weighted models.
     assert five_trials.weighted_total.false_negative_rate <= 0.05
+
+
+def test_stereo_noise_makes_no_false_recognition() -> None:
+    # `--noise stereo` (0.1 m near, 0.5 m at 6 m): misses many (see the README), never wrong
+    result = run_paper_experiment(trials=1, seed=0, setup=PaperSetup(noise="stereo"))
+    assert result.noise == "stereo"
+    assert result.total.false_positives == 0
+    assert result.similar_total.queries == 17
+
+
+def test_an_unknown_noise_model_is_refused() -> None:
+    with pytest.raises(ValueError, match="noise"):
+        PaperSetup(noise="laser")
