@@ -71,6 +71,10 @@ class RecognitionConfig:
     slide_ratio : float
         The winner's fit slid away by more than ``same_pose_m`` scoring this share of it
         makes the outcome ambiguous (a corridor).
+    maximize_share : bool
+        Fit with ``match``'s share search (``match_hypotheses(maximize_share=True)``). Off:
+        on the four real logs it raised wrong places' shares more than the right ones'
+        (more ambiguous answers, one false recognition in aces; see the README).
     """
 
     threshold: float = 0.7
@@ -81,6 +85,7 @@ class RecognitionConfig:
     same_pose_m: float = 0.5
     same_pose_rad: float = math.radians(5.0)
     slide_ratio: float = 0.85
+    maximize_share: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold <= 1.0:
@@ -192,6 +197,7 @@ class _Knobs(NamedTuple):
     distinct_rad: float
     min_fraction: float
     max_optima: int
+    maximize_share: bool
 
 
 def match_hypotheses(
@@ -209,6 +215,7 @@ def match_hypotheses(
     max_optima: int = 4,
     data_lines: align.Lines | None = None,
     data_are_cells: bool = False,
+    maximize_share: bool = False,
 ) -> tuple[Match, ...]:
     """Every distinct local optimum of the fit of ``model`` to the data, best first.
 
@@ -232,6 +239,8 @@ def match_hypotheses(
         twice the radius, or no refined fit reaches 90 % of it: the fit cannot reach it.
     data_lines : Lines, optional
         The data's Hough lines when already computed (``decide``: one data set, many rooms).
+    maximize_share : bool
+        Move the two best fits to the nearby pose matching most data (``fit.maximize_share``).
 
     Returns
     -------
@@ -248,7 +257,7 @@ def match_hypotheses(
         return ()
     lookup = fit.model_lookup(model)
     search = (radius_m, n_guesses, min_line_guesses, n_vote_rotations, prescore_points)
-    knobs = _Knobs(*search, distinct_m, distinct_rad, min_fraction, max_optima)
+    knobs = _Knobs(*search, distinct_m, distinct_rad, min_fraction, max_optima, maximize_share)
     start = _ranked_guesses(model, lookup, data, data_lines, knobs)
     return () if start is None else _optima(lookup, data, start, knobs)
 
@@ -329,6 +338,8 @@ def _finished(
         pose = Pose2(*map(float, p))
         if k < 2:  # the two best by inliers get the exact finish
             pose = fit.polish_pose(lookup, data, pose, radius_m=knobs.radius_m)
+            if knobs.maximize_share:
+                pose = fit.maximize_share(lookup, data, pose, radius_m=knobs.radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=knobs.radius_m), pose))
     # the exact finish can bring two refined poses to the same optimum: keep the one that
     # matches more of the data (what decide ranks by)
@@ -348,6 +359,7 @@ def match(
     data_points_xy: ArrayLike,
     *,
     radius_m: float = DEFAULT_RECOGNITION.radius_m,
+    maximize_share: bool = True,
 ) -> Match | None:
     """Fit ``model`` to the data; ``None`` when no alignment could be formed.
 
@@ -359,13 +371,20 @@ def match(
         Data points in the scan frame, metres (reduced to one point per occupied cell).
     radius_m : float
         Match radius of a model-data pair.
+    maximize_share : bool
+        After the least-squares polish, search the pose's neighbourhood (its 3-sigma
+        confidence box) for the pose matching the most data points, the quantity the
+        memo's threshold is applied to (:func:`roomrec_core.fit.maximize_share`); the
+        reported pose and share are that pose's.
 
     Returns
     -------
     Match or None
         The best fit by the memo's rule; ``Match.pose`` maps data into the model frame.
     """
-    found = match_hypotheses(model, data_points_xy, radius_m=radius_m)
+    found = match_hypotheses(
+        model, data_points_xy, radius_m=radius_m, maximize_share=maximize_share
+    )
     return found[0] if found else None
 
 
@@ -420,6 +439,7 @@ def decide(
     same_pose_m: float = DEFAULT_RECOGNITION.same_pose_m,
     same_pose_rad: float = DEFAULT_RECOGNITION.same_pose_rad,
     slide_ratio: float = DEFAULT_RECOGNITION.slide_ratio,
+    maximize_share: bool = DEFAULT_RECOGNITION.maximize_share,
     config: RecognitionConfig | None = None,
 ) -> Decision:
     """Recognize the data among ``candidates`` (room id -> model); the steps are in the
@@ -432,7 +452,7 @@ def decide(
     data_points_xy : array_like, shape (N, 2)
         Data points in the scan frame, metres.
     threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m, \
-same_pose_rad, slide_ratio
+same_pose_rad, slide_ratio, maximize_share
         The knobs, as described in :class:`RecognitionConfig` (and with its defaults).
     config : RecognitionConfig, optional
         Every knob at once; the separate arguments must then be left at their defaults
@@ -445,7 +465,7 @@ same_pose_rad, slide_ratio
         its rivals predict different features (where the robot should look).
     """
     knobs = (threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m)
-    loose = RecognitionConfig(*knobs, same_pose_rad, slide_ratio)
+    loose = RecognitionConfig(*knobs, same_pose_rad, slide_ratio, maximize_share)
     if config is None:
         config = loose
     elif loose != DEFAULT_RECOGNITION:
@@ -489,6 +509,7 @@ def _all_fits(
             min_fraction=0.8 * config.threshold,
             data_lines=data_lines,
             data_are_cells=True,
+            maximize_share=config.maximize_share,
         )
         for m in found:
             m = viewpoint_scored(model, m, data, radius_m=config.radius_m)

@@ -49,6 +49,7 @@ from roomrec_core.model import RoomModel, merge_scan, prune
 from roomrec_core.recognize import (
     DEFAULT_RECOGNITION,
     Decision,
+    RecognitionConfig,
     decide,
     match,
     viewpoint_scored,
@@ -57,6 +58,15 @@ from roomrec_core.sim import SimRoom, make_room, random_pose_in, scan
 from roomrec_eval.truth import MAX_ERROR_M, MAX_ERROR_RAD, error_is_wrong, pose_error
 
 DecideFn = Callable[[Mapping[int, RoomModel], FloatArray, float], Decision]
+
+# The scans' range error (roomrec_core.sim.scan): standard deviation
+# ``range_noise_base_m + range_noise_m * max(r, 1 m)^2``. "gentle": 0.004 m at 1 m, 0.14 m at
+# 6 m; "stereo": what a stereo matcher of the memo's kind gives, about 0.1 m near and 0.5 m
+# at 6 m (as the memo's Room 914 data).
+NOISE_MODELS: dict[str, dict[str, float]] = {
+    "gentle": {"range_noise_m": 0.004, "range_noise_base_m": 0.0},
+    "stereo": {"range_noise_m": 0.4 / 36.0, "range_noise_base_m": 0.1},
+}
 
 MEMO_FALSE_NEGATIVE_RATE = 0.10
 MEMO_FALSE_POSITIVE_RATE = 0.0
@@ -157,6 +167,8 @@ class PaperResult:
         The recognition threshold (share of data points matched).
     seed : int
         The seed the rooms and scans were drawn from.
+    noise : str
+        The scans' range error (a key of :data:`NOISE_MODELS`).
     """
 
     similar: tuple[Tally, ...]
@@ -165,6 +177,7 @@ class PaperResult:
     threshold: float
     seed: int
     weighted: tuple[Tally, ...] = ()
+    noise: str = "gentle"
 
     @property
     def trials(self) -> int:
@@ -215,6 +228,7 @@ class PaperSetup:
     ``viewpoints``: the models know where their data sets were taken (each from one spot),
     and ``decide`` takes each fit's share over what either side could have seen
     (:func:`roomrec_core.recognize.viewpoint_scored`; the weighted models' merge gate too).
+    ``noise``: the scans' range error, a key of :data:`NOISE_MODELS`.
     """
 
     n_first: int = 11
@@ -227,6 +241,11 @@ class PaperSetup:
     max_pose_error_rad: float = MAX_ERROR_RAD
     weighted_min_weight: float = 2.0
     viewpoints: bool = False
+    noise: str = "gentle"
+
+    def __post_init__(self) -> None:
+        if self.noise not in NOISE_MODELS:
+            raise ValueError(f"noise must be one of {sorted(NOISE_MODELS)}, got {self.noise!r}")
 
 
 DEFAULT_SETUP = PaperSetup()
@@ -420,7 +439,16 @@ def _data_sets(
             pose = random_pose_in(room, rng)
             labels.append(room.name)
             poses.append(pose)
-            scans.append(scan(room, pose, rng))
+            noise = NOISE_MODELS[setup.noise]
+            scans.append(
+                scan(
+                    room,
+                    pose,
+                    rng,
+                    range_noise_m=noise["range_noise_m"],
+                    range_noise_base_m=noise["range_noise_base_m"],
+                )
+            )
     return labels, poses, scans
 
 
@@ -494,7 +522,8 @@ def run_paper_experiment(
         for t in range(trials)
     ]
     similar, novel, third_own, built = (tuple(group) for group in zip(*tallies, strict=True))
-    return PaperResult(similar, novel, third_own, threshold, seed, built if weighted else ())
+    built_or_none = built if weighted else ()
+    return PaperResult(similar, novel, third_own, threshold, seed, built_or_none, setup.noise)
 
 
 def _pct(x: float) -> str:
@@ -523,7 +552,7 @@ def _memo_table(result: PaperResult) -> list[str]:
     n_pairs = memo_tests.pairs_same + memo_tests.pairs_other
     return [
         f"Memo 1186 experiment on simulated rooms: {result.trials} trials, seed {result.seed}, "
-        f"threshold {result.threshold:.2f}",
+        f"threshold {result.threshold:.2f}, {result.noise} range noise",
         "rooms 914 and 913 of similar size, 11 + 6 data sets each against the other 16; "
         "a third room of another size",
         "",
@@ -598,6 +627,19 @@ def add_parser(sub: Any) -> None:
         "--threshold", type=float, default=0.7, help="share of data points matched (default 0.70)"
     )
     p.add_argument(
+        "--noise",
+        choices=sorted(NOISE_MODELS),
+        default="gentle",
+        help="the scans' range error: gentle (0.14 m at 6 m, the default) or stereo "
+        "(0.1 m near, 0.5 m at 6 m, as the memo's data)",
+    )
+    p.add_argument(
+        "--maximize-share",
+        action="store_true",
+        help="decide with match's share search (RecognitionConfig.maximize_share; off by "
+        "default: see the README)",
+    )
+    p.add_argument(
         "--weighted",
         action="store_true",
         help="also test against weighted models built up over time (memo, Section 8; slower)",
@@ -610,13 +652,22 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _decide_maximizing(
+    candidates: Mapping[int, RoomModel], data_points_xy: FloatArray, threshold: float
+) -> Decision:
+    """``decide`` with the share search of ``match`` on its fits."""
+    config = RecognitionConfig(threshold=threshold, maximize_share=True)
+    return decide(candidates, data_points_xy, config=config)
+
+
 def run(args: argparse.Namespace) -> int:
     result = run_paper_experiment(
         trials=args.trials,
         seed=args.seed,
         threshold=args.threshold,
+        setup=PaperSetup(viewpoints=args.viewpoints, noise=args.noise),
+        decide_fn=_decide_maximizing if args.maximize_share else decide,
         weighted=args.weighted,
-        setup=PaperSetup(viewpoints=args.viewpoints),
     )
     print(format_table(result))
     return 0 if result.total.false_positives == 0 else 1
