@@ -14,7 +14,8 @@ Two models ``a`` and ``b`` are duplicates when
 3. the two fits agree: ``a_from_b`` composed with ``b_from_a`` is the identity within
    ``max_pose_disagreement_m`` and ``max_angle_disagreement_rad``;
 4. what each should have seen of the other is there: of the points of one model
-   that the other's scan had an open line of sight to (see ``_view_agreement``), at
+   that the other's scan had an open line of sight to (see
+   :func:`roomrec_core.same_place.view_agreement`), at
    least ``min_view_agreement`` have a partner. This is the negative evidence the
    match score alone lacks: two rooms of the same shape match well on their walls,
    but their clutter differs.
@@ -62,13 +63,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import partial
 
-import numpy as np
-from scipy.spatial import cKDTree
-
-from roomrec_core.geometry import FloatArray, Pose2, wrap_angle
+from roomrec_core.geometry import Pose2, wrap_angle
 from roomrec_core.index import prerank
 from roomrec_core.model import DEFAULT_CONFIG, MaintenanceConfig, RoomModel, merge_models
 from roomrec_core.recognize import Match, match_hypotheses
+from roomrec_core.same_place import refine_transform, view_agreement
 
 
 @dataclass(frozen=True)
@@ -98,63 +97,6 @@ def _overlap(m: Match, n_small: int) -> float:
 def _mean_pose(p: Pose2, q: Pose2) -> Pose2:
     theta = wrap_angle(p.theta + 0.5 * wrap_angle(q.theta - p.theta))
     return Pose2(0.5 * (p.x + q.x), 0.5 * (p.y + q.y), theta)
-
-
-def _refine(
-    a_xy: FloatArray, b_xy: FloatArray, a_from_b: Pose2, radii_m: tuple[float, ...]
-) -> Pose2:
-    """Least-squares ``a_from_b`` over mutual nearest neighbours, for shrinking radii.
-
-    Mutual pairs only: a cell whose mean moved because the two views saw different
-    features in it has no mutual partner and drops out.
-    """
-    tree_a = cKDTree(a_xy)
-    pose = a_from_b
-    for radius in radii_m:
-        moved = pose.apply(b_xy)
-        d_ba, ia = tree_a.query(moved, distance_upper_bound=radius)
-        d_ab, ib = cKDTree(moved).query(a_xy, distance_upper_bound=radius)
-        nb = np.nonzero(np.isfinite(d_ba))[0]
-        nb = nb[ib[ia[nb]] == nb]  # mutual: b's nearest in a has b as its nearest
-        if len(nb) < 3:
-            break
-        src, dst = b_xy[nb], a_xy[ia[nb]]
-        mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-        h = (src - mu_s).T @ (dst - mu_d)
-        theta = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
-        c, s = math.cos(theta), math.sin(theta)
-        t = mu_d - np.array([[c, -s], [s, c]]) @ mu_s
-        pose = Pose2(float(t[0]), float(t[1]), theta)
-    return pose
-
-
-def _view_agreement(a: RoomModel, b: RoomModel, a_from_b: Pose2, radius_m: float) -> float:
-    """Share of the points of ``a`` that ``b`` should have seen which ``b`` has too.
-
-    ``b`` should have seen a point of ``a`` when, seen from ``b``'s origin, ``b`` has
-    points in about that direction (within one 10-degree sector) at least as far
-    away: the line of sight was open that far. Points behind what ``b`` saw (hidden
-    by a corner or furniture), or in directions where ``b`` saw nothing (a blind
-    spot), say nothing either way.
-    """
-    n_sectors = 36
-    a_in_b = a_from_b.inverse().apply(a.points_xy)
-    r_a = np.hypot(a_in_b[:, 0], a_in_b[:, 1])
-    r_b = np.hypot(b.points_xy[:, 0], b.points_xy[:, 1])
-    sector_a = _sector(a_in_b, n_sectors)
-    reach = np.zeros(n_sectors)
-    np.maximum.at(reach, _sector(b.points_xy, n_sectors), r_b)
-    reach = np.maximum(reach, np.maximum(np.roll(reach, 1), np.roll(reach, -1)))
-    expected = r_a <= reach[sector_a] + radius_m
-    if not np.any(expected):
-        return 0.0
-    dist, _ = cKDTree(b.points_xy).query(a_in_b[expected], distance_upper_bound=radius_m)
-    return float(np.mean(np.isfinite(dist)))
-
-
-def _sector(points_xy: FloatArray, n_sectors: int) -> np.ndarray:
-    bearing = np.arctan2(points_xy[:, 1], points_xy[:, 0]) % (2.0 * math.pi)
-    return np.minimum((bearing / (2.0 * math.pi) * n_sectors).astype(np.int64), n_sectors - 1)
 
 
 def _pinned_fit(
@@ -208,13 +150,11 @@ def check_pair(
         or abs(loop.theta) > max_angle_disagreement_rad
     ):
         return None
-    a_from_b = _refine(
-        a.points_xy, b.points_xy, _mean_pose(ab.pose, ba.pose.inverse()), (0.3, 0.2, 0.15, 0.15)
-    )
+    a_from_b = refine_transform(a.points_xy, b.points_xy, _mean_pose(ab.pose, ba.pose.inverse()))
     # 3. what each should see of the other is there
     view = min(
-        _view_agreement(a, b, a_from_b, radius_m),
-        _view_agreement(b, a, a_from_b.inverse(), radius_m),
+        view_agreement(a, b, a_from_b, radius_m),
+        view_agreement(b, a, a_from_b.inverse(), radius_m),
     )
     if view < min_view_agreement:
         return None
@@ -270,7 +210,7 @@ def find_duplicates(
     """
     _check_criteria(threshold, max_pose_disagreement_m, max_angle_disagreement_rad)
     # 1. candidate pairs: all of them for few rooms, else the index's best per room
-    pairs = _candidate_pairs(models, min_points, candidates_per_room, all_pairs_up_to)
+    pairs = candidate_pairs(models, min_points, candidates_per_room, all_pairs_up_to)
     # 2. the two-way check of every candidate pair
     check = partial(
         check_pair,
@@ -296,7 +236,7 @@ def _check_criteria(
         raise ValueError("max_pose_disagreement_m and max_angle_disagreement_rad must be >= 0")
 
 
-def _candidate_pairs(
+def candidate_pairs(
     models: Mapping[int, RoomModel],
     min_points: int,
     candidates_per_room: int,

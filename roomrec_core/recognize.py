@@ -19,14 +19,24 @@ the outcome ``ambiguous``; so does the winner's fit when the data slid by more t
 at nearly the same pose (``same_pose_m``, ``same_pose_rad``), or two rooms whose points,
 mapped into the data frame, agree (each has at least ``same_place_agreement`` of its points
 within ``radius_m`` of the other's) and that fit each other best, and unambiguously, at the
-implied transform. Another pose of the same room is never the same place (a corridor that
-slides, a symmetric room that turns).
+implied transform, or by the duplicate finder's own test at that transform
+(:func:`roomrec_core.same_place.same_place_at`: the two models overlap by ``threshold`` of the
+smaller and agree on what each should have seen, ``same_place_view_agreement``); the answer is
+then the better fit, and the pair is handed on in ``Decision.same_place`` for the merge job.
+Another pose of the same room is never the same place (a corridor that slides, a symmetric room
+that turns). (5) A room's known look-alikes (``look_alikes``, found in advance by
+:func:`roomrec_core.look_alikes.find_look_alikes`): a winner with no rival must still be told
+apart from each. The look-alike puts the data at its own pose (the winner's pose carried over
+by the look-alike transform, settled by least squares); of the data cells that only one of the
+two fits matches (the discriminating places the data saw), those matching the winner must
+outnumber the others by ``rival_z`` standard errors of a sign test, else the answer is
+``ambiguous`` with the places where the two differ.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
@@ -39,6 +49,7 @@ from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
 from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
+from roomrec_core.same_place import LookAlike, SamePlace, in_view, same_place_at
 
 Outcome = Literal["recognized", "ambiguous", "unrecognized"]
 
@@ -66,6 +77,9 @@ class RecognitionConfig:
     slide_ratio : float
         The winner's fit slid away by more than ``same_pose_m`` scoring this share of it
         makes the outcome ambiguous (a corridor).
+    same_place_view_agreement : float
+        Least view agreement, both ways, of two rooms' models under the transform two fits
+        imply for them to be one place (the duplicate finder's ``min_view_agreement``).
     """
 
     threshold: float = 0.7
@@ -76,6 +90,7 @@ class RecognitionConfig:
     same_pose_m: float = 0.5
     same_pose_rad: float = math.radians(5.0)
     slide_ratio: float = 0.85
+    same_place_view_agreement: float = 0.8
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold <= 1.0:
@@ -139,6 +154,9 @@ class Decision:
     fits : tuple of Candidate
         Every distinct fit of every kept room (several per room where its model fits the
         data at several poses), best share first: a tracker's starting hypotheses.
+    same_place : tuple of SamePlace
+        Rooms whose fits were as good as the answer's and turned out to be its place (the
+        duplicate finder's test at the transform the two fits imply): for the merge job.
     """
 
     outcome: Outcome
@@ -147,6 +165,7 @@ class Decision:
     candidates: tuple[Candidate, ...] = ()
     discriminating: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
     fits: tuple[Candidate, ...] = ()
+    same_place: tuple[SamePlace, ...] = ()
 
 
 def _as_cells(model: RoomModel, data_points_xy: ArrayLike) -> FloatArray:
@@ -410,6 +429,7 @@ def decide(
     same_pose_rad: float = DEFAULT_RECOGNITION.same_pose_rad,
     slide_ratio: float = DEFAULT_RECOGNITION.slide_ratio,
     config: RecognitionConfig | None = None,
+    look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
 ) -> Decision:
     """Recognize the data among ``candidates`` (room id -> model); the steps are in the
     module docstring.
@@ -426,6 +446,9 @@ same_pose_rad, slide_ratio
     config : RecognitionConfig, optional
         Every knob at once; the separate arguments must then be left at their defaults
         (else ``TypeError``; a knob out of range is a ``ValueError``).
+    look_alikes : mapping of int to sequence of LookAlike, optional
+        Each room's known look-alikes (step 5; :func:`roomrec_core.look_alikes.find_look_alikes`);
+        look-alikes that are not among ``candidates`` are ignored.
 
     Returns
     -------
@@ -451,7 +474,7 @@ same_pose_rad, slide_ratio
         ids = prerank(candidates, data, keep=config.prerank_keep)
     # 2. all distinct fits of every kept room; 3 and 4: judge them
     hyps = _all_fits(candidates, ids, data, cell, config)
-    return _judge(hyps, models=candidates, data=data, config=config)
+    return _judge(hyps, models=candidates, data=data, config=config, look_alikes=look_alikes)
 
 
 def _all_fits(
@@ -590,8 +613,9 @@ def _judge(
     models: Mapping[int, RoomModel],
     data: FloatArray,
     config: RecognitionConfig,
+    look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
 ) -> Decision:
-    """Steps 3 and 4 of :func:`decide` on the collected fits."""
+    """Steps 3 to 5 of :func:`decide` on the collected fits."""
     if not hyps:
         return Decision("unrecognized", None, None)
     hyps.sort(key=lambda h: (-h.match.matched_fraction, -h.match.matched_points, h.match.variance))
@@ -606,8 +630,10 @@ def _judge(
     if best.match.matched_fraction < config.threshold:
         return Decision("unrecognized", None, None, ranked, fits=fits)
 
-    # 4. is it pinned down?
-    rivals = _rivals(hyps, models=models, data=data, config=config)
+    # 4. is it pinned down? 5. is it told apart from its known look-alikes?
+    rivals, same = _rivals(hyps, models=models, data=data, config=config)
+    if not rivals and look_alikes:
+        rivals = _look_alike_rivals(best, look_alikes.get(best.room_id, ()), models, data, config)
     if rivals:
         # where the hypotheses predict different features, anywhere in the models, mapped
         # into the data frame (the robot may have to move to look)
@@ -623,7 +649,41 @@ def _judge(
             ]
         )
         return Decision("ambiguous", best.room_id, best.match, ranked, places, fits)
-    return Decision("recognized", best.room_id, best.match, ranked, fits=fits)
+    return Decision("recognized", best.room_id, best.match, ranked, fits=fits, same_place=same)
+
+
+def _same_place(
+    best: _Hypothesis,
+    h: _Hypothesis,
+    models: Mapping[int, RoomModel],
+    config: RecognitionConfig,
+) -> SamePlace | None:
+    """Whether the fit ``h`` of another room is the place of ``best``: the two models agree
+    in the data frame and are pinned to each other there, or pass the duplicate finder's
+    test at the transform the two fits imply. The pair (for the merge job) if so."""
+    a, b = models[best.room_id], models[h.room_id]
+    a_from_b = best.match.pose @ h.match.pose.inverse()
+    if _agreement(h.view_xy, best.view_xy, config.radius_m) >= config.same_place_agreement and (
+        _pinned_relation(
+            a,
+            b,
+            a_from_b,
+            radius_m=config.radius_m,
+            rival_z=config.rival_z,
+            same_pose_m=config.same_pose_m,
+            same_pose_rad=config.same_pose_rad,
+        )
+    ):
+        return SamePlace(best.room_id, h.room_id, a_from_b)
+    refined = same_place_at(
+        a,
+        b,
+        a_from_b,
+        threshold=config.threshold,
+        min_view_agreement=config.same_place_view_agreement,
+        radius_m=config.radius_m,
+    )
+    return None if refined is None else SamePlace(best.room_id, h.room_id, refined)
 
 
 def _rivals(
@@ -632,12 +692,13 @@ def _rivals(
     models: Mapping[int, RoomModel],
     data: FloatArray,
     config: RecognitionConfig,
-) -> list[_Hypothesis]:
+) -> tuple[list[_Hypothesis], tuple[SamePlace, ...]]:
     """Step 4 of :func:`decide`: the fits as good as the best one, ``hyps[0]`` (``hyps``
     sorted best first), that are not the same place, and the best fit slid along a corridor
-    when it scores nearly as well."""
+    when it scores nearly as well; with the other rooms' fits found to be the same place."""
     best = hyps[0]
     rivals = []
+    same: dict[int, SamePlace] = {}
     share = best.match.matched_fraction
     margin = config.rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / len(data))
     for h in hyps[1:]:
@@ -647,17 +708,8 @@ def _rivals(
             dt, dr = h.match.pose.distance_to(best.match.pose)
             if dt <= config.same_pose_m and dr <= config.same_pose_rad:
                 continue
-        elif _agreement(
-            h.view_xy, best.view_xy, config.radius_m
-        ) >= config.same_place_agreement and _pinned_relation(
-            models[best.room_id],
-            models[h.room_id],
-            best.match.pose @ h.match.pose.inverse(),
-            radius_m=config.radius_m,
-            rival_z=config.rival_z,
-            same_pose_m=config.same_pose_m,
-            same_pose_rad=config.same_pose_rad,
-        ):
+        elif (pair := _same_place(best, h, models, config)) is not None:
+            same.setdefault(h.room_id, pair)
             continue
         rivals.append(h)
     slid, ratio = _slide_rival(
@@ -671,4 +723,59 @@ def _rivals(
     if ratio >= config.slide_ratio:
         slid_match = Match(slid, best.match.matched_fraction * ratio, 0, len(data), math.nan)
         rivals.append(_Hypothesis(best.room_id, slid_match, np.empty((0, 2))))
-    return rivals
+    return rivals, tuple(same.values())
+
+
+def _look_alike_rivals(
+    best: _Hypothesis,
+    look_alikes: Sequence[LookAlike],
+    models: Mapping[int, RoomModel],
+    data: FloatArray,
+    config: RecognitionConfig,
+) -> list[_Hypothesis]:
+    """Step 5 of :func:`decide`: the known look-alikes of the winner the data cannot tell
+    from it.
+
+    Each look-alike puts the data at the winner's pose carried into its own frame, settled
+    by least squares. Of the data cells one fit matches and the other does not (the
+    discriminating places the data saw), the winner's must outnumber the look-alike's by
+    ``rival_z`` standard errors of a sign test (``n_win - n_other >= z sqrt(n_win +
+    n_other)``); a look-alike that ties or wins is a rival.
+    """
+    win_model = models[best.room_id]
+    win_hit = _hits(win_model, best.match.pose, data, config.radius_m)
+    win_sees = in_view(win_model, best.match.pose.apply(data), config.radius_m)
+    out = []
+    for alike in look_alikes:
+        other = models.get(alike.room_id)
+        if other is None or len(other) < 3:
+            continue
+        start = alike.room_from_other.inverse() @ best.match.pose
+        lookup = fit.model_lookup(other)
+        pose = fit.polish_pose(lookup, data, start, radius_m=config.radius_m)
+        dt, dr = pose.distance_to(best.match.pose)
+        if (
+            alike.room_id == best.room_id
+            and dt <= config.same_pose_m
+            and dr <= config.same_pose_rad
+        ):
+            continue  # settled back onto the winner's own fit
+        other_hit = _hits(other, pose, data, config.radius_m)
+        # a cell only one fit matches speaks for it only where the other should have seen it
+        other_sees = in_view(other, pose.apply(data), config.radius_m)
+        n_win = int(np.count_nonzero(win_hit & ~other_hit & other_sees))
+        n_other = int(np.count_nonzero(other_hit & ~win_hit & win_sees))
+        if n_win - n_other >= config.rival_z * math.sqrt(n_win + n_other) and n_win > n_other:
+            continue  # told apart
+        q = fit.fit_quality(lookup, data, pose, radius_m=config.radius_m)
+        if q.matched_fraction < config.threshold:
+            continue  # not a recognition by the memo's rule: no alternative
+        view = _predicted_view(other, pose, data, 2 * win_model.cell_size_m)
+        out.append(_Hypothesis(alike.room_id, _to_match(q, pose), view))
+    return out
+
+
+def _hits(model: RoomModel, pose: Pose2, data: FloatArray, radius_m: float) -> np.ndarray:
+    """Which data cells have a point of ``model`` within ``radius_m`` at ``pose``."""
+    dist, _ = cKDTree(model.points_xy).query(pose.apply(data), distance_upper_bound=radius_m)
+    return np.isfinite(dist)

@@ -15,6 +15,13 @@ poses. A recognition is *true* when the recognized model covers the query's plac
 half of its cells under the truth) and the pose is within 0.5 m / 5 degrees of the truth
 (both defined in :mod:`roomrec_eval.truth`); any other recognition is *false*. A different
 station that covers the same place is a true recognition when its pose is right.
+
+With ``look_alikes`` (the default), the models' look-alikes are found first, as the daemon's
+merge job finds them (:func:`roomrec_core.look_alikes.find_look_alikes`), and ``decide`` asks
+each lost query to tell its room from them. The map that says whether two models' fit is the
+same place or only alike is the model views' corrected poses (a robot's map relates its rooms
+by the edges it drove). In the leave-out protocol a query's excluded neighbours are no
+candidates, so their look-alike entries are ignored.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ import numpy as np
 from roomrec_core import RoomModel, decide
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.geometry import Pose2
+from roomrec_core.look_alikes import find_look_alikes
 from roomrec_eval.truth import (
     COVERS_PLACE,
     TRUE_MATCH_COVERAGE,
@@ -180,6 +188,7 @@ def evaluate(
     decide_options: dict[str, Any] | None = None,
     protocol: Literal["split", "leave-out"] = "split",
     neighbour_views: int = 2,
+    look_alikes: bool = True,
 ) -> CarmenReport:
     """Run the lost-mode evaluation on one log (see the module docstring).
 
@@ -201,6 +210,8 @@ def evaluate(
         all views but its ``neighbour_views`` neighbours on either side.
     progress : callable, optional
         Receives a progress line now and then.
+    look_alikes : bool
+        Find the models' look-alikes first and hand them to ``decide`` (module notes).
     """
     views = load_station_views(
         log, spacing_m=spacing_m, window_m=window_m, view_range_m=view_range_m
@@ -210,6 +221,9 @@ def evaluate(
     by_id = {v.index: v for v in model_views}
     keep = len(models) if prerank_keep is None else prerank_keep
     options = dict(decide_options or {})
+    if look_alikes:
+        world_from_model = {v.index: v.world_from_scan for v in model_views}
+        options["look_alikes"] = find_look_alikes(models, building_from_room=world_from_model)
 
     results = []
     t0 = time.perf_counter()
@@ -268,6 +282,12 @@ def add_parser(sub: Any) -> None:
         help="split: first half models, second half queries; leave-out: every other view "
         "against all views but its trajectory neighbours",
     )
+    p.add_argument(
+        "--no-look-alikes",
+        dest="look_alikes",
+        action="store_false",
+        help="do not find the models' look-alikes first (decide without step 5)",
+    )
     p.set_defaults(func=run)
 
 
@@ -281,6 +301,7 @@ def run(args: argparse.Namespace) -> int:
         prerank_keep=args.prerank_keep,
         max_queries=args.max_queries,
         protocol=args.protocol,
+        look_alikes=args.look_alikes,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(format_report(report))

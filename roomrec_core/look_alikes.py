@@ -1,0 +1,141 @@
+"""Look-alike places, known before a robot is lost in them.
+
+A room's *look-alikes* are the other places its model fits that are not the same place:
+another room whose points fit it (the opposite arm of a symmetric hall), or the room itself
+moved or turned (a room that looks the same turned 180 degrees). They are found as the
+duplicate finder finds duplicates, by matching the models
+against one another: for every candidate pair (all pairs of a few rooms, else each room with
+the rooms the lost-mode index ranks best for its points) every distinct fit of one model's
+points into the other whose overlap (matched points over the smaller model's size, as in
+:mod:`roomrec_core.duplicates`) reaches ``min_overlap``; and every fit of a model to its own
+points away from the identity. ``min_overlap`` is half, not the recognition threshold: a query
+sees part of a place, and two views that share only half their points can both fit it above the
+threshold (in ACES a query fits a view of the opposite arm at 0.98 and a view of its own place
+at 0.93, while the two views as wholes share 0.58). A loose record costs only time: ``decide``
+asks a look-alike to fit the query above the recognition threshold before it is a rival.
+
+Whether a fit of two rooms is the same place or only alike: when the map relates the two
+rooms (``building_from_room``, the rooms of one connected map in one frame), the fit is the
+same place when it agrees with the map (within ``same_pose_m`` / ``same_pose_rad``); for rooms
+the map does not relate, when it passes the duplicate finder's test at that transform
+(:func:`roomrec_core.same_place.same_place_at`). A fit that is the same place is the merge
+job's business, not a look-alike.
+
+``decide(..., look_alikes=...)`` then asks a lost query recognized in a room to tell it from
+each of the room's look-alikes (its step 5).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from roomrec_core.duplicates import candidate_pairs
+from roomrec_core.geometry import Pose2
+from roomrec_core.model import RoomModel
+from roomrec_core.recognize import match_hypotheses
+from roomrec_core.same_place import LookAlike, same_place_at
+
+
+def find_look_alikes(
+    models: Mapping[int, RoomModel],
+    *,
+    building_from_room: Mapping[int, Pose2] | None = None,
+    min_overlap: float = 0.5,
+    radius_m: float = 0.3,
+    same_pose_m: float = 0.5,
+    same_pose_rad: float = math.radians(5.0),
+    threshold: float = 0.7,
+    min_view_agreement: float = 0.8,
+    min_points: int = 10,
+    candidates_per_room: int = 16,
+    all_pairs_up_to: int = 24,
+) -> dict[int, tuple[LookAlike, ...]]:
+    """Each room's look-alikes (the module notes), best overlap first.
+
+    Parameters
+    ----------
+    models : mapping of int to RoomModel
+        Room id -> model, each in its own frame.
+    building_from_room : mapping of int to Pose2, optional
+        The rooms the map relates, in one frame; a fit of two of them is the same place when
+        it agrees with this.
+    min_overlap : float
+        Least overlap of a look-alike, in (0, 1].
+    radius_m : float
+        Match radius of a point pair.
+    same_pose_m, same_pose_rad : float
+        A fit this close to the map's transform (or, for a room and itself, to the identity)
+        is the same place.
+    threshold, min_view_agreement : float
+        The duplicate finder's test for rooms the map does not relate.
+    min_points, candidates_per_room, all_pairs_up_to : int
+        As in :func:`roomrec_core.duplicates.find_duplicates`.
+
+    Returns
+    -------
+    dict of int to tuple of LookAlike
+        Only the rooms that have look-alikes.
+    """
+    if not 0.0 < min_overlap <= 1.0:
+        raise ValueError(f"min_overlap must be in (0, 1], got {min_overlap}")
+    known = building_from_room or {}
+    found: dict[int, list[LookAlike]] = {}
+
+    def add(a: int, alike: LookAlike) -> None:
+        kept = found.setdefault(a, [])
+        if not any(
+            k.room_id == alike.room_id
+            and _close(k.room_from_other, alike.room_from_other, same_pose_m, same_pose_rad)
+            for k in kept
+        ):
+            kept.append(alike)
+
+    pairs = candidate_pairs(models, min_points, candidates_per_room, all_pairs_up_to)
+    selves = [(i, i) for i, m in models.items() if len(m) >= min_points]
+    for a, b in sorted(pairs) + selves:
+        for a_from_b, overlap in _fits(models[a], models[b], min_overlap, radius_m):
+            if a == b:
+                if _close(a_from_b, Pose2(0.0, 0.0, 0.0), same_pose_m, same_pose_rad):
+                    continue
+            elif a in known and b in known:
+                truth = known[a].inverse() @ known[b]
+                if _close(a_from_b, truth, same_pose_m, same_pose_rad):
+                    continue
+            elif (
+                same_place_at(
+                    models[a],
+                    models[b],
+                    a_from_b,
+                    threshold=threshold,
+                    min_view_agreement=min_view_agreement,
+                    radius_m=radius_m,
+                )
+                is not None
+            ):
+                continue
+            add(a, LookAlike(b, a_from_b, overlap))
+            add(b, LookAlike(a, a_from_b.inverse(), overlap))
+    return {
+        a: tuple(sorted(kept, key=lambda k: (-k.overlap, k.room_id))) for a, kept in found.items()
+    }
+
+
+def _fits(
+    a: RoomModel, b: RoomModel, min_overlap: float, radius_m: float
+) -> list[tuple[Pose2, float]]:
+    """Every distinct fit of ``b``'s points into ``a`` (``a_from_b``) whose overlap reaches
+    ``min_overlap``, with that overlap."""
+    n_small = min(len(a), len(b))
+    fits = match_hypotheses(a, b.points_xy, radius_m=radius_m, min_fraction=0.8 * min_overlap)
+    out = []
+    for m in fits:
+        overlap = min(1.0, m.matched_fraction * m.data_points / max(n_small, 1))
+        if overlap >= min_overlap:
+            out.append((m.pose, overlap))
+    return out
+
+
+def _close(p: Pose2, q: Pose2, max_m: float, max_rad: float) -> bool:
+    dt, dr = p.distance_to(q)
+    return dt <= max_m and dr <= max_rad
