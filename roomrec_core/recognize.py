@@ -49,7 +49,7 @@ from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
 from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
-from roomrec_core.same_place import LookAlike, SamePlace, in_view, same_place_at
+from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
 
 Outcome = Literal["recognized", "ambiguous", "unrecognized"]
 
@@ -737,14 +737,15 @@ def _look_alike_rivals(
     from it.
 
     Each look-alike puts the data at the winner's pose carried into its own frame, settled
-    by least squares. Of the data cells one fit matches and the other does not (the
-    discriminating places the data saw), the winner's must outnumber the look-alike's by
-    ``rival_z`` standard errors of a sign test (``n_win - n_other >= z sqrt(n_win +
-    n_other)``); a look-alike that ties or wins is a rival.
+    by least squares (one settled back onto the winner's own fit, or onto its place by the
+    same-place test of step 4, is no alternative). Of the data cells one fit matches and the
+    other does not (the discriminating places the data saw), the winner's must outnumber the
+    look-alike's by ``rival_z`` standard errors of a sign test (``n_win - n_other >= z
+    sqrt(n_win + n_other)``); a look-alike that is not told apart, and that fits the data
+    above the threshold itself, is a rival.
     """
     win_model = models[best.room_id]
     win_hit = _hits(win_model, best.match.pose, data, config.radius_m)
-    win_sees = in_view(win_model, best.match.pose.apply(data), config.radius_m)
     out = []
     for alike in look_alikes:
         other = models.get(alike.room_id)
@@ -761,17 +762,18 @@ def _look_alike_rivals(
         ):
             continue  # settled back onto the winner's own fit
         other_hit = _hits(other, pose, data, config.radius_m)
-        # a cell only one fit matches speaks for it only where the other should have seen it
-        other_sees = in_view(other, pose.apply(data), config.radius_m)
-        n_win = int(np.count_nonzero(win_hit & ~other_hit & other_sees))
-        n_other = int(np.count_nonzero(other_hit & ~win_hit & win_sees))
+        n_win = int(np.count_nonzero(win_hit & ~other_hit))
+        n_other = int(np.count_nonzero(other_hit & ~win_hit))
         if n_win - n_other >= config.rival_z * math.sqrt(n_win + n_other) and n_win > n_other:
             continue  # told apart
         q = fit.fit_quality(lookup, data, pose, radius_m=config.radius_m)
         if q.matched_fraction < config.threshold:
             continue  # not a recognition by the memo's rule: no alternative
         view = _predicted_view(other, pose, data, 2 * win_model.cell_size_m)
-        out.append(_Hypothesis(alike.room_id, _to_match(q, pose), view))
+        h = _Hypothesis(alike.room_id, _to_match(q, pose), view)
+        if alike.room_id != best.room_id and _same_place(best, h, models, config) is not None:
+            continue  # the data settled it onto the winner's place (the record was a slide)
+        out.append(h)
     return out
 
 

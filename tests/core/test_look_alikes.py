@@ -1,0 +1,125 @@
+"""Same place or only alike: the duplicate test at a transform, look-alikes found in advance,
+and decide's step 5 (a lost query must tell its room from the room's known look-alikes)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from roomrec_core import Pose2, RoomModel, decide
+from roomrec_core.look_alikes import find_look_alikes
+from roomrec_core.same_place import LookAlike, same_place_at
+from tests.core.test_recognize import ROOM, TRUTH, room
+
+ELSEWHERE = Pose2(40.0, -25.0, 1.0)  # where the map puts the look-alike: far from the room
+
+
+def _close(got: Pose2, want: Pose2, *, m: float = 0.05, deg: float = 1.0) -> bool:
+    dt, dr = got.distance_to(want)
+    return dt < m and dr < math.radians(deg)
+
+
+def test_same_place_at_refines_the_transform_of_two_views_of_one_room() -> None:
+    room_from_other = Pose2(-2.0, 3.0, 0.7)
+    a = RoomModel.from_points(ROOM)
+    b = RoomModel.from_points(room_from_other.inverse().apply(ROOM))
+    nudged = room_from_other @ Pose2(0.1, -0.05, math.radians(1.5))
+    refined = same_place_at(a, b, nudged)
+    assert refined is not None and _close(refined, room_from_other)
+
+
+def test_same_place_at_rejects_another_room_and_the_wrong_transform() -> None:
+    a = RoomModel.from_points(ROOM)
+    other = RoomModel.from_points(room(np.random.default_rng(21), width_m=9.0, depth_m=3.5))
+    assert same_place_at(a, other, Pose2(0.0, 0.0, 0.0)) is None
+    assert same_place_at(a, a, Pose2(0.0, 0.0, math.pi)) is None  # the room turned round
+
+
+def test_decide_hands_two_models_of_one_place_to_the_merge_job() -> None:
+    rng = np.random.default_rng(15)
+    room_from_other = Pose2(-2.0, 3.0, 0.7)
+    models = {
+        1: RoomModel.from_points(ROOM),
+        2: RoomModel.from_points(room_from_other.inverse().apply(ROOM)),
+    }
+    d = decide(models, TRUTH.inverse().apply(ROOM) + rng.normal(0.0, 0.02, ROOM.shape))
+    assert d.outcome == "recognized"
+    assert len(d.same_place) == 1
+    pair = d.same_place[0]
+    assert {pair.room_id, pair.other_id} == {1, 2} and pair.room_id == d.room_id
+    want = room_from_other if pair.room_id == 1 else room_from_other.inverse()
+    assert _close(pair.room_from_other, want)
+
+
+def _symmetric_room() -> np.ndarray:
+    """A room that looks the same turned 180 degrees about its centre."""
+    half = ROOM[ROOM[:, 0] > 0.25]
+    return np.concatenate((half, -half))
+
+
+def test_a_room_that_looks_the_same_turned_round_is_its_own_look_alike() -> None:
+    found = find_look_alikes({7: RoomModel.from_points(_symmetric_room())})
+    assert 7 in found
+    turned = [k for k in found[7] if k.room_id == 7]
+    assert turned and any(_close(k.room_from_other, Pose2(0.0, 0.0, math.pi)) for k in turned)
+    assert all(k.overlap >= 0.5 for k in found[7])
+    assert find_look_alikes({7: RoomModel.from_points(ROOM)}) == {}  # no symmetry, none
+
+
+def _alike_pair() -> tuple[dict[int, RoomModel], dict[int, Pose2], np.ndarray]:
+    """Room 1 and room 2 look alike (the same points in different frames), but the map puts
+    them far apart; room 2's model saw only the part of its place with x < 1.5 m."""
+    two_from_one = Pose2(3.0, -1.0, 2.5)  # where room 2's points look like room 1's
+    seen = ROOM[ROOM[:, 0] < 1.5]
+    models = {
+        1: RoomModel.from_points(ROOM),
+        2: RoomModel.from_points(two_from_one.apply(seen)),
+    }
+    building_from_room = {1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE}
+    return models, building_from_room, two_from_one
+
+
+def test_the_map_tells_a_look_alike_from_the_same_place() -> None:
+    models, building_from_room, two_from_one = _alike_pair()
+    found = find_look_alikes(models, building_from_room=building_from_room)
+    assert any(k.room_id == 2 and _close(k.room_from_other, two_from_one.inverse()) for k in found[1])
+    assert any(k.room_id == 1 and _close(k.room_from_other, two_from_one) for k in found[2])
+    # where the map relates the two rooms as they fit, they are one place, not alike
+    same_map = {1: Pose2(0.0, 0.0, 0.0), 2: two_from_one.inverse()}
+    assert find_look_alikes(models, building_from_room=same_map) == {}
+
+
+def test_a_query_that_cannot_tell_a_room_from_its_look_alike_is_ambiguous() -> None:
+    models, building_from_room, _ = _alike_pair()
+    look_alikes = find_look_alikes(models, building_from_room=building_from_room)
+    # the query sees the part both rooms have, and a little more that only room 1 has
+    query = TRUTH.inverse().apply(ROOM[ROOM[:, 0] < 2.0])
+    plain = decide(models, query)
+    assert plain.outcome == "recognized" and plain.room_id == 1  # room 2 fits less of it
+    d = decide(models, query, look_alikes=look_alikes)
+    assert d.outcome == "ambiguous" and d.room_id == 1
+    assert len(d.discriminating) > 0
+
+
+def test_a_query_that_sees_what_the_look_alike_lacks_is_recognized() -> None:
+    models, building_from_room, two_from_one = _alike_pair()
+    # room 2 lacks six pieces of room 1's furniture in its view: it should have seen them
+    seen = ROOM[ROOM[:, 0] < 1.5]
+    inside = np.abs(seen[:, 1]) < 1.8
+    assert inside.sum() >= 10
+    missing = np.flatnonzero(inside)[:6]
+    models[2] = RoomModel.from_points(two_from_one.apply(np.delete(seen, missing, axis=0)))
+    look_alikes = {1: (LookAlike(2, two_from_one.inverse(), 0.6),)}
+    query = TRUTH.inverse().apply(seen)
+    plain = decide({2: models[2]}, query)
+    assert plain.outcome == "recognized"  # room 2 alone would take the query: a real rival
+    d = decide(models, query, look_alikes=look_alikes)
+    assert d.outcome == "recognized" and d.room_id == 1
+    assert _close(d.match.pose if d.match else Pose2(0, 0, 0), TRUTH)
+
+
+def test_look_alike_options_are_checked() -> None:
+    with pytest.raises(ValueError):
+        find_look_alikes({}, min_overlap=0.0)
