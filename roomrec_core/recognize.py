@@ -428,6 +428,7 @@ def decide(
     same_pose_m: float = DEFAULT_RECOGNITION.same_pose_m,
     same_pose_rad: float = DEFAULT_RECOGNITION.same_pose_rad,
     slide_ratio: float = DEFAULT_RECOGNITION.slide_ratio,
+    same_place_view_agreement: float = DEFAULT_RECOGNITION.same_place_view_agreement,
     config: RecognitionConfig | None = None,
     look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
 ) -> Decision:
@@ -441,7 +442,7 @@ def decide(
     data_points_xy : array_like, shape (N, 2)
         Data points in the scan frame, metres.
     threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m, \
-same_pose_rad, slide_ratio
+same_pose_rad, slide_ratio, same_place_view_agreement
         The knobs, as described in :class:`RecognitionConfig` (and with its defaults).
     config : RecognitionConfig, optional
         Every knob at once; the separate arguments must then be left at their defaults
@@ -457,7 +458,7 @@ same_pose_rad, slide_ratio
         its rivals predict different features (where the robot should look).
     """
     knobs = (threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m)
-    loose = RecognitionConfig(*knobs, same_pose_rad, slide_ratio)
+    loose = RecognitionConfig(*knobs, same_pose_rad, slide_ratio, same_place_view_agreement)
     if config is None:
         config = loose
     elif loose != DEFAULT_RECOGNITION:

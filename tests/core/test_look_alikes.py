@@ -68,11 +68,23 @@ def test_a_room_that_looks_the_same_turned_round_is_its_own_look_alike() -> None
     assert find_look_alikes({7: RoomModel.from_points(ROOM)}) == {}  # no symmetry, none
 
 
-def _alike_pair() -> tuple[dict[int, RoomModel], dict[int, Pose2], np.ndarray]:
-    """Room 1 and room 2 look alike (the same points in different frames), but the map puts
-    them far apart; room 2's model saw only the part of its place with x < 1.5 m."""
+def _furniture_room_1_lacks() -> np.ndarray:
+    """Points in room 1's area (x from 1.9 to 3.3 m), none near one of its points."""
+    gx, gy = np.meshgrid(np.arange(1.9, 3.3, 0.35), np.arange(-2.2, 2.21, 0.35))
+    grid = np.column_stack((gx.ravel(), gy.ravel()))
+    d = np.min(np.hypot(*(grid[:, None, :] - ROOM[None, :, :]).transpose(2, 0, 1)), axis=1)
+    return grid[d > 0.3]
+
+
+def _alike_pair(*, furniture: bool = False) -> tuple[dict[int, RoomModel], dict[int, Pose2], Pose2]:
+    """Room 1 and room 2 look alike where room 2's model saw its place (room 1's points with
+    x < 1.5 m, in another frame), and the map puts them far apart. With ``furniture``, room 2
+    also has furniture room 1 lacks, where a query of the shared part does not look: then
+    ``decide`` cannot call them one place without the map either."""
     two_from_one = Pose2(3.0, -1.0, 2.5)  # where room 2's points look like room 1's
     seen = ROOM[ROOM[:, 0] < 1.5]
+    if furniture:
+        seen = np.concatenate((seen, _furniture_room_1_lacks()))
     models = {
         1: RoomModel.from_points(ROOM),
         2: RoomModel.from_points(two_from_one.apply(seen)),
@@ -84,7 +96,8 @@ def _alike_pair() -> tuple[dict[int, RoomModel], dict[int, Pose2], np.ndarray]:
 def test_the_map_tells_a_look_alike_from_the_same_place() -> None:
     models, building_from_room, two_from_one = _alike_pair()
     found = find_look_alikes(models, building_from_room=building_from_room)
-    assert any(k.room_id == 2 and _close(k.room_from_other, two_from_one.inverse()) for k in found[1])
+    one_from_two = two_from_one.inverse()
+    assert any(k.room_id == 2 and _close(k.room_from_other, one_from_two) for k in found[1])
     assert any(k.room_id == 1 and _close(k.room_from_other, two_from_one) for k in found[2])
     # where the map relates the two rooms as they fit, they are one place, not alike
     same_map = {1: Pose2(0.0, 0.0, 0.0), 2: two_from_one.inverse()}
@@ -92,9 +105,9 @@ def test_the_map_tells_a_look_alike_from_the_same_place() -> None:
 
 
 def test_a_query_that_cannot_tell_a_room_from_its_look_alike_is_ambiguous() -> None:
-    models, building_from_room, _ = _alike_pair()
-    look_alikes = find_look_alikes(models, building_from_room=building_from_room)
-    # the query sees the part both rooms have, and a little more that only room 1 has
+    models, _, two_from_one = _alike_pair(furniture=True)
+    look_alikes = {1: (LookAlike(2, two_from_one.inverse(), 0.6),)}
+    # the query sees the part both rooms have, and two cells more that only room 1 has
     query = TRUTH.inverse().apply(ROOM[ROOM[:, 0] < 2.0])
     plain = decide(models, query)
     assert plain.outcome == "recognized" and plain.room_id == 1  # room 2 fits less of it
