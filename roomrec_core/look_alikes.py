@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from functools import partial
 
 from roomrec_core.duplicates import candidate_pairs
 from roomrec_core.geometry import Pose2
@@ -60,10 +61,8 @@ def find_look_alikes(
     building_from_room : mapping of int to Pose2, optional
         The rooms the map relates, in one frame; a fit of two of them is the same place when
         it agrees with this.
-    min_overlap : float
-        Least overlap of a look-alike, in (0, 1].
-    radius_m : float
-        Match radius of a point pair.
+    min_overlap, radius_m : float
+        Least overlap of a look-alike, in (0, 1]; match radius of a point pair.
     same_pose_m, same_pose_rad : float
         A fit this close to the map's transform (or, for a room and itself, to the identity)
         is the same place.
@@ -81,44 +80,49 @@ def find_look_alikes(
         raise ValueError(f"min_overlap must be in (0, 1], got {min_overlap}")
     known = building_from_room or {}
     found: dict[int, list[LookAlike]] = {}
-
-    def add(a: int, alike: LookAlike) -> None:
-        kept = found.setdefault(a, [])
-        if not any(
-            k.room_id == alike.room_id
-            and _close(k.room_from_other, alike.room_from_other, same_pose_m, same_pose_rad)
-            for k in kept
-        ):
-            kept.append(alike)
-
+    same_place = partial(
+        same_place_at, threshold=threshold, min_view_agreement=min_view_agreement, radius_m=radius_m
+    )
+    tol = (same_pose_m, same_pose_rad)
     pairs = candidate_pairs(models, min_points, candidates_per_room, all_pairs_up_to)
     selves = [(i, i) for i, m in models.items() if len(m) >= min_points]
     for a, b in sorted(pairs) + selves:
         for a_from_b, overlap in _fits(models[a], models[b], min_overlap, radius_m):
-            if a == b:
-                if _close(a_from_b, Pose2(0.0, 0.0, 0.0), same_pose_m, same_pose_rad):
-                    continue
-            elif a in known and b in known:
-                truth = known[a].inverse() @ known[b]
-                if _close(a_from_b, truth, same_pose_m, same_pose_rad):
-                    continue
-            elif (
-                same_place_at(
-                    models[a],
-                    models[b],
-                    a_from_b,
-                    threshold=threshold,
-                    min_view_agreement=min_view_agreement,
-                    radius_m=radius_m,
-                )
-                is not None
+            if _same(a, b, a_from_b, known, tol) or (
+                (a != b and not (a in known and b in known))
+                and same_place(models[a], models[b], a_from_b) is not None
             ):
                 continue
-            add(a, LookAlike(b, a_from_b, overlap))
-            add(b, LookAlike(a, a_from_b.inverse(), overlap))
+            _add(found, a, LookAlike(b, a_from_b, overlap), *tol)
+            _add(found, b, LookAlike(a, a_from_b.inverse(), overlap), *tol)
     return {
         a: tuple(sorted(kept, key=lambda k: (-k.overlap, k.room_id))) for a, kept in found.items()
     }
+
+
+def _same(
+    a: int, b: int, a_from_b: Pose2, known: Mapping[int, Pose2], tol: tuple[float, float]
+) -> bool:
+    """Whether the map says the fit is the same place: a room and itself at the identity, or
+    two rooms it relates at its transform."""
+    if a == b:
+        return _close(a_from_b, Pose2(0.0, 0.0, 0.0), *tol)
+    if a in known and b in known:
+        return _close(a_from_b, known[a].inverse() @ known[b], *tol)
+    return False
+
+
+def _add(
+    found: dict[int, list[LookAlike]], a: int, alike: LookAlike, max_m: float, max_rad: float
+) -> None:
+    """Record ``alike`` for room ``a`` unless it has that room at about that transform."""
+    kept = found.setdefault(a, [])
+    if not any(
+        k.room_id == alike.room_id
+        and _close(k.room_from_other, alike.room_from_other, max_m, max_rad)
+        for k in kept
+    ):
+        kept.append(alike)
 
 
 def _fits(
