@@ -29,8 +29,9 @@ that turns). (5) A room's known look-alikes (``look_alikes``, found in advance b
 apart from each. The look-alike puts the data at its own pose (the winner's pose carried over
 by the look-alike transform, settled by least squares); of the data cells that only one of the
 two fits matches (the discriminating places the data saw), those matching the winner must
-outnumber the others by ``rival_z`` standard errors of a sign test, else the answer is
-``ambiguous`` with the places where the two differ.
+outnumber the others by ``rival_z`` standard errors of a sign test, else, when the look-alike
+itself fits the data above ``threshold``, the answer is ``ambiguous`` with the places where the
+two differ.
 """
 
 from __future__ import annotations
