@@ -253,9 +253,8 @@ def test_a_known_room_the_map_does_not_link_is_recognized_once_two_scans_agree(w
     rng = np.random.default_rng(9)
     # room 1 models the corridor from 18 m to 44 m; the robot is tracked in room 2, founded
     # at 10 m, which the map does not link to room 1
-    known = RoomModel.from_points(
-        np.concatenate([at(x).apply(view(world, at(x), rng)) for x in (26.0, 30.0, 34.0, 38.0)])
-    )
+    known = RoomModel.from_points(np.concatenate(
+        [at(x).apply(view(world, at(x), rng)) for x in (26.0, 30.0, 34.0, 38.0)]))
     models = {1: known, 2: RoomModel.from_points(view(world, at(10.0), rng))}
     frames = {1: Pose2.identity(), 2: at(10.0)}
     edges: list[tr.EdgeTransform] = []
@@ -316,9 +315,8 @@ def test_scan_motion_recovers_the_motion_between_two_views(world):
 
 def test_a_lost_robots_hypotheses_each_start_a_line_of_their_own(world):
     rng = np.random.default_rng(12)
-    model = RoomModel.from_points(
-        np.concatenate([at(x).apply(view(world, at(x), rng)) for x in (16.0, 20.0, 24.0, 28.0)])
-    )
+    model = RoomModel.from_points(np.concatenate(
+        [at(x).apply(view(world, at(x), rng)) for x in (16.0, 20.0, 24.0, 28.0)]))
     few = view(world, at(20.0), rng)[::6]  # a sparse view: several places fit it
     res = _step([], None, few, {1: model}, [], serial=3)
     lineages = [h.lineage for h in res.hypotheses]
