@@ -7,10 +7,10 @@ in the compiled kernels of :mod:`roomrec_core.kernels`.
 Nearest-model-point queries during the iterations go through a :class:`ModelLookup`: a fine
 grid over the model whose cells hold the index of the model point nearest to the cell centre
 (one array lookup per data point). The final polish and quality use exact nearest points
-(:func:`roomrec_core.kernels.nearest_within`). A lookup is
-built once per model object and kept in a ``WeakKeyDictionary``, so it lives exactly as long as
-the model does; a small :class:`ContentCache` also shares it with equal models built later (a
-daemon reads its rooms afresh for every scan).
+(:func:`roomrec_core.kernels.nearest_within`). A lookup is built once per model content and
+kept in a :class:`ContentCache` bounded in bytes (``DERIVED_CACHE_BYTES``), shared with equal
+models built later (a daemon reads its rooms afresh for every scan); a model object keeps
+only its content key.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import threading
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 from typing import Generic, TypeVar
 
 import numpy as np
@@ -68,21 +68,33 @@ class ModelLookup:
 
 LOOKUP_CELL_M = 0.1
 LOOKUP_REACH_M = 1.0
-CONTENT_CACHE_SIZE = 64
+DERIVED_CACHE_BYTES = 256 * 2**20
+"""Bytes of derived structures a :class:`DerivedCache` holds at most. A full loop fits every
+room of a building (the real logs' largest: 250 views, a lookup grid of about 0.3 MB each)
+without building any twice; at campus scale (100,000 rooms) memory stays bounded."""
+_ENTRY_OVERHEAD_BYTES = 256  # the key, the dictionary slot and the object headers
+
+
+def derived_nbytes(value: object) -> int:
+    """Bytes of a derived structure: its array fields' buffers plus a fixed overhead."""
+    arrays = (getattr(value, f.name) for f in fields(value)) if is_dataclass(value) else ()
+    return _ENTRY_OVERHEAD_BYTES + sum(a.nbytes for a in arrays if isinstance(a, np.ndarray))
 
 
 class ContentCache(Generic[T]):
-    """A small least-recently-used cache keyed by a model's points and weights.
+    """A least-recently-used cache keyed by a model's points and weights, bounded in bytes.
 
     A caller that rebuilds equal models for every call (a daemon reading its rooms from a
     database, a process pool unpickling them) still builds each one's derived structures
     once: an unchanged room maps to the same key, an updated one to a new key. Thread-safe;
-    holds at most ``size`` entries.
+    holds at most ``max_bytes`` (as :func:`derived_nbytes` counts them; the most recent entry
+    is kept even when it alone is larger).
     """
 
-    def __init__(self, size: int) -> None:
-        self._size = size
-        self._items: OrderedDict[bytes, T] = OrderedDict()
+    def __init__(self, max_bytes: int) -> None:
+        self._max_bytes = max_bytes
+        self._bytes = 0
+        self._items: OrderedDict[bytes, tuple[T, int]] = OrderedDict()
         self._lock = threading.Lock()
 
     @staticmethod
@@ -92,38 +104,56 @@ class ContentCache(Generic[T]):
         h.update(np.ascontiguousarray(model.weights, dtype=np.float64).tobytes())
         return h.digest()
 
+    @property
+    def nbytes(self) -> int:
+        return self._bytes
+
+    def __len__(self) -> int:
+        return len(self._items)
+
     def get(self, key: bytes) -> T | None:
         with self._lock:
             found = self._items.get(key)
-            if found is not None:
-                self._items.move_to_end(key)
-            return found
+            if found is None:
+                return None
+            self._items.move_to_end(key)
+            return found[0]
 
     def put(self, key: bytes, value: T) -> None:
+        size = derived_nbytes(value)
         with self._lock:
-            self._items[key] = value
-            self._items.move_to_end(key)
-            while len(self._items) > self._size:
-                self._items.popitem(last=False)
+            old = self._items.pop(key, None)
+            self._bytes += size - (old[1] if old is not None else 0)
+            self._items[key] = (value, size)
+            while self._bytes > self._max_bytes and len(self._items) > 1:
+                _, (_, dropped) = self._items.popitem(last=False)
+                self._bytes -= dropped
 
 
 class DerivedCache(Generic[T]):
-    """Structures derived from a model, built once: held per model object (dropped with the
-    model) and shared with equal models built later through a :class:`ContentCache`."""
+    """Structures derived from a model, built once and shared by equal models: each model
+    object remembers its content key (a few bytes, dropped with the model) and the structures
+    live in a :class:`ContentCache` bounded to ``max_bytes``, so the models a process holds
+    (100,000 of them at campus scale) do not each keep theirs."""
 
-    def __init__(self, size: int = CONTENT_CACHE_SIZE) -> None:
-        self._by_model: weakref.WeakKeyDictionary[RoomModel, T] = weakref.WeakKeyDictionary()
-        self._by_content: ContentCache[T] = ContentCache(size)
+    def __init__(self, max_bytes: int = DERIVED_CACHE_BYTES) -> None:
+        self._key_of: weakref.WeakKeyDictionary[RoomModel, bytes] = weakref.WeakKeyDictionary()
+        self._by_content: ContentCache[T] = ContentCache(max_bytes)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the structures held (as :func:`derived_nbytes` counts them)."""
+        return self._by_content.nbytes
 
     def get(self, model: RoomModel, build: Callable[[RoomModel], T]) -> T:
-        found = self._by_model.get(model)
-        if found is None:
+        key = self._key_of.get(model)
+        if key is None:
             key = ContentCache.key(model)
-            found = self._by_content.get(key)
-            if found is None:
-                found = build(model)
-                self._by_content.put(key, found)
-            self._by_model[model] = found
+            self._key_of[model] = key
+        found = self._by_content.get(key)
+        if found is None:
+            found = build(model)
+            self._by_content.put(key, found)
         return found
 
 
