@@ -65,9 +65,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
-from roomrec_core import kernels
+from roomrec_core import index_kernels, kernels
 from roomrec_core.geometry import FloatArray, as_points
 from roomrec_core.model import RoomModel
 from roomrec_core.shortlist import DescriptorSearch, invariant_descriptor
@@ -172,7 +171,7 @@ class IndexConfig:
 
 DEFAULT_CONFIG = IndexConfig()
 _NO_POINTS = np.empty((0, 2))
-_VOTE_SIDE = 64  # the toroidal translation grid has 64 x 64 cells (25.6 m at 0.4 m)
+_VOTE_SIDE = index_kernels.VOTE_SIDE  # a toroidal grid of 64 x 64 cells (25.6 m at 0.4 m)
 _VOTE_SHIFT = 4096.0  # cells added to model points so that translations are positive
 
 
@@ -550,30 +549,20 @@ class RoomIndex:
         """
         cfg = self.config
         hyp, rot_x, rot_y, n_a = _rotated_anchors(data, theta_mod_pi, cfg)
-        label, model = self._vote_model(rooms)
-        n_s = len(rooms)
-        lin = _vote_cells(model, rot_x, rot_y, label, n_s)
-        win_grid, win_bin = _winning_cells(lin, n_s)
-        trans, n_in = _cell_means(lin, win_grid, win_bin, model, rot_x, rot_y, label, n_s)
-        return hyp, trans * cfg.vote_cell_m, n_in / max(n_a, 1)
-
-    def _vote_model(self, rooms: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.float32]]:
-        """The rooms' points in vote cells, with the room (position in ``rooms``) of each.
-
-        The points are shifted by ``_VOTE_SHIFT`` cells so that every translation is
-        positive (then truncation is floor).
-
-        Returns
-        -------
-        label : ndarray of int, shape (P,)
-        model : ndarray of float32, shape (P, 2)
-        """
-        pts = [self._points[s] for s in rooms.tolist()]
-        counts = np.array([len(p) for p in pts], dtype=np.int64)
-        label = np.repeat(np.arange(len(rooms)), counts)
+        pts = [self._points[slot] for slot in rooms.tolist()]
+        ptr = np.concatenate([[0], np.cumsum([len(q) for q in pts])]).astype(np.int64)
         flat = np.concatenate(pts) if pts else np.empty((0, 2))
-        model = (flat / self.config.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
-        return label, model
+        model = (flat / cfg.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
+        trans, n_in = index_kernels.vote_poses(
+            np.ascontiguousarray(model[:, 0]),
+            np.ascontiguousarray(model[:, 1]),
+            ptr,
+            rot_x,
+            rot_y,
+            np.asarray(_VOTE_OFFSETS, dtype=np.float32),
+            np.float32(_VOTE_SHIFT),
+        )
+        return hyp, trans * cfg.vote_cell_m, n_in / max(n_a, 1)
 
     def _matched_shares(
         self, data: FloatArray, rooms: NDArray[np.intp], theta: FloatArray, trans: FloatArray
@@ -594,56 +583,24 @@ class RoomIndex:
         -------
         ndarray, shape (H,)
         """
-        n_h, n = len(rooms), len(data)
-        tree, room_offsets, pos = self._verify_tree(rooms)
-        if tree is None or n_h == 0:
-            return np.zeros(n_h)
-        radius = self.config.match_radius_m
-        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        moved = (
-            np.stack([c * data[:, 0] - s * data[:, 1], s * data[:, 0] + c * data[:, 1]], axis=-1)
-            + trans[:, None, :]
-        )  # (H, N, 2), model frame
-        offset = room_offsets[pos][:, None, :]
-        hyp = np.repeat(np.arange(n_h), n)
-        for bound in (2.0 * radius, radius):
-            flat = (moved + offset).reshape(-1, 2)
-            dist, idx = tree.query(flat, distance_upper_bound=bound)
-            near = np.isfinite(dist)
-            h = hyp[near]
-            src = moved.reshape(-1, 2)[near]
-            dst = tree.data[idx[near]] - offset[h, 0]
-            moved = _rigid_fits(src, dst, h, moved)
-        flat = (moved + offset).reshape(-1, 2)
-        dist, _ = tree.query(flat, distance_upper_bound=radius)
-        return np.isfinite(dist).reshape(n_h, n).mean(axis=1)
-
-    def _verify_tree(
-        self, slots: NDArray[np.intp]
-    ) -> tuple[cKDTree | None, FloatArray, NDArray[np.intp]]:
-        """The points of the given slots' rooms in one tree, each room moved far from the
-        others, so that one query checks poses in many rooms at once.
-
-        Returns
-        -------
-        tree : cKDTree or None
-            None when the rooms have no points.
-        offsets : ndarray, shape (U, 2)
-            The shift of each distinct room.
-        position : ndarray of int, shape (H,)
-            Each slot's distinct room (row of ``offsets``).
-        """
-        unique, position = np.unique(slots, return_inverse=True)
-        pts = [self._points[s] for s in unique.tolist()]
-        counts = np.array([len(p) for p in pts], dtype=np.int64)
-        if not counts.sum():
-            return None, np.zeros((len(unique), 2)), position
+        unique, position = np.unique(rooms, return_inverse=True)
+        pts = [self._points[slot] for slot in unique.tolist()]
+        ptr = np.concatenate([[0], np.cumsum([len(q) for q in pts])]).astype(np.int64)
+        if len(rooms) == 0 or ptr[-1] == 0:
+            return np.zeros(len(rooms))
         flat = np.concatenate(pts)
-        spacing = 2.0 * float(np.max(np.abs(flat))) + 100.0
-        n_side = max(1, int(math.ceil(math.sqrt(len(unique)))))
-        slot = np.arange(len(unique))
-        offsets = (np.stack([slot % n_side, slot // n_side], axis=1) * spacing).astype(np.float64)
-        return cKDTree(flat + np.repeat(offsets, counts, axis=0)), offsets, position
+        return index_kernels.verify_shares(
+            np.ascontiguousarray(data[:, 0], dtype=np.float64),
+            np.ascontiguousarray(data[:, 1], dtype=np.float64),
+            np.ascontiguousarray(flat[:, 0], dtype=np.float64),
+            np.ascontiguousarray(flat[:, 1], dtype=np.float64),
+            ptr,
+            position.astype(np.int64),
+            np.ascontiguousarray(theta, dtype=np.float64),
+            np.ascontiguousarray(trans[:, 0], dtype=np.float64),
+            np.ascontiguousarray(trans[:, 1], dtype=np.float64),
+            float(self.config.match_radius_m),
+        )
 
 
 def _rotated_anchors(
@@ -676,95 +633,6 @@ def _rotated_anchors(
 _VOTE_OFFSETS = (0.0, 0.5)  # the two vote grids, the second offset by half a cell each way
 
 
-def _vote_cells(
-    model: NDArray[np.float32],
-    rot_x: NDArray[np.float32],
-    rot_y: NDArray[np.float32],
-    label: NDArray[np.intp],
-    n_s: int,
-) -> NDArray[np.int32]:
-    """The vote cell of every (model point, anchor) pair, on each grid, for each half-turn.
-
-    Returns
-    -------
-    ndarray of int32, shape (2, 2, P, A)
-        Grid, half (``theta`` or ``theta + pi``), model point, anchor: the linear index
-        ``(h * side + kx) * side + ky`` of hypothesis ``h``'s cell.
-    """
-    side = _VOTE_SIDE
-    n_cells = side * side
-    lin = np.empty((len(_VOTE_OFFSETS), 2, len(label), rot_x.shape[1]), dtype=np.int32)
-    mask = np.int32(side - 1)
-    for half in (0, 1):
-        h = label + half * n_s
-        base = (h * n_cells).astype(np.int32)[:, None]
-        ux = model[:, 0:1] - rot_x[h]  # (P, A), positive
-        uy = model[:, 1:2] - rot_y[h]
-        for k, offset in enumerate(_VOTE_OFFSETS):
-            kx = (ux + np.float32(offset)).astype(np.int32) & mask
-            ky = (uy + np.float32(offset)).astype(np.int32) & mask
-            np.add(base, (kx << 6) | ky, out=lin[k, half])
-    return lin
-
-
-def _winning_cells(lin: NDArray[np.int32], n_s: int) -> tuple[NDArray[np.intp], NDArray[np.int64]]:
-    """The fullest cell of each hypothesis, on the better of the two grids.
-
-    Returns
-    -------
-    win_grid : ndarray of int, shape (2S,)
-        The grid whose fullest cell holds more votes.
-    win_bin : ndarray of int, shape (2S,)
-        That cell's linear index (as in :func:`_vote_cells`).
-    """
-    n_cells = _VOTE_SIDE * _VOTE_SIDE
-    peak = np.empty((len(_VOTE_OFFSETS), 2 * n_s))
-    cell = np.empty((len(_VOTE_OFFSETS), 2 * n_s), dtype=np.int64)
-    for k in range(len(_VOTE_OFFSETS)):
-        votes = np.bincount(lin[k].ravel(), minlength=2 * n_s * n_cells)
-        votes = votes.reshape(2 * n_s, n_cells)
-        cell[k] = np.argmax(votes, axis=1)
-        peak[k] = votes[np.arange(2 * n_s), cell[k]]
-    hr = np.arange(2 * n_s)
-    win_grid = np.argmax(peak, axis=0)  # (2S,)
-    win_bin = hr * n_cells + cell[win_grid, hr]
-    return win_grid, win_bin
-
-
-def _cell_means(
-    lin: NDArray[np.int32],
-    win_grid: NDArray[np.intp],
-    win_bin: NDArray[np.int64],
-    model: NDArray[np.float32],
-    rot_x: NDArray[np.float32],
-    rot_y: NDArray[np.float32],
-    label: NDArray[np.intp],
-    n_s: int,
-) -> tuple[FloatArray, NDArray[np.intp]]:
-    """The mean translation (vote cells) of the votes in each winning cell, and their number.
-
-    Returns
-    -------
-    trans : ndarray, shape (2S, 2)
-    n_in : ndarray of int, shape (2S,)
-    """
-    found = []
-    for half in (0, 1):
-        h = label + half * n_s
-        hit = lin[win_grid[h], half, np.arange(len(label)), :] == win_bin[h][:, None]
-        p_hit, a_hit = np.nonzero(hit)
-        found.append((p_hit, a_hit, label[p_hit] + half * n_s))
-    p_idx, a_idx, h_idx = (np.concatenate(parts) for parts in zip(*found, strict=True))
-    tx = model[p_idx, 0] - rot_x[h_idx, a_idx] - _VOTE_SHIFT
-    ty = model[p_idx, 1] - rot_y[h_idx, a_idx] - _VOTE_SHIFT
-    n_in = np.bincount(h_idx, minlength=2 * n_s)
-    trans = (
-        np.stack([np.bincount(h_idx, tx, 2 * n_s), np.bincount(h_idx, ty, 2 * n_s)], axis=1)
-        / np.maximum(n_in, 1)[:, None]
-    )
-    return trans, n_in
-
-
 def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
     """Value and sub-bin rotation (mod pi) of each column's correlation at ``shift``:
     the vertex of the parabola through that bin and its neighbours."""
@@ -776,33 +644,6 @@ def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatA
     safe = np.where(curvature < 0.0, curvature, -1.0)
     delta = np.where(curvature < 0.0, 0.5 * (before - after) / safe, 0.0)
     return value, ((shift + np.clip(delta, -0.5, 0.5)) * (np.pi / n_a)) % np.pi
-
-
-def _rigid_fits(
-    src: FloatArray, dst: FloatArray, group: NDArray[np.intp], points: FloatArray
-) -> FloatArray:
-    """Each group's ``points`` (G, N, 2) moved by the rigid transform that best maps its
-    pairs ``src`` -> ``dst`` (K, 2) (``group`` (K,) says whose); groups with fewer than
-    three pairs stay put."""
-    n_g = len(points)
-    cnt = np.bincount(group, minlength=n_g).astype(np.float64)
-    ok = cnt >= 3
-    safe = np.maximum(cnt, 1.0)[:, None]
-    mu_s = np.stack([np.bincount(group, src[:, k], n_g) for k in (0, 1)], axis=1) / safe
-    mu_d = np.stack([np.bincount(group, dst[:, k], n_g) for k in (0, 1)], axis=1) / safe
-    sc, dc = src - mu_s[group], dst - mu_d[group]
-    sxx = np.bincount(group, sc[:, 0] * dc[:, 0], n_g)
-    syy = np.bincount(group, sc[:, 1] * dc[:, 1], n_g)
-    sxy = np.bincount(group, sc[:, 0] * dc[:, 1], n_g)
-    syx = np.bincount(group, sc[:, 1] * dc[:, 0], n_g)
-    theta = np.where(ok, np.arctan2(sxy - syx, sxx + syy), 0.0)
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    rel = points - mu_s[:, None, :]
-    out = (
-        np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1]], axis=-1)
-        + mu_d[:, None, :]
-    )
-    return np.where(ok[:, None, None], out, points)
 
 
 class _IndexCache:
