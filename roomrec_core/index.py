@@ -260,6 +260,9 @@ class RoomIndex:
         self._free: list[int] = []
         dim = config.descriptor_frequencies * ((config.radial_bins + 1) // 2)
         self._search = DescriptorSearch(dim)
+        # the mapping last updated to: its ids and model ids, and the models (held, so that
+        # no id is reused while it is compared)
+        self._last: tuple[NDArray[np.int64], NDArray[np.int64], list[RoomModel]] | None = None
         if models:
             self.update(models)
 
@@ -319,7 +322,18 @@ class RoomIndex:
                 slot, model = self._slot_of[rid], stale.pop(rid)
                 self._refs[slot], self._points[slot] = weakref.ref(model), model.points_xy
             self._store(stale)
+            self._last = (*_identity(models), list(models.values()))
             return len(gone) + len(stale)
+
+    def is_last(self, models: Mapping[int, RoomModel]) -> bool:
+        """Whether ``models`` holds the very model objects under the same ids, in the same
+        order, as the mapping of the last :meth:`update` (two array comparisons: no Python
+        loop over the rooms, which costs a second at 100,000 rooms)."""
+        with self._lock:
+            if self._last is None or len(self._last[2]) != len(models):
+                return False
+            keys, ids = _identity(models)
+            return bool(np.array_equal(keys, self._last[0]) and np.array_equal(ids, self._last[1]))
 
     def _same_points(self, room_id: int, model: RoomModel) -> bool:
         slot = self._slot_of.get(room_id)
@@ -331,11 +345,13 @@ class RoomIndex:
     def add(self, room_id: int, model: RoomModel) -> None:
         """Add a room, or replace the model of one held."""
         with self._lock:
+            self._last = None
             self._store({room_id: model})
 
     def remove(self, room_id: int) -> None:
         """Forget a room (nothing happens for a room not held)."""
         with self._lock:
+            self._last = None
             slot = self._slot_of.pop(int(room_id), None)
             if slot is None:
                 return
@@ -646,6 +662,13 @@ def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatA
     return value, ((shift + np.clip(delta, -0.5, 0.5)) * (np.pi / n_a)) % np.pi
 
 
+def _identity(models: Mapping[int, RoomModel]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The ids and the model objects' identities of a mapping, in its order."""
+    keys = np.fromiter(models.keys(), dtype=np.int64, count=len(models))
+    ids = np.fromiter(map(id, models.values()), dtype=np.int64, count=len(models))
+    return keys, ids
+
+
 class _IndexCache:
     """A few indexes kept for the candidate sets seen: a set is served by the index that
     needs the fewest rooms changed to hold it (updated in place), or by a new one when
@@ -658,6 +681,10 @@ class _IndexCache:
 
     def get(self, models: Mapping[int, RoomModel], config: IndexConfig) -> RoomIndex:
         with self._lock:  # the daemon recognizes in worker threads
+            for n, index in enumerate(self._entries):
+                if index.config == config and index.is_last(models):
+                    self._entries.insert(0, self._entries.pop(n))
+                    return index
             costs = [
                 (index.changes(models), n)
                 for n, index in enumerate(self._entries)

@@ -301,3 +301,15 @@ def test_an_equal_model_read_again_keeps_its_entry(building) -> None:
     assert index.holds(again)
     _, data, _ = queries[0]
     assert index.rank(data, keep=4) == RoomIndex(again).rank(data, keep=4)
+
+
+def test_the_index_of_the_same_models_is_found_without_recomputing() -> None:
+    rng = np.random.default_rng(11)
+    models = {i: RoomModel.from_points(rng.uniform(0.0, 8.0, size=(60, 2))) for i in range(12)}
+    index = index_for(models)
+    assert index.is_last(models) and index_for(dict(models)) is index
+    changed = dict(models)
+    changed[3] = RoomModel.from_points(models[3].points_xy + 0.5)  # another model object
+    assert not index.is_last(changed)
+    assert index_for(changed).holds(changed)
+    assert not index.is_last({k: models[k] for k in reversed(models)})  # same rooms, reordered
