@@ -51,8 +51,9 @@ A :class:`RoomIndex` holds, per room, the stage-one spectrum (float32), the desc
 reference to the model's points; it is updated in place when models change (only new or
 changed model objects, by identity, are computed again). :func:`prerank` keeps a few indexes
 and serves each candidate set with the one that needs the fewest changes, so the daemon,
-whose models change with every merged scan, pays for the changed rooms only. Stage three
-builds its tree over the verified rooms' points per query.
+whose models change with every merged scan, pays for the changed rooms only. Stages two
+and three run in compiled loops (:mod:`roomrec_core.index_kernels`): a 64 x 64 vote grid per
+hypothesis, and the verified rooms' points bucketed per query.
 """
 
 from __future__ import annotations
