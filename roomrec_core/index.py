@@ -504,12 +504,53 @@ class RoomIndex:
             if len(data) < 2:
                 # Nothing to rank by: keep the index order.
                 return [(int(i), -1.0) for i in self.room_ids[:keep]]
-            # A fixed order of the points, so that the ranking does not depend on theirs.
-            data = data[np.lexsort((data[:, 1], data[:, 0]))]
-            return self._ranked(data, keep)
+        # A fixed order of the points, so that the ranking does not depend on theirs.
+        data = data[np.lexsort((data[:, 1], data[:, 0]))]
+        return self._ranked(data, keep)
 
     def _ranked(self, data: FloatArray, keep: int) -> list[tuple[int, float]]:
-        """The three stages (after stage zero's choice of rooms); see the module docstring."""
+        """The three stages (after stage zero's choice of rooms); see the module docstring.
+
+        Stages zero and one read the index under its lock; stages two and three work on the
+        shortlisted rooms' points alone, so several threads vote and verify at once."""
+        with self._lock:
+            rooms, points, score, thetas, owner = self._shortlisted(data, keep)
+        n_s, n_v = len(rooms), len(owner)
+        if n_s == 0:  # the index was emptied since the caller looked
+            return []
+        rot, trans, peak = self._vote_poses(data, points, owner, thetas)
+        # 3. matched share of the data at the best-voted poses, after refinement
+        n_verify = min(2 * n_v, max(self.config.verify, 2 * keep))
+        best = np.argpartition(-peak, n_verify - 1)[:n_verify]
+        sample = data[:: max(1, int(math.ceil(len(data) / self.config.verify_points)))]
+        shares = self._matched_shares(sample, points, owner[best % n_v], rot[best], trans[best])
+        matched = np.full(n_s, -1.0)
+        np.maximum.at(matched, owner[best % n_v], shares)
+        room_peak = np.zeros(n_s)
+        np.maximum.at(room_peak, np.concatenate([owner, owner]), peak)
+        order = np.lexsort((-score, -room_peak, -matched))[:keep]
+        order = order[matched[order] >= self.config.min_share]
+        return [(int(rooms[i]), float(matched[i])) for i in order]
+
+    def _shortlisted(
+        self, data: FloatArray, keep: int
+    ) -> tuple[NDArray[np.int64], list[FloatArray], FloatArray, FloatArray, NDArray[np.intp]]:
+        """Stages zero and one: the rooms the vote looks at (caller holds the lock).
+
+        Returns
+        -------
+        rooms : ndarray, shape (S,)
+            The shortlisted room ids.
+        points : list of ndarray
+            Their points (room frames).
+        score : ndarray, shape (S,)
+            Their stage-one similarity.
+        thetas : ndarray, shape (V,)
+            The rotations (mod pi) to vote under: each room's best, then the best rooms'
+            second-best.
+        owner : ndarray of int, shape (V,)
+            The room (position in ``rooms``) of each rotation.
+        """
         # 0. above descriptor_shortlist rooms, only the most similar by descriptor
         pool = self._stage_one(data)
         # 1. correlation (and a rotation estimate) for every room of the pool
@@ -526,26 +567,18 @@ class RoomIndex:
         n_second = min(n_s, self.config.second_rotation_rooms)
         second = np.argpartition(-score[short], n_second - 1)[:n_second] if n_second else short[:0]
         owner = np.concatenate([np.arange(n_s), second])  # position in short
-        slots = pool[short[owner]]
         extra = self._second_rotation(data, pool[short[second]]) if n_second else np.empty(0)
         thetas = np.concatenate([theta[short], extra])
-        n_v = len(slots)
-        rot, trans, peak = self._vote_poses(data, slots, thetas)
-        # 3. matched share of the data at the best-voted poses, after refinement
-        n_verify = min(2 * n_v, max(self.config.verify, 2 * keep))
-        best = np.argpartition(-peak, n_verify - 1)[:n_verify]
-        sample = data[:: max(1, int(math.ceil(len(data) / self.config.verify_points)))]
-        shares = self._matched_shares(sample, slots[best % n_v], rot[best], trans[best])
-        matched = np.full(n_s, -1.0)
-        np.maximum.at(matched, owner[best % n_v], shares)
-        room_peak = np.zeros(n_s)
-        np.maximum.at(room_peak, np.concatenate([owner, owner]), peak)
-        order = np.lexsort((-score[short], -room_peak, -matched))[:keep]
-        order = order[matched[order] >= self.config.min_share]
-        return [(int(self._room[pool[short[i]]]), float(matched[i])) for i in order]
+        slots = pool[short]
+        points = [self._points[slot] for slot in slots.tolist()]
+        return self._room[slots], points, score[short], thetas, owner
 
     def _vote_poses(
-        self, data: FloatArray, rooms: NDArray[np.intp], theta_mod_pi: FloatArray
+        self,
+        data: FloatArray,
+        points: list[FloatArray],
+        rooms: NDArray[np.intp],
+        theta_mod_pi: FloatArray,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The best-voted pose (model from data) of each room under its rotation estimate.
 
@@ -566,7 +599,7 @@ class RoomIndex:
         """
         cfg = self.config
         hyp, rot_x, rot_y, n_a = _rotated_anchors(data, theta_mod_pi, cfg)
-        pts = [self._points[slot] for slot in rooms.tolist()]
+        pts = [points[r] for r in rooms.tolist()]
         ptr = np.concatenate([[0], np.cumsum([len(q) for q in pts])]).astype(np.int64)
         flat = np.concatenate(pts) if pts else np.empty((0, 2))
         model = (flat / cfg.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
@@ -582,7 +615,12 @@ class RoomIndex:
         return hyp, trans * cfg.vote_cell_m, n_in / max(n_a, 1)
 
     def _matched_shares(
-        self, data: FloatArray, rooms: NDArray[np.intp], theta: FloatArray, trans: FloatArray
+        self,
+        data: FloatArray,
+        points: list[FloatArray],
+        rooms: NDArray[np.intp],
+        theta: FloatArray,
+        trans: FloatArray,
     ) -> FloatArray:
         """Share of the data within ``match_radius_m`` of each room's points at each pose.
 
@@ -590,8 +628,10 @@ class RoomIndex:
         ----------
         data : ndarray, shape (N, 2)
             The data, scan frame.
+        points : list of ndarray
+            The rooms' points (room frames).
         rooms : ndarray, shape (H,)
-            Room (index position) of each pose.
+            Room (position in ``points``) of each pose.
         theta, trans : ndarray, shapes (H,) and (H, 2)
             The poses (model from data); each is first refined twice by rigid least
             squares over the pairs within twice and once the match radius.
@@ -601,7 +641,7 @@ class RoomIndex:
         ndarray, shape (H,)
         """
         unique, position = np.unique(rooms, return_inverse=True)
-        pts = [self._points[slot] for slot in unique.tolist()]
+        pts = [points[r] for r in unique.tolist()]
         ptr = np.concatenate([[0], np.cumsum([len(q) for q in pts])]).astype(np.int64)
         if len(rooms) == 0 or ptr[-1] == 0:
             return np.zeros(len(rooms))
