@@ -27,6 +27,32 @@ _VOTE_MASK = VOTE_SIDE - 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _fullest_cell(
+    model_x: np.ndarray,
+    model_y: np.ndarray,
+    lo: int,
+    hi: int,
+    rot_x: np.ndarray,
+    rot_y: np.ndarray,
+    off: np.float32,
+    counts: np.ndarray,
+) -> tuple[int, int]:
+    """Votes and index of the fullest cell (the lowest-numbered on ties, as ``argmax``) of
+    points ``lo:hi`` minus the anchors ``(rot_x, rot_y)`` on the grid offset by ``off``."""
+    counts[:] = 0
+    peak, cell = 0, 0
+    for p in range(lo, hi):
+        for a in range(len(rot_x)):
+            kx = np.int32(model_x[p] - rot_x[a] + off) & _VOTE_MASK
+            ky = np.int32(model_y[p] - rot_y[a] + off) & _VOTE_MASK
+            c = int((kx << 6) | ky)
+            counts[c] += 1
+            if counts[c] > peak or (counts[c] == peak and c < cell):
+                peak, cell = counts[c], c
+    return peak, cell
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def vote_poses(
     model_x: np.ndarray,
     model_y: np.ndarray,
@@ -40,52 +66,42 @@ def vote_poses(
 
     Parameters
     ----------
-    model_x, model_y : ndarray of float32, shape (P,)
-        The rooms' points in vote cells, shifted by ``shift`` cells (so all are positive).
-    ptr : ndarray of int64, shape (S + 1,)
-        Room ``r``'s points are ``ptr[r]:ptr[r + 1]``.
+    model_x, model_y, ptr : ndarray
+        The rooms' points in vote cells (float32), shifted by ``shift`` cells so that all
+        are positive; room ``r``'s are ``ptr[r]:ptr[r + 1]`` (S rooms).
     rot_x, rot_y : ndarray of float32, shape (2S, A)
         The anchors rotated by each hypothesis; hypothesis ``h`` votes in room ``h % S``.
     offsets : ndarray of float32, shape (G,)
-        The grids' offsets, cells (a vote ``u`` falls in cell ``int(u + offset) % 64``).
+        The grids' offsets (a vote ``u`` falls in cell ``int(u + offset) % 64``).
     shift : float32
-        The shift of the points, subtracted from the mean.
+        The points' shift, taken off the mean.
 
     Returns
     -------
     trans : ndarray, shape (2S, 2)
-        Mean translation (vote cells) of the votes in the winning cell of the grid whose
-        fullest cell holds most (the first grid, and the first cell, on ties).
+        Mean translation (cells) of the votes in the fullest cell of either grid (the first
+        grid, and cell, on ties).
     n_in : ndarray of int64, shape (2S,)
         The votes in that cell.
     """
-    n_h, n_a = rot_x.shape
+    n_h = rot_x.shape[0]
     n_s = len(ptr) - 1
-    n_cells = VOTE_SIDE * VOTE_SIDE
     trans = np.zeros((n_h, 2))
     n_in = np.zeros(n_h, dtype=np.int64)
-    counts = np.zeros(n_cells, dtype=np.int64)
+    counts = np.zeros(VOTE_SIDE * VOTE_SIDE, dtype=np.int64)
     for h in range(n_h):
-        r = h % n_s
+        lo, hi = ptr[h % n_s], ptr[h % n_s + 1]
         best_peak, best_cell, best_grid = -1, 0, 0
         for g in range(len(offsets)):
-            counts[:] = 0
-            off = offsets[g]
-            peak, cell = 0, 0  # the fullest cell, the lowest-numbered on ties (as argmax)
-            for p in range(ptr[r], ptr[r + 1]):
-                for a in range(n_a):
-                    kx = np.int32(model_x[p] - rot_x[h, a] + off) & _VOTE_MASK
-                    ky = np.int32(model_y[p] - rot_y[h, a] + off) & _VOTE_MASK
-                    c = int((kx << 6) | ky)
-                    counts[c] += 1
-                    if counts[c] > peak or (counts[c] == peak and c < cell):
-                        peak, cell = counts[c], c
+            peak, cell = _fullest_cell(
+                model_x, model_y, lo, hi, rot_x[h], rot_y[h], offsets[g], counts
+            )
             if peak > best_peak:
                 best_peak, best_cell, best_grid = peak, cell, g
         off = offsets[best_grid]
         sx, sy, n = 0.0, 0.0, 0
-        for p in range(ptr[r], ptr[r + 1]):
-            for a in range(n_a):
+        for p in range(lo, hi):
+            for a in range(rot_x.shape[1]):
                 ux = model_x[p] - rot_x[h, a]
                 uy = model_y[p] - rot_y[h, a]
                 kx = np.int32(ux + off) & _VOTE_MASK
@@ -95,8 +111,7 @@ def vote_poses(
                     sy += np.float64(uy - shift)
                     n += 1
         n_in[h] = n
-        trans[h, 0] = sx / max(n, 1)
-        trans[h, 1] = sy / max(n, 1)
+        trans[h, 0], trans[h, 1] = sx / max(n, 1), sy / max(n, 1)
     return trans, n_in
 
 
@@ -184,6 +199,35 @@ def _nearest(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _rigid_step(
+    mx: np.ndarray, my: np.ndarray, dx: np.ndarray, dy: np.ndarray, idx: np.ndarray, m: int
+) -> None:
+    """Move the points ``(mx, my)`` by the rigid transform that best maps the ``m`` pairs
+    ``(mx[idx[j]], my[idx[j]]) -> (dx[j], dy[j])`` (unweighted least squares), in place."""
+    ms_x = ms_y = md_x = md_y = 0.0
+    for j in range(m):
+        ms_x += mx[idx[j]]
+        ms_y += my[idx[j]]
+        md_x += dx[j]
+        md_y += dy[j]
+    ms_x, ms_y, md_x, md_y = ms_x / m, ms_y / m, md_x / m, md_y / m
+    sxx = syy = sxy = syx = 0.0
+    for j in range(m):
+        scx, scy = mx[idx[j]] - ms_x, my[idx[j]] - ms_y
+        dcx, dcy = dx[j] - md_x, dy[j] - md_y
+        sxx += scx * dcx
+        syy += scy * dcy
+        sxy += scx * dcy
+        syx += scy * dcx
+    a = math.atan2(sxy - syx, sxx + syy)
+    ca, sa = math.cos(a), math.sin(a)
+    for i in range(len(mx)):
+        rx, ry = mx[i] - ms_x, my[i] - ms_y
+        mx[i] = ca * rx - sa * ry + md_x
+        my[i] = sa * rx + ca * ry + md_y
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def verify_shares(
     data_x: np.ndarray,
     data_y: np.ndarray,
@@ -206,10 +250,8 @@ def verify_shares(
         The data, scan frame.
     px, py, ptr : ndarray
         The rooms' points (room ``u``'s are ``ptr[u]:ptr[u + 1]``), room frames.
-    hyp_room : ndarray of int64, shape (H,)
-        Room of each pose.
-    theta, tx, ty : ndarray, shape (H,)
-        The poses (room from data).
+    hyp_room, theta, tx, ty : ndarray, shape (H,)
+        Room (int64) and pose (room from data) of each hypothesis.
 
     Returns
     -------
@@ -220,17 +262,14 @@ def verify_shares(
     inv = 1.0 / cell
     start, order, frame = _buckets(px, py, ptr, cell)
     shares = np.zeros(n_h)
-    mx = np.empty(n)
-    my = np.empty(n)
-    dx = np.empty(n)
-    dy = np.empty(n)
+    mx, my, dx, dy = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     idx = np.empty(n, dtype=np.int64)
     for h in range(n_h):
-        r = hyp_room[h]
         c, s = math.cos(theta[h]), math.sin(theta[h])
         for i in range(n):
             mx[i] = c * data_x[i] - s * data_y[i] + tx[h]
             my[i] = s * data_x[i] + c * data_y[i] + ty[h]
+        r = hyp_room[h]
         for bound in (2.0 * radius_m, radius_m):
             m = 0
             for i in range(n):
@@ -239,29 +278,8 @@ def verify_shares(
                     idx[m] = i
                     dx[m], dy[m] = px[k], py[k]
                     m += 1
-            if m < 3:
-                continue
-            ms_x = ms_y = md_x = md_y = 0.0
-            for j in range(m):
-                ms_x += mx[idx[j]]
-                ms_y += my[idx[j]]
-                md_x += dx[j]
-                md_y += dy[j]
-            ms_x, ms_y, md_x, md_y = ms_x / m, ms_y / m, md_x / m, md_y / m
-            sxx = syy = sxy = syx = 0.0
-            for j in range(m):
-                scx, scy = mx[idx[j]] - ms_x, my[idx[j]] - ms_y
-                dcx, dcy = dx[j] - md_x, dy[j] - md_y
-                sxx += scx * dcx
-                syy += scy * dcy
-                sxy += scx * dcy
-                syx += scy * dcx
-            a = math.atan2(sxy - syx, sxx + syy)
-            ca, sa = math.cos(a), math.sin(a)
-            for i in range(n):
-                rx, ry = mx[i] - ms_x, my[i] - ms_y
-                mx[i] = ca * rx - sa * ry + md_x
-                my[i] = sa * rx + ca * ry + md_y
+            if m >= 3:
+                _rigid_step(mx, my, dx, dy, idx, m)
         hit = 0
         for i in range(n):
             if _nearest(mx[i], my[i], r, radius_m, px, py, start, order, frame, inv) >= 0:
