@@ -408,15 +408,16 @@ class RoomIndex:
         n_a, n_r = self.config.angle_bins, self.config.radial_bins
         q = _spectrum(data, self.config)
         # C[m, k] = sum_r M[m, k, r] * conj(Q[k, r]) gives corr[s, m]. With M = a + ib and
-        # Q = c + id: Re C = a.c + b.d, Im C = b.c - a.d. einsum runs without BLAS threads,
-        # which stall when the machine's cores are busy.
+        # Q = c + id: Re C = a.c + b.d, Im C = b.c - a.d: a compiled loop reading each
+        # block in place (no BLAS threads, which stall when the machine's cores are busy).
         c, d = q[:, :n_r], q[:, n_r:]
         vec = np.stack([np.concatenate([c, d], axis=1), np.concatenate([-d, c], axis=1)], axis=1)
+        vec = np.ascontiguousarray(vec, dtype=np.float32)
         parts = np.empty((len(slots), self._shape[0], 2), np.float32)
-        block_of, row = np.divmod(slots, _BLOCK)
+        block_of, row = np.divmod(np.asarray(slots, dtype=np.int64), _BLOCK)
         for b in np.unique(block_of).tolist():
             sel = np.flatnonzero(block_of == b)
-            parts[sel] = np.einsum("mkr,ksr->mks", self._blocks[b][row[sel]], vec)
+            parts[sel] = index_kernels.spectrum_products(self._blocks[b], row[sel], vec)
         return np.fft.irfft(parts[..., 0] + 1j * parts[..., 1], n=n_a, axis=1).T
 
     def _stage_one(self, data: FloatArray) -> NDArray[np.intp]:

@@ -286,3 +286,36 @@ def verify_shares(
                 hit += 1
         shares[h] = hit / n if n else 0.0
     return shares
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def spectrum_products(spectra: np.ndarray, rows: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    """Stage one's products of stored spectra with the data's, per frequency.
+
+    ``out[i, k, s] = sum_j spectra[rows[i], k, j] * vec[k, s, j]`` (float64 sums), read in
+    place from the block of spectra (no gathered copy of the rows).
+
+    Parameters
+    ----------
+    spectra : ndarray of float32, shape (B, K, 2R)
+    rows : ndarray of int64, shape (S,)
+    vec : ndarray of float32, shape (K, 2, 2R)
+
+    Returns
+    -------
+    ndarray of float32, shape (S, K, 2)
+    """
+    n_k, n_j = vec.shape[0], vec.shape[2]
+    out = np.empty((len(rows), n_k, 2), dtype=np.float32)
+    for i in range(len(rows)):
+        m = rows[i]
+        for k in range(n_k):
+            re = 0.0
+            im = 0.0
+            for j in range(n_j):
+                x = spectra[m, k, j]
+                re += x * vec[k, 0, j]
+                im += x * vec[k, 1, j]
+            out[i, k, 0] = re
+            out[i, k, 1] = im
+    return out
