@@ -261,9 +261,8 @@ class RoomIndex:
         self._free: list[int] = []
         dim = config.descriptor_frequencies * ((config.radial_bins + 1) // 2)
         self._search = DescriptorSearch(dim)
-        # the mapping last updated to: its ids and model ids, and the models (held, so that
-        # no id is reused while it is compared)
-        self._last: tuple[NDArray[np.int64], NDArray[np.int64], list[RoomModel]] | None = None
+        # the mapping last updated to: its ids and its model objects, in its order
+        self._last: tuple[list[int], list[RoomModel]] | None = None
         if models:
             self.update(models)
 
@@ -323,18 +322,19 @@ class RoomIndex:
                 slot, model = self._slot_of[rid], stale.pop(rid)
                 self._refs[slot], self._points[slot] = weakref.ref(model), model.points_xy
             self._store(stale)
-            self._last = (*_identity(models), list(models.values()))
+            self._last = (list(models), list(models.values()))
             return len(gone) + len(stale)
 
     def is_last(self, models: Mapping[int, RoomModel]) -> bool:
         """Whether ``models`` holds the very model objects under the same ids, in the same
-        order, as the mapping of the last :meth:`update` (two array comparisons: no Python
+        order, as the mapping of the last :meth:`update` (two list comparisons: no Python
         loop over the rooms, which costs a second at 100,000 rooms)."""
         with self._lock:
-            if self._last is None or len(self._last[2]) != len(models):
+            if self._last is None or len(self._last[1]) != len(models):
                 return False
-            keys, ids = _identity(models)
-            return bool(np.array_equal(keys, self._last[0]) and np.array_equal(ids, self._last[1]))
+            # list equality compares identical items as equal without calling __eq__, and
+            # models compare by identity (eq=False): C-speed identity checks
+            return list(models) == self._last[0] and list(models.values()) == self._last[1]
 
     def _same_points(self, room_id: int, model: RoomModel) -> bool:
         slot = self._slot_of.get(room_id)
@@ -702,13 +702,6 @@ def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatA
     safe = np.where(curvature < 0.0, curvature, -1.0)
     delta = np.where(curvature < 0.0, 0.5 * (before - after) / safe, 0.0)
     return value, ((shift + np.clip(delta, -0.5, 0.5)) * (np.pi / n_a)) % np.pi
-
-
-def _identity(models: Mapping[int, RoomModel]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The ids and the model objects' identities of a mapping, in its order."""
-    keys = np.fromiter(models.keys(), dtype=np.int64, count=len(models))
-    ids = np.fromiter(map(id, models.values()), dtype=np.int64, count=len(models))
-    return keys, ids
 
 
 class _IndexCache:
