@@ -20,9 +20,9 @@ pair has no order) are accumulated, with bilinear soft binning, into an
 
 Stages
 ------
-0. Above ``descriptor_shortlist`` rooms (2,000), only that many go on to stage one: the
-   rooms nearest to the data by a rotation-invariant descriptor (the magnitudes of the
-   histogram's Fourier coefficients along ``phi``, whose inner product bounds stage one's
+0. Above ``descriptor_shortlist`` rooms (2,000), only that many (or ``descriptor_fraction``
+   of the rooms, 5 %, when more: 5,000 of 100,000) go on to stage one: the rooms nearest
+   to the data by a rotation-invariant descriptor (the magnitudes of the histogram's Fourier coefficients along ``phi``, whose inner product bounds stage one's
    correlation from above), found by an HNSW graph without looking at the others
    (:mod:`roomrec_core.shortlist`). Up to that many rooms, every room goes on.
 1. Every room of stage zero's choice: the cosine similarity of the square-rooted
@@ -105,6 +105,11 @@ class IndexConfig:
     descriptor_shortlist : int
         Above this many rooms, stage one correlates only the rooms this many nearest by
         descriptor (stage zero).
+    descriptor_fraction : float
+        Stage zero keeps at least this share of the rooms (as stage one hands on
+        ``shortlist_fraction`` of its own): with many rooms a partial view's own room is
+        ranked far down by the global descriptor (on ``bench.campus`` at 100,000 rooms, the
+        own room was among the 2,000 nearest for 14 of 35 queries, the 5,000 for 19).
     descriptor_frequencies : int
         The lowest frequencies along direction that the descriptor keeps (the rest carry
         little of a room's shape, and fewer dimensions search faster).
@@ -133,6 +138,7 @@ class IndexConfig:
     verify_points: int = 256
     min_share: float = 0.35
     descriptor_shortlist: int = 2000
+    descriptor_fraction: float = 0.05
     descriptor_frequencies: int = 12
 
     def __post_init__(self) -> None:
@@ -152,6 +158,10 @@ class IndexConfig:
             raise ValueError("vote_points, verify and verify_points must be >= 1")
         if self.match_radius_m <= 0.0:
             raise ValueError(f"match_radius_m must be positive, got {self.match_radius_m}")
+        if not 0.0 <= self.descriptor_fraction <= 1.0:
+            raise ValueError(
+                f"descriptor_fraction must be in [0, 1], got {self.descriptor_fraction}"
+            )
         if self.descriptor_shortlist < 1:
             raise ValueError(f"descriptor_shortlist must be >= 1, got {self.descriptor_shortlist}")
         if not 1 <= self.descriptor_frequencies <= self.angle_bins // 2 + 1:
@@ -422,9 +432,12 @@ class RoomIndex:
 
     def _stage_one(self, data: FloatArray) -> NDArray[np.intp]:
         """The slots worth the correlation: every room, or above ``descriptor_shortlist``
-        rooms the most similar by the rotation-invariant descriptor."""
-        n_short = self.config.descriptor_shortlist
-        if len(self._slot_of) <= n_short:
+        rooms the most similar by the rotation-invariant descriptor (that many, or
+        ``descriptor_fraction`` of the rooms when more)."""
+        n_rooms = len(self._slot_of)
+        frac = int(math.ceil(self.config.descriptor_fraction * n_rooms))
+        n_short = max(self.config.descriptor_shortlist, frac)
+        if n_rooms <= n_short:
             return self._live_slots()
         desc = invariant_descriptor(
             _spectrum(data, self.config),
