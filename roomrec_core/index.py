@@ -22,8 +22,9 @@ Stages
 ------
 0. Above ``descriptor_shortlist`` rooms (2,000), only that many (or ``descriptor_fraction``
    of the rooms, 5 %, when more: 5,000 of 100,000) go on to stage one: the rooms nearest
-   to the data by a rotation-invariant descriptor (the magnitudes of the histogram's Fourier coefficients along ``phi``, whose inner product bounds stage one's
-   correlation from above), found by an HNSW graph without looking at the others
+   to the data by a rotation-invariant descriptor (the magnitudes of the histogram's
+   Fourier coefficients along ``phi``, whose inner product bounds stage one's correlation
+   from above), found by an HNSW graph without looking at the others
    (:mod:`roomrec_core.shortlist`). Up to that many rooms, every room goes on.
 1. Every room of stage zero's choice: the cosine similarity of the square-rooted
    histograms (square roots damp the strong peaks that every rectangular room has along
