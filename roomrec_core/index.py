@@ -20,10 +20,11 @@ pair has no order) are accumulated, with bilinear soft binning, into an
 
 Stages
 ------
-0. Above ``descriptor_shortlist`` rooms (2,000), only that many go on to stage one: the
-   rooms nearest to the data by a rotation-invariant descriptor (the magnitudes of the
-   histogram's Fourier coefficients along ``phi``, whose inner product bounds stage one's
-   correlation from above), found by an HNSW graph without looking at the others
+0. Above ``descriptor_shortlist`` rooms (2,000), only that many (or ``descriptor_fraction``
+   of the rooms, 5 %, when more: 5,000 of 100,000) go on to stage one: the rooms nearest
+   to the data by a rotation-invariant descriptor (the magnitudes of the histogram's
+   Fourier coefficients along ``phi``, whose inner product bounds stage one's correlation
+   from above), found by an HNSW graph without looking at the others
    (:mod:`roomrec_core.shortlist`). Up to that many rooms, every room goes on.
 1. Every room of stage zero's choice: the cosine similarity of the square-rooted
    histograms (square roots damp the strong peaks that every rectangular room has along
@@ -51,8 +52,9 @@ A :class:`RoomIndex` holds, per room, the stage-one spectrum (float32), the desc
 reference to the model's points; it is updated in place when models change (only new or
 changed model objects, by identity, are computed again). :func:`prerank` keeps a few indexes
 and serves each candidate set with the one that needs the fewest changes, so the daemon,
-whose models change with every merged scan, pays for the changed rooms only. Stage three
-builds its tree over the verified rooms' points per query.
+whose models change with every merged scan, pays for the changed rooms only. Stages two
+and three run in compiled loops (:mod:`roomrec_core.index_kernels`): a 64 x 64 vote grid per
+hypothesis, and the verified rooms' points bucketed per query.
 """
 
 from __future__ import annotations
@@ -65,9 +67,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
-from roomrec_core import kernels
+from roomrec_core import index_kernels, kernels
 from roomrec_core.geometry import FloatArray, as_points
 from roomrec_core.model import RoomModel
 from roomrec_core.shortlist import DescriptorSearch, invariant_descriptor
@@ -105,6 +106,11 @@ class IndexConfig:
     descriptor_shortlist : int
         Above this many rooms, stage one correlates only the rooms this many nearest by
         descriptor (stage zero).
+    descriptor_fraction : float
+        Stage zero keeps at least this share of the rooms (as stage one hands on
+        ``shortlist_fraction`` of its own): with many rooms a partial view's own room is
+        ranked far down by the global descriptor (on ``bench.campus`` at 100,000 rooms, the
+        own room was among the 2,000 nearest for 14 of 35 queries, the 5,000 for 19).
     descriptor_frequencies : int
         The lowest frequencies along direction that the descriptor keeps (the rest carry
         little of a room's shape, and fewer dimensions search faster).
@@ -133,6 +139,7 @@ class IndexConfig:
     verify_points: int = 256
     min_share: float = 0.35
     descriptor_shortlist: int = 2000
+    descriptor_fraction: float = 0.05
     descriptor_frequencies: int = 12
 
     def __post_init__(self) -> None:
@@ -152,6 +159,10 @@ class IndexConfig:
             raise ValueError("vote_points, verify and verify_points must be >= 1")
         if self.match_radius_m <= 0.0:
             raise ValueError(f"match_radius_m must be positive, got {self.match_radius_m}")
+        if not 0.0 <= self.descriptor_fraction <= 1.0:
+            raise ValueError(
+                f"descriptor_fraction must be in [0, 1], got {self.descriptor_fraction}"
+            )
         if self.descriptor_shortlist < 1:
             raise ValueError(f"descriptor_shortlist must be >= 1, got {self.descriptor_shortlist}")
         if not 1 <= self.descriptor_frequencies <= self.angle_bins // 2 + 1:
@@ -172,7 +183,7 @@ class IndexConfig:
 
 DEFAULT_CONFIG = IndexConfig()
 _NO_POINTS = np.empty((0, 2))
-_VOTE_SIDE = 64  # the toroidal translation grid has 64 x 64 cells (25.6 m at 0.4 m)
+_VOTE_SIDE = index_kernels.VOTE_SIDE  # a toroidal grid of 64 x 64 cells (25.6 m at 0.4 m)
 _VOTE_SHIFT = 4096.0  # cells added to model points so that translations are positive
 
 
@@ -261,6 +272,8 @@ class RoomIndex:
         self._free: list[int] = []
         dim = config.descriptor_frequencies * ((config.radial_bins + 1) // 2)
         self._search = DescriptorSearch(dim)
+        # the mapping last updated to: its ids and its model objects, in its order
+        self._last: tuple[list[int], list[RoomModel]] | None = None
         if models:
             self.update(models)
 
@@ -320,7 +333,19 @@ class RoomIndex:
                 slot, model = self._slot_of[rid], stale.pop(rid)
                 self._refs[slot], self._points[slot] = weakref.ref(model), model.points_xy
             self._store(stale)
+            self._last = (list(models), list(models.values()))
             return len(gone) + len(stale)
+
+    def is_last(self, models: Mapping[int, RoomModel]) -> bool:
+        """Whether ``models`` holds the very model objects under the same ids, in the same
+        order, as the mapping of the last :meth:`update` (two list comparisons: no Python
+        loop over the rooms, which costs a second at 100,000 rooms)."""
+        with self._lock:
+            if self._last is None or len(self._last[1]) != len(models):
+                return False
+            # list equality compares identical items as equal without calling __eq__, and
+            # models compare by identity (eq=False): C-speed identity checks
+            return list(models) == self._last[0] and list(models.values()) == self._last[1]
 
     def _same_points(self, room_id: int, model: RoomModel) -> bool:
         slot = self._slot_of.get(room_id)
@@ -332,11 +357,13 @@ class RoomIndex:
     def add(self, room_id: int, model: RoomModel) -> None:
         """Add a room, or replace the model of one held."""
         with self._lock:
+            self._last = None
             self._store({room_id: model})
 
     def remove(self, room_id: int) -> None:
         """Forget a room (nothing happens for a room not held)."""
         with self._lock:
+            self._last = None
             slot = self._slot_of.pop(int(room_id), None)
             if slot is None:
                 return
@@ -392,22 +419,26 @@ class RoomIndex:
         n_a, n_r = self.config.angle_bins, self.config.radial_bins
         q = _spectrum(data, self.config)
         # C[m, k] = sum_r M[m, k, r] * conj(Q[k, r]) gives corr[s, m]. With M = a + ib and
-        # Q = c + id: Re C = a.c + b.d, Im C = b.c - a.d. einsum runs without BLAS threads,
-        # which stall when the machine's cores are busy.
+        # Q = c + id: Re C = a.c + b.d, Im C = b.c - a.d: a compiled loop reading each
+        # block in place (no BLAS threads, which stall when the machine's cores are busy).
         c, d = q[:, :n_r], q[:, n_r:]
         vec = np.stack([np.concatenate([c, d], axis=1), np.concatenate([-d, c], axis=1)], axis=1)
+        vec = np.ascontiguousarray(vec, dtype=np.float32)
         parts = np.empty((len(slots), self._shape[0], 2), np.float32)
-        block_of, row = np.divmod(slots, _BLOCK)
+        block_of, row = np.divmod(np.asarray(slots, dtype=np.int64), _BLOCK)
         for b in np.unique(block_of).tolist():
             sel = np.flatnonzero(block_of == b)
-            parts[sel] = np.einsum("mkr,ksr->mks", self._blocks[b][row[sel]], vec)
+            parts[sel] = index_kernels.spectrum_products(self._blocks[b], row[sel], vec)
         return np.fft.irfft(parts[..., 0] + 1j * parts[..., 1], n=n_a, axis=1).T
 
     def _stage_one(self, data: FloatArray) -> NDArray[np.intp]:
         """The slots worth the correlation: every room, or above ``descriptor_shortlist``
-        rooms the most similar by the rotation-invariant descriptor."""
-        n_short = self.config.descriptor_shortlist
-        if len(self._slot_of) <= n_short:
+        rooms the most similar by the rotation-invariant descriptor (that many, or
+        ``descriptor_fraction`` of the rooms when more)."""
+        n_rooms = len(self._slot_of)
+        frac = int(math.ceil(self.config.descriptor_fraction * n_rooms))
+        n_short = max(self.config.descriptor_shortlist, frac)
+        if n_rooms <= n_short:
             return self._live_slots()
         desc = invariant_descriptor(
             _spectrum(data, self.config),
@@ -488,12 +519,53 @@ class RoomIndex:
             if len(data) < 2:
                 # Nothing to rank by: keep the index order.
                 return [(int(i), -1.0) for i in self.room_ids[:keep]]
-            # A fixed order of the points, so that the ranking does not depend on theirs.
-            data = data[np.lexsort((data[:, 1], data[:, 0]))]
-            return self._ranked(data, keep)
+        # A fixed order of the points, so that the ranking does not depend on theirs.
+        data = data[np.lexsort((data[:, 1], data[:, 0]))]
+        return self._ranked(data, keep)
 
     def _ranked(self, data: FloatArray, keep: int) -> list[tuple[int, float]]:
-        """The three stages (after stage zero's choice of rooms); see the module docstring."""
+        """The three stages (after stage zero's choice of rooms); see the module docstring.
+
+        Stages zero and one read the index under its lock; stages two and three work on the
+        shortlisted rooms' points alone, so several threads vote and verify at once."""
+        with self._lock:
+            rooms, points, score, thetas, owner = self._shortlisted(data, keep)
+        n_s, n_v = len(rooms), len(owner)
+        if n_s == 0:  # the index was emptied since the caller looked
+            return []
+        rot, trans, peak = self._vote_poses(data, points, owner, thetas)
+        # 3. matched share of the data at the best-voted poses, after refinement
+        n_verify = min(2 * n_v, max(self.config.verify, 2 * keep))
+        best = np.argpartition(-peak, n_verify - 1)[:n_verify]
+        sample = data[:: max(1, int(math.ceil(len(data) / self.config.verify_points)))]
+        shares = self._matched_shares(sample, points, owner[best % n_v], rot[best], trans[best])
+        matched = np.full(n_s, -1.0)
+        np.maximum.at(matched, owner[best % n_v], shares)
+        room_peak = np.zeros(n_s)
+        np.maximum.at(room_peak, np.concatenate([owner, owner]), peak)
+        order = np.lexsort((-score, -room_peak, -matched))[:keep]
+        order = order[matched[order] >= self.config.min_share]
+        return [(int(rooms[i]), float(matched[i])) for i in order]
+
+    def _shortlisted(
+        self, data: FloatArray, keep: int
+    ) -> tuple[NDArray[np.int64], list[FloatArray], FloatArray, FloatArray, NDArray[np.intp]]:
+        """Stages zero and one: the rooms the vote looks at (caller holds the lock).
+
+        Returns
+        -------
+        rooms : ndarray, shape (S,)
+            The shortlisted room ids.
+        points : list of ndarray
+            Their points (room frames).
+        score : ndarray, shape (S,)
+            Their stage-one similarity.
+        thetas : ndarray, shape (V,)
+            The rotations (mod pi) to vote under: each room's best, then the best rooms'
+            second-best.
+        owner : ndarray of int, shape (V,)
+            The room (position in ``rooms``) of each rotation.
+        """
         # 0. above descriptor_shortlist rooms, only the most similar by descriptor
         pool = self._stage_one(data)
         # 1. correlation (and a rotation estimate) for every room of the pool
@@ -510,26 +582,18 @@ class RoomIndex:
         n_second = min(n_s, self.config.second_rotation_rooms)
         second = np.argpartition(-score[short], n_second - 1)[:n_second] if n_second else short[:0]
         owner = np.concatenate([np.arange(n_s), second])  # position in short
-        slots = pool[short[owner]]
         extra = self._second_rotation(data, pool[short[second]]) if n_second else np.empty(0)
         thetas = np.concatenate([theta[short], extra])
-        n_v = len(slots)
-        rot, trans, peak = self._vote_poses(data, slots, thetas)
-        # 3. matched share of the data at the best-voted poses, after refinement
-        n_verify = min(2 * n_v, max(self.config.verify, 2 * keep))
-        best = np.argpartition(-peak, n_verify - 1)[:n_verify]
-        sample = data[:: max(1, int(math.ceil(len(data) / self.config.verify_points)))]
-        shares = self._matched_shares(sample, slots[best % n_v], rot[best], trans[best])
-        matched = np.full(n_s, -1.0)
-        np.maximum.at(matched, owner[best % n_v], shares)
-        room_peak = np.zeros(n_s)
-        np.maximum.at(room_peak, np.concatenate([owner, owner]), peak)
-        order = np.lexsort((-score[short], -room_peak, -matched))[:keep]
-        order = order[matched[order] >= self.config.min_share]
-        return [(int(self._room[pool[short[i]]]), float(matched[i])) for i in order]
+        slots = pool[short]
+        points = [self._points[slot] for slot in slots.tolist()]
+        return self._room[slots], points, score[short], thetas, owner
 
     def _vote_poses(
-        self, data: FloatArray, rooms: NDArray[np.intp], theta_mod_pi: FloatArray
+        self,
+        data: FloatArray,
+        points: list[FloatArray],
+        rooms: NDArray[np.intp],
+        theta_mod_pi: FloatArray,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The best-voted pose (model from data) of each room under its rotation estimate.
 
@@ -550,33 +614,28 @@ class RoomIndex:
         """
         cfg = self.config
         hyp, rot_x, rot_y, n_a = _rotated_anchors(data, theta_mod_pi, cfg)
-        label, model = self._vote_model(rooms)
-        n_s = len(rooms)
-        lin = _vote_cells(model, rot_x, rot_y, label, n_s)
-        win_grid, win_bin = _winning_cells(lin, n_s)
-        trans, n_in = _cell_means(lin, win_grid, win_bin, model, rot_x, rot_y, label, n_s)
+        pts = [points[r] for r in rooms.tolist()]
+        ptr = np.concatenate([[0], np.cumsum([len(q) for q in pts])]).astype(np.int64)
+        flat = np.concatenate(pts) if pts else np.empty((0, 2))
+        model = (flat / cfg.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
+        trans, n_in = index_kernels.vote_poses(
+            np.ascontiguousarray(model[:, 0]),
+            np.ascontiguousarray(model[:, 1]),
+            ptr,
+            rot_x,
+            rot_y,
+            np.asarray(_VOTE_OFFSETS, dtype=np.float32),
+            np.float32(_VOTE_SHIFT),
+        )
         return hyp, trans * cfg.vote_cell_m, n_in / max(n_a, 1)
 
-    def _vote_model(self, rooms: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.float32]]:
-        """The rooms' points in vote cells, with the room (position in ``rooms``) of each.
-
-        The points are shifted by ``_VOTE_SHIFT`` cells so that every translation is
-        positive (then truncation is floor).
-
-        Returns
-        -------
-        label : ndarray of int, shape (P,)
-        model : ndarray of float32, shape (P, 2)
-        """
-        pts = [self._points[s] for s in rooms.tolist()]
-        counts = np.array([len(p) for p in pts], dtype=np.int64)
-        label = np.repeat(np.arange(len(rooms)), counts)
-        flat = np.concatenate(pts) if pts else np.empty((0, 2))
-        model = (flat / self.config.vote_cell_m + _VOTE_SHIFT).astype(np.float32)
-        return label, model
-
     def _matched_shares(
-        self, data: FloatArray, rooms: NDArray[np.intp], theta: FloatArray, trans: FloatArray
+        self,
+        data: FloatArray,
+        points: list[FloatArray],
+        rooms: NDArray[np.intp],
+        theta: FloatArray,
+        trans: FloatArray,
     ) -> FloatArray:
         """Share of the data within ``match_radius_m`` of each room's points at each pose.
 
@@ -584,8 +643,10 @@ class RoomIndex:
         ----------
         data : ndarray, shape (N, 2)
             The data, scan frame.
+        points : list of ndarray
+            The rooms' points (room frames).
         rooms : ndarray, shape (H,)
-            Room (index position) of each pose.
+            Room (position in ``points``) of each pose.
         theta, trans : ndarray, shapes (H,) and (H, 2)
             The poses (model from data); each is first refined twice by rigid least
             squares over the pairs within twice and once the match radius.
@@ -594,56 +655,24 @@ class RoomIndex:
         -------
         ndarray, shape (H,)
         """
-        n_h, n = len(rooms), len(data)
-        tree, room_offsets, pos = self._verify_tree(rooms)
-        if tree is None or n_h == 0:
-            return np.zeros(n_h)
-        radius = self.config.match_radius_m
-        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        moved = (
-            np.stack([c * data[:, 0] - s * data[:, 1], s * data[:, 0] + c * data[:, 1]], axis=-1)
-            + trans[:, None, :]
-        )  # (H, N, 2), model frame
-        offset = room_offsets[pos][:, None, :]
-        hyp = np.repeat(np.arange(n_h), n)
-        for bound in (2.0 * radius, radius):
-            flat = (moved + offset).reshape(-1, 2)
-            dist, idx = tree.query(flat, distance_upper_bound=bound)
-            near = np.isfinite(dist)
-            h = hyp[near]
-            src = moved.reshape(-1, 2)[near]
-            dst = tree.data[idx[near]] - offset[h, 0]
-            moved = _rigid_fits(src, dst, h, moved)
-        flat = (moved + offset).reshape(-1, 2)
-        dist, _ = tree.query(flat, distance_upper_bound=radius)
-        return np.isfinite(dist).reshape(n_h, n).mean(axis=1)
-
-    def _verify_tree(
-        self, slots: NDArray[np.intp]
-    ) -> tuple[cKDTree | None, FloatArray, NDArray[np.intp]]:
-        """The points of the given slots' rooms in one tree, each room moved far from the
-        others, so that one query checks poses in many rooms at once.
-
-        Returns
-        -------
-        tree : cKDTree or None
-            None when the rooms have no points.
-        offsets : ndarray, shape (U, 2)
-            The shift of each distinct room.
-        position : ndarray of int, shape (H,)
-            Each slot's distinct room (row of ``offsets``).
-        """
-        unique, position = np.unique(slots, return_inverse=True)
-        pts = [self._points[s] for s in unique.tolist()]
-        counts = np.array([len(p) for p in pts], dtype=np.int64)
-        if not counts.sum():
-            return None, np.zeros((len(unique), 2)), position
+        unique, position = np.unique(rooms, return_inverse=True)
+        pts = [points[r] for r in unique.tolist()]
+        ptr = np.concatenate([[0], np.cumsum([len(q) for q in pts])]).astype(np.int64)
+        if len(rooms) == 0 or ptr[-1] == 0:
+            return np.zeros(len(rooms))
         flat = np.concatenate(pts)
-        spacing = 2.0 * float(np.max(np.abs(flat))) + 100.0
-        n_side = max(1, int(math.ceil(math.sqrt(len(unique)))))
-        slot = np.arange(len(unique))
-        offsets = (np.stack([slot % n_side, slot // n_side], axis=1) * spacing).astype(np.float64)
-        return cKDTree(flat + np.repeat(offsets, counts, axis=0)), offsets, position
+        return index_kernels.verify_shares(
+            np.ascontiguousarray(data[:, 0], dtype=np.float64),
+            np.ascontiguousarray(data[:, 1], dtype=np.float64),
+            np.ascontiguousarray(flat[:, 0], dtype=np.float64),
+            np.ascontiguousarray(flat[:, 1], dtype=np.float64),
+            ptr,
+            position.astype(np.int64),
+            np.ascontiguousarray(theta, dtype=np.float64),
+            np.ascontiguousarray(trans[:, 0], dtype=np.float64),
+            np.ascontiguousarray(trans[:, 1], dtype=np.float64),
+            float(self.config.match_radius_m),
+        )
 
 
 def _rotated_anchors(
@@ -676,95 +705,6 @@ def _rotated_anchors(
 _VOTE_OFFSETS = (0.0, 0.5)  # the two vote grids, the second offset by half a cell each way
 
 
-def _vote_cells(
-    model: NDArray[np.float32],
-    rot_x: NDArray[np.float32],
-    rot_y: NDArray[np.float32],
-    label: NDArray[np.intp],
-    n_s: int,
-) -> NDArray[np.int32]:
-    """The vote cell of every (model point, anchor) pair, on each grid, for each half-turn.
-
-    Returns
-    -------
-    ndarray of int32, shape (2, 2, P, A)
-        Grid, half (``theta`` or ``theta + pi``), model point, anchor: the linear index
-        ``(h * side + kx) * side + ky`` of hypothesis ``h``'s cell.
-    """
-    side = _VOTE_SIDE
-    n_cells = side * side
-    lin = np.empty((len(_VOTE_OFFSETS), 2, len(label), rot_x.shape[1]), dtype=np.int32)
-    mask = np.int32(side - 1)
-    for half in (0, 1):
-        h = label + half * n_s
-        base = (h * n_cells).astype(np.int32)[:, None]
-        ux = model[:, 0:1] - rot_x[h]  # (P, A), positive
-        uy = model[:, 1:2] - rot_y[h]
-        for k, offset in enumerate(_VOTE_OFFSETS):
-            kx = (ux + np.float32(offset)).astype(np.int32) & mask
-            ky = (uy + np.float32(offset)).astype(np.int32) & mask
-            np.add(base, (kx << 6) | ky, out=lin[k, half])
-    return lin
-
-
-def _winning_cells(lin: NDArray[np.int32], n_s: int) -> tuple[NDArray[np.intp], NDArray[np.int64]]:
-    """The fullest cell of each hypothesis, on the better of the two grids.
-
-    Returns
-    -------
-    win_grid : ndarray of int, shape (2S,)
-        The grid whose fullest cell holds more votes.
-    win_bin : ndarray of int, shape (2S,)
-        That cell's linear index (as in :func:`_vote_cells`).
-    """
-    n_cells = _VOTE_SIDE * _VOTE_SIDE
-    peak = np.empty((len(_VOTE_OFFSETS), 2 * n_s))
-    cell = np.empty((len(_VOTE_OFFSETS), 2 * n_s), dtype=np.int64)
-    for k in range(len(_VOTE_OFFSETS)):
-        votes = np.bincount(lin[k].ravel(), minlength=2 * n_s * n_cells)
-        votes = votes.reshape(2 * n_s, n_cells)
-        cell[k] = np.argmax(votes, axis=1)
-        peak[k] = votes[np.arange(2 * n_s), cell[k]]
-    hr = np.arange(2 * n_s)
-    win_grid = np.argmax(peak, axis=0)  # (2S,)
-    win_bin = hr * n_cells + cell[win_grid, hr]
-    return win_grid, win_bin
-
-
-def _cell_means(
-    lin: NDArray[np.int32],
-    win_grid: NDArray[np.intp],
-    win_bin: NDArray[np.int64],
-    model: NDArray[np.float32],
-    rot_x: NDArray[np.float32],
-    rot_y: NDArray[np.float32],
-    label: NDArray[np.intp],
-    n_s: int,
-) -> tuple[FloatArray, NDArray[np.intp]]:
-    """The mean translation (vote cells) of the votes in each winning cell, and their number.
-
-    Returns
-    -------
-    trans : ndarray, shape (2S, 2)
-    n_in : ndarray of int, shape (2S,)
-    """
-    found = []
-    for half in (0, 1):
-        h = label + half * n_s
-        hit = lin[win_grid[h], half, np.arange(len(label)), :] == win_bin[h][:, None]
-        p_hit, a_hit = np.nonzero(hit)
-        found.append((p_hit, a_hit, label[p_hit] + half * n_s))
-    p_idx, a_idx, h_idx = (np.concatenate(parts) for parts in zip(*found, strict=True))
-    tx = model[p_idx, 0] - rot_x[h_idx, a_idx] - _VOTE_SHIFT
-    ty = model[p_idx, 1] - rot_y[h_idx, a_idx] - _VOTE_SHIFT
-    n_in = np.bincount(h_idx, minlength=2 * n_s)
-    trans = (
-        np.stack([np.bincount(h_idx, tx, 2 * n_s), np.bincount(h_idx, ty, 2 * n_s)], axis=1)
-        / np.maximum(n_in, 1)[:, None]
-    )
-    return trans, n_in
-
-
 def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
     """Value and sub-bin rotation (mod pi) of each column's correlation at ``shift``:
     the vertex of the parabola through that bin and its neighbours."""
@@ -776,33 +716,6 @@ def _peak(corr: FloatArray, shift: NDArray[np.intp]) -> tuple[FloatArray, FloatA
     safe = np.where(curvature < 0.0, curvature, -1.0)
     delta = np.where(curvature < 0.0, 0.5 * (before - after) / safe, 0.0)
     return value, ((shift + np.clip(delta, -0.5, 0.5)) * (np.pi / n_a)) % np.pi
-
-
-def _rigid_fits(
-    src: FloatArray, dst: FloatArray, group: NDArray[np.intp], points: FloatArray
-) -> FloatArray:
-    """Each group's ``points`` (G, N, 2) moved by the rigid transform that best maps its
-    pairs ``src`` -> ``dst`` (K, 2) (``group`` (K,) says whose); groups with fewer than
-    three pairs stay put."""
-    n_g = len(points)
-    cnt = np.bincount(group, minlength=n_g).astype(np.float64)
-    ok = cnt >= 3
-    safe = np.maximum(cnt, 1.0)[:, None]
-    mu_s = np.stack([np.bincount(group, src[:, k], n_g) for k in (0, 1)], axis=1) / safe
-    mu_d = np.stack([np.bincount(group, dst[:, k], n_g) for k in (0, 1)], axis=1) / safe
-    sc, dc = src - mu_s[group], dst - mu_d[group]
-    sxx = np.bincount(group, sc[:, 0] * dc[:, 0], n_g)
-    syy = np.bincount(group, sc[:, 1] * dc[:, 1], n_g)
-    sxy = np.bincount(group, sc[:, 0] * dc[:, 1], n_g)
-    syx = np.bincount(group, sc[:, 1] * dc[:, 0], n_g)
-    theta = np.where(ok, np.arctan2(sxy - syx, sxx + syy), 0.0)
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    rel = points - mu_s[:, None, :]
-    out = (
-        np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1]], axis=-1)
-        + mu_d[:, None, :]
-    )
-    return np.where(ok[:, None, None], out, points)
 
 
 class _IndexCache:
@@ -817,6 +730,10 @@ class _IndexCache:
 
     def get(self, models: Mapping[int, RoomModel], config: IndexConfig) -> RoomIndex:
         with self._lock:  # the daemon recognizes in worker threads
+            for n, index in enumerate(self._entries):
+                if index.config == config and index.is_last(models):
+                    self._entries.insert(0, self._entries.pop(n))
+                    return index
             costs = [
                 (index.changes(models), n)
                 for n, index in enumerate(self._entries)
