@@ -370,7 +370,9 @@ def _warm_up_paths() -> None:
     room = rng.uniform([0.0, 0.0], [10.0, 7.0], size=(150, 2))
     data = Pose2(1.2, 0.4, 0.5).inverse().apply(room[:120])
     models = {1: RoomModel.from_points(room)}
-    for rid in (2, 3):
+    # more rooms than decide fits exactly, so that the index's ranking stages (their
+    # kernels in ``index_kernels``) run too
+    for rid in range(2, 12):
         models[rid] = RoomModel.from_points(rng.uniform([0.0, 0.0], [10.0, 7.0], size=(150, 2)))
     decide(models, data)
     match(models[1], data)
