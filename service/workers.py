@@ -1,17 +1,44 @@
-"""The recognition worker pool: CPU-heavy core calls run here, never on the event loop."""
+"""The recognition worker pool: CPU-heavy core calls run here, never on the event loop.
+
+The recognition kernels are compiled at start-up (seconds; over 30 s on a loaded machine with
+an empty numba cache). The compile runs in a child process that fills the disk cache, so that
+a stop during it kills the child instead of waiting: the pool then only loads the cached
+kernels (a fraction of a second), and the daemon is ready once they are loaded.
+"""
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
+import subprocess
+import sys
+import threading
+import time
 from collections.abc import Mapping
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from typing import Any, Literal
 
 import numpy as np
+from numba.core.dispatcher import Dispatcher
 
 import roomrec_core
 from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels, tracking
 from roomrec_core.stereo import Camera, StereoView
+
+log = logging.getLogger("roomrec.workers")
+
+# The child that compiles every kernel into the disk cache (NUMBA_CACHE_DIR, inherited).
+COMPILE_CHILD = (sys.executable, "-c", "from roomrec_core import kernels; kernels.warm_up()")
+
+
+def compiled_in_this_process() -> bool:
+    """Every public kernel of :mod:`roomrec_core.kernels` has a compiled version in this
+    process (an earlier warm-up here: the disk cache is filled too). The private ones are
+    helpers compiled into the kernels that call them."""
+    found = [
+        v for k, v in vars(kernels).items() if isinstance(v, Dispatcher) and not k.startswith("_")
+    ]
+    return bool(found) and all(d.signatures for d in found)
 
 
 class Workers:
@@ -37,20 +64,68 @@ class Workers:
             if kind == "process"
             else ThreadPoolExecutor(max_workers=count, thread_name_prefix="roomrec-recognize")
         )
-        # Load the compiled kernels now (seconds on a new machine), not on the first scan: one
-        # call serves every thread; each process also loads them in its initializer.
-        self._warm_ups: list[Future[None]] = [
-            self._pool.submit(kernels.warm_up) for _ in range(count if kind == "process" else 1)
-        ]
+        # Load the compiled kernels now, not on the first scan: one load serves every thread;
+        # each process loads them in its initializer.
+        self._loads = count if kind == "process" else 1
+        self._warm_ups: list[Future[None]] = []
+        self._child: subprocess.Popen[bytes] | None = None
+        self._stopping = False
+        self._lock = threading.Lock()
+        self._warmed = threading.Event()
+        # A daemon thread: nothing joins it for long (see shutdown).
+        self._warming = threading.Thread(target=self._warm_up, name="roomrec-warm-up", daemon=True)
+        self._warming.start()
+
+    def _warm_up(self) -> None:
+        """Compile in a child (unless this process has the kernels already), then load the
+        kernels into the pool; each step is skipped once :meth:`shutdown` began."""
+        if not compiled_in_this_process():
+            self._compile_in_a_child()
+        with self._lock:
+            if self._stopping:
+                return
+            self._warm_ups = [self._pool.submit(kernels.warm_up) for _ in range(self._loads)]
+        wait(self._warm_ups)
+        for f in self._warm_ups:
+            if not f.cancelled() and f.exception() is not None:
+                log.error("the recognition kernels failed to load", exc_info=f.exception())
+        self._warmed.set()
+
+    def _compile_in_a_child(self) -> None:
+        t0 = time.monotonic()
+        with self._lock:
+            if self._stopping:
+                return
+            try:
+                self._child = subprocess.Popen(
+                    COMPILE_CHILD,
+                    stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.PIPE,
+                )
+            except OSError as exc:
+                log.warning("the kernel compile could not start a child (%s): in the pool", exc)
+                return
+            child = self._child
+        _, err = child.communicate()
+        if child.returncode == 0:
+            log.info(
+                "recognition kernels compiled or loaded by a child in %.1f s", time.monotonic() - t0
+            )
+        elif not self._stopping:  # a failure: the pool's load compiles them, or says why
+            tail = err.decode(errors="replace").strip().splitlines()[-3:]
+            log.warning("the kernel compile child exited with %s: %s", child.returncode, tail)
 
     @property
     def ready(self) -> bool:
         """Every kernel is compiled or loaded (the warm-up finished without an error)."""
-        return all(f.done() and f.exception() is None for f in self._warm_ups)
+        return self._warmed.is_set() and all(
+            not f.cancelled() and f.exception() is None for f in self._warm_ups
+        )
 
     def wait_ready(self, timeout_s: float | None = None) -> bool:
         """Wait for the warm-up; :attr:`ready` afterwards."""
-        wait(self._warm_ups, timeout=timeout_s)
+        self._warmed.wait(timeout_s)
         return self.ready
 
     def decide(
@@ -93,4 +168,12 @@ class Workers:
         return self._pool.submit(stereo.extract_segments, views, camera, config=unfiltered).result()
 
     def shutdown(self) -> None:
+        """Stop: a compile still running in the child is abandoned (the child killed), the
+        pool's calls running finish and those waiting are cancelled."""
+        with self._lock:
+            self._stopping = True
+            child = self._child
+        if child is not None and child.poll() is None:
+            child.kill()
+        self._warming.join(timeout=5.0)
         self._pool.shutdown(wait=True, cancel_futures=True)

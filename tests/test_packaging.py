@@ -165,7 +165,7 @@ def test_the_wheel_ships_the_migrations_and_its_daemon_serves(tmp_path: Path) ->
         ).read_text()
         assert httpx.get(f"http://127.0.0.1:{port}/v1/rooms").json()["count"] == 0
         # Ready too: the installed wheel's kernels compile (an empty cache: slow on a busy
-        # machine). A SIGTERM during that compile waits for it (noted in the issues).
+        # machine; a SIGTERM during that compile does not wait for it: test_warm_up_stop).
         assert _ready(f"http://127.0.0.1:{port}"), (tmp_path / "serve.log").read_text()
     finally:
         proc.terminate()
