@@ -3,6 +3,10 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
+# pytest-xdist workers of make check and make test (1 core each: the tests and the daemons they
+# start are CPU-bound); TEST_WORKERS=0 runs in this process.
+TEST_WORKERS ?= 2
+PYTEST_XDIST := -n $(TEST_WORKERS) --dist loadgroup
 
 .PHONY: install run check test lint bench openapi clean
 
@@ -30,11 +34,11 @@ lint: $(STAMP)
 
 # The fast loop: lint and the core and service tests.
 check: $(STAMP) lint
-	$(BIN)/pytest tests/core tests/service -q
+	$(BIN)/pytest $(PYTEST_XDIST) tests/core tests/service -q
 
 # The whole suite: end-to-end, real logs, packaging (several minutes).
 test: $(STAMP) lint
-	$(BIN)/pytest -q
+	$(BIN)/pytest $(PYTEST_XDIST) -q
 
 bench: $(STAMP)
 	$(BIN)/python -m bench

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -47,3 +47,32 @@ def carmen_log() -> Callable[[str], Path]:
 def intel_log(carmen_log: Callable[[str], Path]) -> Path:
     """The intel log: from ``../shared`` when present, else the committed ``examples/`` copy."""
     return carmen_log("intel")
+
+
+def _module_fixture_scoped(item: pytest.Item) -> bool:
+    """Whether ``item`` uses a fixture built once per module (or class, or package)."""
+    info = getattr(item, "_fixtureinfo", None)
+    defs = info.name2fixturedefs.values() if info is not None else []
+    return any(d[-1].scope in ("module", "class", "package") for d in defs if d)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> Iterator[None]:
+    """Group and order the tests for ``make test`` (``pytest -n 2 --dist loadgroup``).
+
+    - A test that uses a fixture built once per module runs on the same worker as the other
+      tests of its module (one ``xdist_group`` per module, marked before xdist reads the
+      marks): the fixture is built once.
+    - Then, once pytest has ordered the tests by fixture, the modules that have a slow test
+      (``@pytest.mark.slow``) go first, each module's tests together and in their order: the
+      long tests start early on the workers and the short ones fill in at the end, instead
+      of one long test running last on its own.
+    """
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and _module_fixture_scoped(item):
+            item.add_marker(pytest.mark.xdist_group(module.__name__))
+    yield
+    slow_modules = {getattr(i, "module", None) for i in items if i.get_closest_marker("slow")}
+    order = {id(item): n for n, item in enumerate(items)}
+    items.sort(key=lambda i: (getattr(i, "module", None) not in slow_modules, order[id(i)]))
