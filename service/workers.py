@@ -1,9 +1,10 @@
 """The recognition worker pool: CPU-heavy core calls run here, never on the event loop.
 
 The recognition kernels are compiled at start-up (seconds; over 30 s on a loaded machine with
-an empty numba cache). The compile runs in a child process that fills the disk cache, so that
-a stop during it kills the child instead of waiting: the pool then only loads the cached
-kernels (a fraction of a second), and the daemon is ready once they are loaded.
+an empty numba cache). With no cached version of them, the compile runs in a child process
+that fills the disk cache, so that a stop during it kills the child instead of waiting for it;
+the pool then only loads the cached kernels (a fraction of a second), and the daemon is ready
+once they are loaded. A loaded cache (the usual start) needs no child.
 """
 
 from __future__ import annotations
@@ -31,14 +32,30 @@ log = logging.getLogger("roomrec.workers")
 COMPILE_CHILD = (sys.executable, "-c", "from roomrec_core import kernels; kernels.warm_up()")
 
 
-def compiled_in_this_process() -> bool:
-    """Every public kernel of :mod:`roomrec_core.kernels` has a compiled version in this
-    process (an earlier warm-up here: the disk cache is filled too). The private ones are
-    helpers compiled into the kernels that call them."""
-    found = [
+def _kernels() -> list[Dispatcher]:
+    """The public kernels of :mod:`roomrec_core.kernels` (the private ones are helpers
+    compiled into the kernels that call them)."""
+    return [
         v for k, v in vars(kernels).items() if isinstance(v, Dispatcher) and not k.startswith("_")
     ]
+
+
+def compiled_in_this_process() -> bool:
+    """Every kernel has a compiled version in this process (an earlier warm-up here)."""
+    found = _kernels()
     return bool(found) and all(d.signatures for d in found)
+
+
+def cached_on_disk() -> bool:
+    """Every kernel has a version in numba's disk cache for its current source: the pool then
+    loads them in a fraction of a second, no compile child needed. Reads numba's cache index
+    through its private API; False (a child compiles) whenever that fails."""
+    try:
+        found = _kernels()
+        caches: list[Any] = [getattr(d, "_cache") for d in found]  # noqa: B009
+        return bool(caches) and all(c._cache_file._load_index() for c in caches)
+    except Exception:  # another numba version: take the safe path
+        return False
 
 
 class Workers:
@@ -77,9 +94,9 @@ class Workers:
         self._warming.start()
 
     def _warm_up(self) -> None:
-        """Compile in a child (unless this process has the kernels already), then load the
-        kernels into the pool; each step is skipped once :meth:`shutdown` began."""
-        if not compiled_in_this_process():
+        """Compile in a child (unless this process or the disk cache has the kernels already),
+        then load the kernels into the pool; each step is skipped once :meth:`shutdown` began."""
+        if not (compiled_in_this_process() or cached_on_disk()):
             self._compile_in_a_child()
         with self._lock:
             if self._stopping:

@@ -7,9 +7,12 @@ corrected poses on a ground-truth topic (``Odometry``, ``PoseWithCovarianceStamp
 fresh daemon over HTTP, every answer checked against the truth), the log through ``roomrec
 eval replay`` (:func:`replay`, the function the command runs), and the two must answer every
 view alike: the same outcome, the same room, the same pose to 1e-4 m and rad, 0 wrong. The
-MCAP bag is replayed in full (250 views); the other two formats on their first 50 views, held
-against the log replay's first 50 answers (each answer depends on the scans before it only,
-and the merge job runs at the same scans).
+MCAP bag is replayed on the log's first 100 views, which take in two merges (measured: the
+merge job merges after views 40 and 100; 8 merges in all 250), so that the merges, the rooms
+and the recall are compared too; the other two formats on their first 50 views. Each is held
+against the log replay of its first 100 views (each answer depends on the scans before it
+only, and the merge job runs at the same scans). (The whole log, 250 views, takes 4-5 times
+as long as its first 100: the later views search more rooms.)
 
 The two runs get the same inputs:
 
@@ -65,10 +68,11 @@ pytest.importorskip("rosbags")
 EDGE_M = 1e-5  # over the float32 rounding of a beam end point within 50 m (~7e-6 m)
 POSE_TOL = 1e-4  # m and rad: poses fit to the same cells, their points 1e-5 m apart
 PREFIX = 50
+MERGES_PREFIX = 100  # the views up to the second merge (the log replay's reference)
 TRUTH = "/ground_truth"
-# format, truth message type, views replayed (None: all)
-CASES: list[tuple[BagFormat, str, int | None]] = [
-    ("mcap", POSE_TYPE, None),
+# format, truth message type, views replayed
+CASES: list[tuple[BagFormat, str, int]] = [
+    ("mcap", POSE_TYPE, MERGES_PREFIX),
     ("rosbag1", ODOM_TYPE, PREFIX),
     ("sqlite3", POSE_COV_TYPE, PREFIX),
 ]
@@ -148,8 +152,15 @@ def bags(safe_log: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, 
 
 @pytest.fixture(scope="module")
 def log_replay(safe_log: Path) -> ReplayReport:
-    """``roomrec eval replay LOG --odometry`` with the odometry's noise set to none."""
-    return replay(safe_log, odometry=True, odometry_noise=0.0, odometry_noise_rad_per_m=0.0)
+    """``roomrec eval replay LOG --odometry`` with the odometry's noise set to none, on the
+    first ``MERGES_PREFIX`` views."""
+    return replay(
+        safe_log,
+        odometry=True,
+        odometry_noise=0.0,
+        odometry_noise_rad_per_m=0.0,
+        max_views=MERGES_PREFIX,
+    )
 
 
 @pytest.mark.parametrize("fmt", [fmt for fmt, _, _ in CASES])
@@ -177,20 +188,18 @@ def _same_answer(got: Answer, want: Answer) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("fmt", "views"), [(fmt, views) for fmt, _, views in CASES], ids=lambda v: str(v or "all")
-)
+@pytest.mark.parametrize(("fmt", "views"), [(fmt, views) for fmt, _, views in CASES], ids=str)
 def test_a_bag_replays_as_its_log_does(
-    fmt: str, views: int | None, bags: dict[str, Path], log_replay: ReplayReport
+    fmt: str, views: int, bags: dict[str, Path], log_replay: ReplayReport
 ) -> None:
     report = replay_bag(bags[fmt], truth_topic=TRUTH, max_views=views)
     want = log_replay.answers[:views]
-    assert len(report.answers) == len(want) == (views or 250)
+    assert len(report.answers) == len(want) == views
     differ = [(g, w) for g, w in zip(report.answers, want, strict=True) if not _same_answer(g, w)]
     assert differ == []
     assert report.wrong == () and log_replay.wrong == ()
     assert {"new_room", "recognized"} <= {a.outcome for a in want}  # both kinds compared
-    if views is None:
+    if views == len(log_replay.answers):  # the same drive: its merges and rooms too
         assert (report.merges, report.false_merges) == (log_replay.merges, 0)
         assert report.merges > 0
         assert report.rooms == log_replay.rooms

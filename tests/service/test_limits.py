@@ -103,8 +103,9 @@ def _ago(**delta: float) -> str:
         "0001-01-01T00:00:00+23:59",
         "2100-01-01T00:00:00Z",
         "1970-01-01T00:00:00Z",
-        _ago(days=-2),
-        _ago(days=2),
+        # ids of their own: xdist's workers must collect the same test names
+        pytest.param(_ago(days=-2), id="now-plus-2-days"),
+        pytest.param(_ago(days=2), id="now-minus-2-days"),
     ],
 )
 def test_a_robot_clock_off_by_more_than_the_skew_is_refused(
