@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -56,10 +57,25 @@ def _module_fixture_scoped(item: pytest.Item) -> bool:
     return any(d[-1].scope in ("module", "class", "package") for d in defs if d)
 
 
+def _unique_node_ids(items: list[pytest.Item]) -> None:
+    """Give the tests that share a node id ``<parent>::<name>`` instead, and refuse to run
+    if some still do: xdist's scheduler of groups keys the tests by node id and would run
+    such tests once (schemathesis 4 gives each operation's test its function's id under
+    pytest 9; the operation is in the test's name)."""
+    counts = Counter(item.nodeid for item in items)
+    for item in items:
+        if counts[item.nodeid] > 1 and item.parent is not None:
+            item._id = item.parent.id.child(item.name)  # pytest 9: a node id is its _id
+    shared = sorted(n for n, c in Counter(item.nodeid for item in items).items() if c > 1)
+    if shared:
+        raise pytest.UsageError(f"tests share a node id (xdist would run one): {shared[:3]}")
+
+
 @pytest.hookimpl(wrapper=True)
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> Iterator[None]:
     """Group and order the tests for ``make test`` (``pytest -n 2 --dist loadgroup``).
 
+    - Tests that share a node id get their own (see :func:`_unique_node_ids`).
     - A test that uses a fixture built once per module runs on the same worker as the other
       tests of its module (one ``xdist_group`` per module, marked before xdist reads the
       marks): the fixture is built once.
@@ -68,6 +84,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> Iterator[None]:
       long tests start early on the workers and the short ones fill in at the end, instead
       of one long test running last on its own.
     """
+    _unique_node_ids(items)
     for item in items:
         module = getattr(item, "module", None)
         if module is not None and _module_fixture_scoped(item):
