@@ -3,8 +3,10 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
-# pytest-xdist workers of make check and make test (1 core each: the tests and the daemons they
-# start are CPU-bound); TEST_WORKERS=0 runs in this process.
+# pytest-xdist workers of make test (1 core each: the tests and the daemons they start are
+# CPU-bound); TEST_WORKERS=0 runs in this process. make check stays in one process: its short
+# tests gain nothing from two workers that each import everything first (measured: 65 s in
+# one process, 77 s on two).
 TEST_WORKERS ?= 2
 PYTEST_XDIST := -n $(TEST_WORKERS) --dist loadgroup
 
@@ -34,7 +36,7 @@ lint: $(STAMP)
 
 # The fast loop: lint and the core and service tests.
 check: $(STAMP) lint
-	$(BIN)/pytest $(PYTEST_XDIST) tests/core tests/service -q
+	$(BIN)/pytest tests/core tests/service -q
 
 # The whole suite: end-to-end, real logs, packaging (several minutes).
 test: $(STAMP) lint
