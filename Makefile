@@ -3,6 +3,12 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
+# pytest-xdist workers of make test (1 core each: the tests and the daemons they start are
+# CPU-bound); TEST_WORKERS=0 runs in this process. make check stays in one process: its short
+# tests gain nothing from two workers that each import everything first (measured: 65 s in
+# one process, 77 s on two).
+TEST_WORKERS ?= 2
+PYTEST_XDIST := -n $(TEST_WORKERS) --dist loadgroup
 
 .PHONY: install run check test lint bench openapi clean
 
@@ -34,7 +40,7 @@ check: $(STAMP) lint
 
 # The whole suite: end-to-end, real logs, packaging (several minutes).
 test: $(STAMP) lint
-	$(BIN)/pytest -q
+	$(BIN)/pytest $(PYTEST_XDIST) -q
 
 bench: $(STAMP)
 	$(BIN)/python -m bench
