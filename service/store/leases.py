@@ -2,7 +2,9 @@
 
 PostgreSQL: a session advisory lock (``pg_try_advisory_lock``) keyed by a stable hash of the
 schema and the job's name, on a connection held for the run; the server drops it when the
-holder's connection goes (a killed daemon). The ``job_leases`` row only names the holder.
+holder's connection goes (a killed daemon). The ``job_leases`` row only names the holder; a
+second, brief advisory lock (the job's *name lock*) is held while the job lock is taken or
+given up together with its row, so that a run refused the job always reads who holds it.
 
 SQLite: a row in ``job_leases`` whose ``expires_at`` is computed by the database's clock
 (``strftime('now')``), renewed by its holder while the job runs, released only by its holder
@@ -14,6 +16,8 @@ from __future__ import annotations
 
 import hashlib
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Protocol
 
 from sqlalchemy import Connection, text
@@ -50,8 +54,8 @@ def advisory_key(schema: str, job: str) -> int:
 class _AdvisoryHold:
     """A PostgreSQL advisory lock on its own connection (autocommit)."""
 
-    def __init__(self, conn: Connection, key: int) -> None:
-        self.conn, self.key = conn, key
+    def __init__(self, conn: Connection, key: int, name_key: int, job: str) -> None:
+        self.conn, self.key, self.name_key, self.job = conn, key, name_key, job
 
     def renew(self) -> bool:
         try:  # the lock lives as long as the session: a live connection still holds it
@@ -62,7 +66,9 @@ class _AdvisoryHold:
 
     def release(self) -> None:
         try:
-            self.conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": self.key})
+            with _name_lock(self.conn, self.name_key):
+                self.conn.execute(text("DELETE FROM job_leases WHERE name = :n"), {"n": self.job})
+                self.conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": self.key})
             self.conn.close()
         except Exception:
             self.conn.invalidate()  # never hand a connection that may hold the lock back
@@ -94,6 +100,16 @@ class _RowHold:
             )
 
 
+@contextmanager
+def _name_lock(conn: Connection, name_key: int) -> Iterator[None]:
+    """Hold a job's name lock on ``conn`` (autocommit) for the statements inside."""
+    conn.execute(text("SELECT pg_advisory_lock(:k)"), {"k": name_key})
+    try:
+        yield
+    finally:
+        conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": name_key})
+
+
 def _ttl(ttl_s: float) -> str:
     return f"+{float(ttl_s):.3f} seconds"
 
@@ -117,24 +133,30 @@ class LeaseStore(StoreBase):
     def _take_advisory(self, job: str, holder: str) -> JobHold:
         conn = self.engine.connect().execution_options(isolation_level="AUTOCOMMIT")
         try:
-            key = advisory_key(str(conn.scalar(text("SELECT current_schema()"))), job)
-            if not conn.scalar(text("SELECT pg_try_advisory_lock(:k)"), {"k": key}):
+            schema = str(conn.scalar(text("SELECT current_schema()")))
+            key, name_key = advisory_key(schema, job), advisory_key(schema, f"{job}:holder")
+            with _name_lock(conn, name_key):
+                if not conn.scalar(text("SELECT pg_try_advisory_lock(:k)"), {"k": key}):
+                    busy = JobBusy(job, self.job_holder(job))
+                else:
+                    busy = None
+                    conn.execute(text("DELETE FROM job_leases WHERE name = :n"), {"n": job})
+                    conn.execute(
+                        text(
+                            "INSERT INTO job_leases (name, holder, expires_at) "
+                            "VALUES (:n, :h, CURRENT_TIMESTAMP)"
+                        ),
+                        {"n": job, "h": holder},
+                    )
+            if busy is not None:
                 conn.close()
-                raise JobBusy(job, self.job_holder(job))
-            conn.execute(text("DELETE FROM job_leases WHERE name = :n"), {"n": job})
-            conn.execute(
-                text(
-                    "INSERT INTO job_leases (name, holder, expires_at) "
-                    "VALUES (:n, :h, CURRENT_TIMESTAMP)"
-                ),
-                {"n": job, "h": holder},
-            )
+                raise busy
         except JobBusy:
             raise
         except Exception:
             conn.invalidate()
             raise
-        return _AdvisoryHold(conn, key)
+        return _AdvisoryHold(conn, key, name_key, job)
 
     def _take_row(self, job: str, holder: str, ttl_s: float) -> JobHold:
         values = {"n": job, "h": holder, "ttl": _ttl(ttl_s)}
