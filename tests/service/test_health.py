@@ -151,10 +151,14 @@ def test_scans_received_just_before_the_start_wait_the_grace(tmp_path: Path) -> 
     db.upgrade(engine)
     scan_id = _pending(Store(engine), room_points(np.random.default_rng(4)), mode="new_room")
     engine.dispose()
-    with make_client(tmp_path, recovery_grace_s=1.0) as client:
+    grace_s = 5.0
+    started = time.monotonic()
+    with make_client(tmp_path, recovery_grace_s=grace_s) as client:
         wait_ready(client)
-        assert client.get(f"/v1/scans/{scan_id}").json()["outcome"] is None  # maybe in hand
-        deadline = time.monotonic() + 10
+        outcome = client.get(f"/v1/scans/{scan_id}").json()["outcome"]
+        if time.monotonic() - started < grace_s - 1.0:  # a loaded machine may start slower
+            assert outcome is None  # maybe in another daemon's hands: left alone
+        deadline = time.monotonic() + grace_s + 10
         while client.get(f"/v1/scans/{scan_id}").json()["outcome"] is None:
             assert time.monotonic() < deadline, "the second pass did not process it"
             time.sleep(0.1)
