@@ -761,11 +761,21 @@ def _judge(
     return Decision("recognized", best.room_id, best.match, ranked, fits=fits, same_place=same)
 
 
+def _told_apart(win_hit: np.ndarray, other_hit: np.ndarray, z: float) -> bool:
+    """Whether, of the data cells only one of two fits matches (``win_hit``, ``other_hit``:
+    which cells each matches), the winner's outnumber the other's by ``z`` standard errors
+    of a sign test (``n_win - n_other >= z sqrt(n_win + n_other)``)."""
+    n_win = int(np.count_nonzero(win_hit & ~other_hit))
+    n_other = int(np.count_nonzero(other_hit & ~win_hit))
+    return n_win > n_other and n_win - n_other >= z * math.sqrt(n_win + n_other)
+
+
 def _same_place(
     best: _Hypothesis,
     h: _Hypothesis,
     models: Mapping[int, RoomModel],
     config: RecognitionConfig,
+    data: FloatArray | None = None,
 ) -> SamePlace | None:
     """Whether the fit ``h`` of another room is the place of ``best``: the two models agree
     in the data frame and are pinned to each other there, or pass the duplicate finder's
@@ -784,12 +794,19 @@ def _same_place(
         )
     ):
         return SamePlace(best.room_id, h.room_id, a_from_b)
+    bar_view, bar_overlap = config.same_place_view_agreement, config.threshold
+    if data is not None:
+        # two views of one place agree no better than the data agrees with either: the
+        # weaker fit's share, less its statistical margin, caps both bars
+        p = h.match.matched_fraction
+        bar = p - config.rival_z * math.sqrt(max(p * (1.0 - p), 0.01) / len(data))
+        bar_view, bar_overlap = min(bar_view, bar), min(bar_overlap, bar)
     refined = same_place_at(
         a,
         b,
         a_from_b,
-        threshold=config.threshold,
-        min_view_agreement=config.same_place_view_agreement,
+        threshold=bar_overlap,
+        min_view_agreement=bar_view,
         radius_m=config.radius_m,
     )
     return None if refined is None else SamePlace(best.room_id, h.room_id, refined)
@@ -810,6 +827,8 @@ def _rivals(
     same: dict[int, SamePlace] = {}
     share = best.match.matched_fraction
     margin = config.rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / len(data))
+    radius, z = config.radius_m, config.rival_z
+    win_hit = _hits(models[best.room_id], best.match.pose, data, radius)
     for h in hyps[1:]:
         if h.match.matched_fraction < share - margin:
             break
@@ -817,9 +836,11 @@ def _rivals(
             dt, dr = h.match.pose.distance_to(best.match.pose)
             if dt <= config.same_pose_m and dr <= config.same_pose_rad:
                 continue
-        elif (pair := _same_place(best, h, models, config)) is not None:
+        elif (pair := _same_place(best, h, models, config, data)) is not None:
             same.setdefault(h.room_id, pair)
             continue
+        if _told_apart(win_hit, _hits(models[h.room_id], h.match.pose, data, radius), z):
+            continue  # the cells only one of the two fits matches side with the winner
         rivals.append(h)
     slid, ratio = _slide_rival(
         models[best.room_id],
@@ -829,7 +850,9 @@ def _rivals(
         exclude_m=config.same_pose_m,
         exclude_rad=config.same_pose_rad,
     )
-    if ratio >= config.slide_ratio:
+    if ratio >= config.slide_ratio and not _told_apart(
+        win_hit, _hits(models[best.room_id], slid, data, radius), z
+    ):
         slid_match = Match(slid, best.match.matched_fraction * ratio, 0, len(data), math.nan)
         rivals.append(_Hypothesis(best.room_id, slid_match, np.empty((0, 2))))
     return rivals, tuple(same.values())
