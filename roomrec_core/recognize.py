@@ -761,13 +761,20 @@ def _judge(
     return Decision("recognized", best.room_id, best.match, ranked, fits=fits, same_place=same)
 
 
-def _told_apart(win_hit: np.ndarray, other_hit: np.ndarray, z: float) -> bool:
-    """Whether, of the data cells only one of two fits matches (``win_hit``, ``other_hit``:
-    which cells each matches), the winner's outnumber the other's by ``z`` standard errors
-    of a sign test (``n_win - n_other >= z sqrt(n_win + n_other)``)."""
-    n_win = int(np.count_nonzero(win_hit & ~other_hit))
-    n_other = int(np.count_nonzero(other_hit & ~win_hit))
-    return n_win > n_other and n_win - n_other >= z * math.sqrt(n_win + n_other)
+def _same_place_bars(config: RecognitionConfig, share: float, n_cells: int) -> tuple[float, float]:
+    """The least overlap and view agreement of two models of one place, for fits of the data
+    that reach ``share`` of its ``n_cells`` cells (the weaker of the two fits).
+
+    Two views of one place, each seen with the data's own noise, cannot be asked to agree
+    better than the data agrees with either of them: the duplicate finder's bars
+    (``threshold``, ``same_place_view_agreement``) are each capped by ``share`` less
+    ``rival_z`` standard errors (``sqrt(p (1 - p) / N)``, the margin of the rival test). Dense
+    laser views (shares near 1 over 100-200 cells) keep the fixed bars; sparse noisy views
+    (stereo: shares 0.7-0.8 over 60-110 cells) get bars they can meet.
+    """
+    margin = config.rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / max(n_cells, 1))
+    bar = share - margin
+    return min(config.threshold, bar), min(config.same_place_view_agreement, bar)
 
 
 def _same_place(
@@ -775,11 +782,13 @@ def _same_place(
     h: _Hypothesis,
     models: Mapping[int, RoomModel],
     config: RecognitionConfig,
-    data: FloatArray | None = None,
+    n_cells: int | None = None,
 ) -> SamePlace | None:
     """Whether the fit ``h`` of another room is the place of ``best``: the two models agree
     in the data frame and are pinned to each other there, or pass the duplicate finder's
-    test at the transform the two fits imply. The pair (for the merge job) if so."""
+    test at the transform the two fits imply, with its bars scaled to the ``n_cells`` data
+    cells of the fits (:func:`_same_place_bars`; the fixed bars without). The pair (for the
+    merge job) if so."""
     a, b = models[best.room_id], models[h.room_id]
     a_from_b = best.match.pose @ h.match.pose.inverse()
     if _agreement(h.view_xy, best.view_xy, config.radius_m) >= config.same_place_agreement and (
@@ -794,13 +803,9 @@ def _same_place(
         )
     ):
         return SamePlace(best.room_id, h.room_id, a_from_b)
-    bar_view, bar_overlap = config.same_place_view_agreement, config.threshold
-    if data is not None:
-        # two views of one place agree no better than the data agrees with either: the
-        # weaker fit's share, less its statistical margin, caps both bars
-        p = h.match.matched_fraction
-        bar = p - config.rival_z * math.sqrt(max(p * (1.0 - p), 0.01) / len(data))
-        bar_view, bar_overlap = min(bar_view, bar), min(bar_overlap, bar)
+    bar_overlap, bar_view = config.threshold, config.same_place_view_agreement
+    if n_cells is not None:
+        bar_overlap, bar_view = _same_place_bars(config, h.match.matched_fraction, n_cells)
     refined = same_place_at(
         a,
         b,
@@ -827,8 +832,6 @@ def _rivals(
     same: dict[int, SamePlace] = {}
     share = best.match.matched_fraction
     margin = config.rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / len(data))
-    radius, z = config.radius_m, config.rival_z
-    win_hit = _hits(models[best.room_id], best.match.pose, data, radius)
     for h in hyps[1:]:
         if h.match.matched_fraction < share - margin:
             break
@@ -836,11 +839,9 @@ def _rivals(
             dt, dr = h.match.pose.distance_to(best.match.pose)
             if dt <= config.same_pose_m and dr <= config.same_pose_rad:
                 continue
-        elif (pair := _same_place(best, h, models, config, data)) is not None:
+        elif (pair := _same_place(best, h, models, config, len(data))) is not None:
             same.setdefault(h.room_id, pair)
             continue
-        if _told_apart(win_hit, _hits(models[h.room_id], h.match.pose, data, radius), z):
-            continue  # the cells only one of the two fits matches side with the winner
         rivals.append(h)
     slid, ratio = _slide_rival(
         models[best.room_id],
@@ -850,9 +851,7 @@ def _rivals(
         exclude_m=config.same_pose_m,
         exclude_rad=config.same_pose_rad,
     )
-    if ratio >= config.slide_ratio and not _told_apart(
-        win_hit, _hits(models[best.room_id], slid, data, radius), z
-    ):
+    if ratio >= config.slide_ratio:
         slid_match = Match(slid, best.match.matched_fraction * ratio, 0, len(data), math.nan)
         rivals.append(_Hypothesis(best.room_id, slid_match, np.empty((0, 2))))
     return rivals, tuple(same.values())

@@ -95,3 +95,24 @@ def test_stereo_noise_makes_no_false_recognition() -> None:
 def test_an_unknown_noise_model_is_refused() -> None:
     with pytest.raises(ValueError, match="noise"):
         PaperSetup(noise="laser")
+
+
+def test_noisy_views_of_one_place_agreeing_as_well_as_the_data_are_not_rivals() -> None:
+    # Trial 0 of `eval paper --noise stereo`, data set 9 (room 914, 85 cells): its best fit
+    # (0.79) and the next ones are other 914 data sets at the true pose; under the duplicate
+    # finder's fixed bars (overlap 0.7, view agreement 0.8) model 6 (share 0.73; overlap
+    # 0.66, view agreement 0.68-0.69) was a rival and the answer ambiguous. Two stereo views
+    # agree about as well as the data agrees with them (0.73 less 2 standard errors over 85
+    # cells: 0.63), so it is the same place.
+    from roomrec_core.recognize import decide
+    from roomrec_eval.paper import _data_sets, _pose_check
+
+    setup = PaperSetup(noise="stereo")
+    labels, poses, scans = _data_sets(np.random.default_rng([0, 0]), setup)
+    models = {j: RoomModel.from_points(s) for j, s in enumerate(scans[:17]) if j != 9}
+    d = decide(models, scans[9])
+    assert d.outcome == "recognized"
+    assert d.room_id is not None and d.match is not None
+    assert labels[d.room_id] == "914"
+    assert _pose_check(d.room_id, d.match.pose, dict(enumerate(poses)), poses[9], setup)[0]
+    assert 6 in {p.other_id for p in d.same_place}
