@@ -177,3 +177,30 @@ def test_decide_fits_only_the_rooms_the_index_keeps_in_lost_mode(
     calls.clear()
     assert decide(models, TRUTH.inverse().apply(ROOM), prerank_keep=6).room_id == 99
     assert calls == []
+
+
+def test_same_place_bars_are_the_fixed_ones_for_a_dense_view_and_lower_for_a_sparse_one() -> None:
+    cfg = recognize.DEFAULT_RECOGNITION
+    fixed = (cfg.threshold, cfg.same_place_view_agreement)
+    # a laser view: 0.95 of 200 cells, 2 standard errors = 0.03: the duplicate finder's bars
+    assert recognize._same_place_bars(cfg, 0.95, 200) == fixed
+    # a stereo view: 0.75 of 30 cells, 2 standard errors = 0.16
+    overlap, view = recognize._same_place_bars(cfg, 0.75, 30)
+    assert overlap == pytest.approx(0.75 - 2.0 * math.sqrt(0.75 * 0.25 / 30))
+    assert view == overlap
+
+
+@given(
+    share=st.floats(0.0, 1.0),
+    n_cells=st.integers(1, 10_000),
+    more=st.integers(0, 10_000),
+)
+def test_same_place_bars_never_exceed_the_fixed_ones_and_grow_with_the_view(
+    share: float, n_cells: int, more: int
+) -> None:
+    cfg = recognize.DEFAULT_RECOGNITION
+    overlap, view = recognize._same_place_bars(cfg, share, n_cells)
+    assert overlap <= cfg.threshold and view <= cfg.same_place_view_agreement
+    assert overlap <= share and view <= share
+    bigger = recognize._same_place_bars(cfg, share, n_cells + more)
+    assert bigger[0] >= overlap and bigger[1] >= view

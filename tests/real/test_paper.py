@@ -9,8 +9,15 @@ import pytest
 
 from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.model import RoomModel
-from roomrec_core.recognize import Candidate, Decision, Match
-from roomrec_eval.paper import PaperResult, PaperSetup, format_table, run_paper_experiment
+from roomrec_core.recognize import Candidate, Decision, Match, decide
+from roomrec_eval.paper import (
+    PaperResult,
+    PaperSetup,
+    _data_sets,
+    _pose_check,
+    format_table,
+    run_paper_experiment,
+)
 
 SMALL = PaperSetup(n_first=3, n_second=2, n_third=2)
 
@@ -104,9 +111,6 @@ def test_noisy_views_of_one_place_agreeing_as_well_as_the_data_are_not_rivals() 
     # 0.66, view agreement 0.68-0.69) was a rival and the answer ambiguous. Two stereo views
     # agree about as well as the data agrees with them (0.73 less 2 standard errors over 85
     # cells: 0.63), so it is the same place.
-    from roomrec_core.recognize import decide
-    from roomrec_eval.paper import _data_sets, _pose_check
-
     setup = PaperSetup(noise="stereo")
     labels, poses, scans = _data_sets(np.random.default_rng([0, 0]), setup)
     models = {j: RoomModel.from_points(s) for j, s in enumerate(scans[:17]) if j != 9}
