@@ -21,7 +21,9 @@ mapped into the data frame, agree (each has at least ``same_place_agreement`` of
 within ``radius_m`` of the other's) and that fit each other best, and unambiguously, at the
 implied transform, or by the duplicate finder's own test at that transform
 (:func:`roomrec_core.same_place.same_place_at`: the two models overlap by ``threshold`` of the
-smaller and agree on what each should have seen, ``same_place_view_agreement``); the answer is
+smaller and agree on what each should have seen, ``same_place_view_agreement``, both bars capped
+by the weaker fit's share less ``rival_z`` of its standard errors: two noisy views of one place
+agree no better than the data agrees with either); the answer is
 then the better fit, and the pair is handed on in ``Decision.same_place`` for the merge job.
 Another pose of the same room is never the same place (a corridor that slides, a symmetric room
 that turns). (5) A room's known look-alikes (``look_alikes``, found in advance by
@@ -477,17 +479,14 @@ def decide(
 same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
         The knobs, as described in :class:`RecognitionConfig` (and with its defaults).
     config : RecognitionConfig, optional
-        Every knob at once; the separate arguments must then be left at their defaults
-        (else ``TypeError``; a knob out of range is a ``ValueError``).
+        Every knob at once, the separate arguments left at their defaults (else ``TypeError``).
     look_alikes : mapping of int to sequence of LookAlike, optional
-        Each room's known look-alikes (step 5; :func:`roomrec_core.look_alikes.find_look_alikes`);
-        look-alikes that are not among ``candidates`` are ignored.
+        Each room's known look-alikes (step 5); those not among ``candidates`` are ignored.
 
     Returns
     -------
     Decision
-        ``discriminating`` holds, when ambiguous, the data-frame places where the winner and
-        its rivals predict different features (where the robot should look).
+        When ambiguous, ``discriminating``: where winner and rivals differ (where to look).
     """
     knobs = (threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m)
     loose = RecognitionConfig(
