@@ -21,7 +21,9 @@ mapped into the data frame, agree (each has at least ``same_place_agreement`` of
 within ``radius_m`` of the other's) and that fit each other best, and unambiguously, at the
 implied transform, or by the duplicate finder's own test at that transform
 (:func:`roomrec_core.same_place.same_place_at`: the two models overlap by ``threshold`` of the
-smaller and agree on what each should have seen, ``same_place_view_agreement``); the answer is
+smaller and agree on what each should have seen, ``same_place_view_agreement``, both bars capped
+by the weaker fit's share less ``rival_z`` of its standard errors: two noisy views of one place
+agree no better than the data agrees with either); the answer is
 then the better fit, and the pair is handed on in ``Decision.same_place`` for the merge job.
 Another pose of the same room is never the same place (a corridor that slides, a symmetric room
 that turns). (5) A room's known look-alikes (``look_alikes``, found in advance by
@@ -477,17 +479,14 @@ def decide(
 same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
         The knobs, as described in :class:`RecognitionConfig` (and with its defaults).
     config : RecognitionConfig, optional
-        Every knob at once; the separate arguments must then be left at their defaults
-        (else ``TypeError``; a knob out of range is a ``ValueError``).
+        Every knob at once, the separate arguments left at their defaults (else ``TypeError``).
     look_alikes : mapping of int to sequence of LookAlike, optional
-        Each room's known look-alikes (step 5; :func:`roomrec_core.look_alikes.find_look_alikes`);
-        look-alikes that are not among ``candidates`` are ignored.
+        Each room's known look-alikes (step 5); those not among ``candidates`` are ignored.
 
     Returns
     -------
     Decision
-        ``discriminating`` holds, when ambiguous, the data-frame places where the winner and
-        its rivals predict different features (where the robot should look).
+        When ambiguous, ``discriminating``: where winner and rivals differ (where to look).
     """
     knobs = (threshold, radius_m, prerank_keep, rival_z, same_place_agreement, same_pose_m)
     loose = RecognitionConfig(
@@ -761,15 +760,34 @@ def _judge(
     return Decision("recognized", best.room_id, best.match, ranked, fits=fits, same_place=same)
 
 
+def _same_place_bars(config: RecognitionConfig, share: float, n_cells: int) -> tuple[float, float]:
+    """The least overlap and view agreement of two models of one place, for fits of the data
+    that reach ``share`` of its ``n_cells`` cells (the weaker of the two fits).
+
+    Two views of one place, each seen with the data's own noise, cannot be asked to agree
+    better than the data agrees with either of them: the duplicate finder's bars
+    (``threshold``, ``same_place_view_agreement``) are each capped by ``share`` less
+    ``rival_z`` standard errors (``sqrt(p (1 - p) / N)``, the margin of the rival test). Dense
+    laser views (shares near 1 over 100-200 cells) keep the fixed bars; sparse noisy views
+    (stereo: shares 0.7-0.8 over 60-110 cells) get bars they can meet.
+    """
+    margin = config.rival_z * math.sqrt(max(share * (1.0 - share), 0.01) / max(n_cells, 1))
+    bar = share - margin
+    return min(config.threshold, bar), min(config.same_place_view_agreement, bar)
+
+
 def _same_place(
     best: _Hypothesis,
     h: _Hypothesis,
     models: Mapping[int, RoomModel],
     config: RecognitionConfig,
+    n_cells: int | None = None,
 ) -> SamePlace | None:
     """Whether the fit ``h`` of another room is the place of ``best``: the two models agree
     in the data frame and are pinned to each other there, or pass the duplicate finder's
-    test at the transform the two fits imply. The pair (for the merge job) if so."""
+    test at the transform the two fits imply, with its bars scaled to the ``n_cells`` data
+    cells of the fits (:func:`_same_place_bars`; the fixed bars without). The pair (for the
+    merge job) if so."""
     a, b = models[best.room_id], models[h.room_id]
     a_from_b = best.match.pose @ h.match.pose.inverse()
     if _agreement(h.view_xy, best.view_xy, config.radius_m) >= config.same_place_agreement and (
@@ -784,12 +802,15 @@ def _same_place(
         )
     ):
         return SamePlace(best.room_id, h.room_id, a_from_b)
+    bar_overlap, bar_view = config.threshold, config.same_place_view_agreement
+    if n_cells is not None:
+        bar_overlap, bar_view = _same_place_bars(config, h.match.matched_fraction, n_cells)
     refined = same_place_at(
         a,
         b,
         a_from_b,
-        threshold=config.threshold,
-        min_view_agreement=config.same_place_view_agreement,
+        threshold=bar_overlap,
+        min_view_agreement=bar_view,
         radius_m=config.radius_m,
     )
     return None if refined is None else SamePlace(best.room_id, h.room_id, refined)
@@ -817,7 +838,7 @@ def _rivals(
             dt, dr = h.match.pose.distance_to(best.match.pose)
             if dt <= config.same_pose_m and dr <= config.same_pose_rad:
                 continue
-        elif (pair := _same_place(best, h, models, config)) is not None:
+        elif (pair := _same_place(best, h, models, config, len(data))) is not None:
             same.setdefault(h.room_id, pair)
             continue
         rivals.append(h)
