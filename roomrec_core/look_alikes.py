@@ -28,7 +28,9 @@ each of the room's look-alikes (its step 5).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from functools import partial
 
 from roomrec_core.duplicates import candidate_pairs
@@ -36,12 +38,14 @@ from roomrec_core.geometry import Pose2
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import match_hypotheses
 from roomrec_core.same_place import LookAlike, same_place_at
+from roomrec_core.tracking import EdgeTransform, neighbours
 
 
 def find_look_alikes(
     models: Mapping[int, RoomModel],
     *,
     building_from_room: Mapping[int, Pose2] | None = None,
+    map_of: Mapping[int, int] | None = None,
     min_overlap: float = 0.5,
     radius_m: float = 0.3,
     same_pose_m: float = 0.5,
@@ -61,6 +65,9 @@ def find_look_alikes(
     building_from_room : mapping of int to Pose2, optional
         The rooms the map relates, in one frame; a fit of two of them is the same place when
         it agrees with this.
+    map_of : mapping of int to int, optional
+        Which connected map each room of ``building_from_room`` is in (see :func:`map_frames`):
+        the map relates two rooms only when they are in the same one. ``None``: all in one.
     min_overlap, radius_m : float
         Least overlap of a look-alike, in (0, 1]; match radius of a point pair.
     same_pose_m, same_pose_rad : float
@@ -78,7 +85,7 @@ def find_look_alikes(
     """
     if not 0.0 < min_overlap <= 1.0:
         raise ValueError(f"min_overlap must be in (0, 1], got {min_overlap}")
-    known = building_from_room or {}
+    known = _Known(building_from_room or {}, map_of)
     found: dict[int, list[LookAlike]] = {}
     same_place = partial(
         same_place_at, threshold=threshold, min_view_agreement=min_view_agreement, radius_m=radius_m
@@ -89,7 +96,7 @@ def find_look_alikes(
     for a, b in sorted(pairs) + selves:
         for a_from_b, overlap in _fits(models[a], models[b], min_overlap, radius_m):
             if _same(a, b, a_from_b, known, tol) or (
-                (a != b and not (a in known and b in known))
+                (a != b and not known.related(a, b))
                 and same_place(models[a], models[b], a_from_b) is not None
             ):
                 continue
@@ -100,15 +107,49 @@ def find_look_alikes(
     }
 
 
-def _same(
-    a: int, b: int, a_from_b: Pose2, known: Mapping[int, Pose2], tol: tuple[float, float]
-) -> bool:
+@dataclass(frozen=True)
+class _Known:
+    """The rooms the map relates: their frames, and which connected map each is in."""
+
+    building_from_room: Mapping[int, Pose2]
+    map_of: Mapping[int, int] | None
+
+    def related(self, a: int, b: int) -> bool:
+        known = self.building_from_room
+        if a not in known or b not in known:
+            return False
+        return self.map_of is None or self.map_of.get(a) == self.map_of.get(b)
+
+
+def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[int, int]]:
+    """Each room the edge transforms link, in the frame of its connected map
+    (``building_from_room``; the map's lowest room id is its origin, reached along a
+    breadth-first tree of edges), and which map it is in (that lowest id)."""
+    rooms = sorted({r for e in edges for r in (e.a, e.b)})
+    frames: dict[int, Pose2] = {}
+    map_of: dict[int, int] = {}
+    for root in rooms:
+        if root in frames:
+            continue
+        frames[root], map_of[root] = Pose2(0.0, 0.0, 0.0), root
+        queue = deque([root])
+        while queue:
+            r = queue.popleft()
+            for nb, nb_from_r in neighbours(edges, r):
+                if nb not in frames:
+                    frames[nb], map_of[nb] = frames[r] @ nb_from_r.inverse(), root
+                    queue.append(nb)
+    return frames, map_of
+
+
+def _same(a: int, b: int, a_from_b: Pose2, known: _Known, tol: tuple[float, float]) -> bool:
     """Whether the map says the fit is the same place: a room and itself at the identity, or
     two rooms it relates at its transform."""
     if a == b:
         return _close(a_from_b, Pose2(0.0, 0.0, 0.0), *tol)
-    if a in known and b in known:
-        return _close(a_from_b, known[a].inverse() @ known[b], *tol)
+    if known.related(a, b):
+        frames = known.building_from_room
+        return _close(a_from_b, frames[a].inverse() @ frames[b], *tol)
     return False
 
 

@@ -23,8 +23,9 @@ from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 
-from roomrec_core import duplicates, tracking
+from roomrec_core import duplicates, look_alikes, tracking
 from roomrec_core import model as core_model
+from roomrec_core.same_place import same_place_at
 from service.job_guard import JobGuard, LeaseLost, Run
 from service.metrics import Metrics
 from service.settings import Settings
@@ -175,13 +176,16 @@ class Jobs:
 
     def find_and_merge(self) -> dict[str, Any]:
         """The merge job's work (no lease, not recorded): ``{merged, compared,
-        refused_by_map}``; it stops between two pairs when :meth:`_stopping` says so."""
-        # 1. Every active model, and the pairs the core says are one place.
+        refused_by_map, handed, look_alikes, look_alike_ms_per_room}``; it stops between two
+        pairs when :meth:`_stopping` says so."""
+        # 1. Every active model, and the pairs to merge: first those recognitions handed on
+        # (``Decision.same_place``), then those the core's duplicate finder says are one place.
         if self._stopping(MERGE):
             return {"merged": 0, "compared": 0, "refused_by_map": 0}
         states = self.store.active_models()
         n = len(states)
-        pairs = self.find_duplicates(
+        handed = self._handed_pairs(states)
+        pairs = handed + self.find_duplicates(
             {rid: st.model for rid, st in states.items()},
             threshold=self.settings.duplicate_threshold,
         )
@@ -198,11 +202,52 @@ class Jobs:
             counts[outcome] += 1
             if outcome == "merged":
                 gone.add(pair.absorbed_id)
+        # 3. What each room looks like that is not the same place, for lost-mode recognition.
+        alikes = {} if self._stopping(MERGE) else self._record_look_alikes()
         return {
             "merged": counts["merged"],
             "compared": n * (n - 1) // 2,
             "refused_by_map": counts["refused_by_map"],
+            "handed": len(handed),
+            **alikes,
         }
+
+    def _handed_pairs(self, states: dict[int, Any]) -> list[duplicates.DuplicatePair]:
+        """The pairs recognitions found to be one place, still one place by the duplicate
+        test on the current models (at the transform it refines), as the merge job's pairs
+        (the heavier model survives, as in the duplicate finder)."""
+        out = []
+        for p in self.store.take_merge_candidates():
+            if p.room_id not in states or p.other_id not in states:
+                continue
+            a, b = states[p.room_id].model, states[p.other_id].model
+            tf = same_place_at(a, b, p.room_from_other, threshold=self.settings.duplicate_threshold)
+            if tf is None:
+                continue
+            w_a, w_b = float(a.weights.sum()), float(b.weights.sum())
+            if w_a > w_b or (w_a == w_b and p.room_id < p.other_id):
+                out.append(duplicates.DuplicatePair(p.room_id, p.other_id, tf))
+            else:
+                out.append(duplicates.DuplicatePair(p.other_id, p.room_id, tf.inverse()))
+        return out
+
+    def _record_look_alikes(self) -> dict[str, Any]:
+        """Find every active room's look-alikes (the map's frames from its edge transforms
+        say which fits are the same place) and replace the stored ones: ``{look_alikes,
+        look_alike_ms_per_room}``."""
+        t0 = time.perf_counter()
+        models = {rid: st.model for rid, st in self.store.active_models().items()}
+        frames, map_of = look_alikes.map_frames(self.store.edge_transforms())
+        found = look_alikes.find_look_alikes(
+            models,
+            building_from_room=frames,
+            map_of=map_of,
+            threshold=self.settings.duplicate_threshold,
+            radius_m=self.settings.match_radius_m,
+        )
+        written = self.store.replace_look_alikes(found)
+        per_room_ms = (time.perf_counter() - t0) * 1000.0 / max(len(models), 1)
+        return {"look_alikes": written, "look_alike_ms_per_room": round(per_room_ms, 1)}
 
     def _merge_pair(self, pair: Any, states: dict[int, Any]) -> str:
         """Merge one duplicate pair: ``"merged"``, ``"refused_by_map"`` or ``"conflict"``."""

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from typing import Any, Literal
 
@@ -11,6 +11,7 @@ import numpy as np
 
 import roomrec_core
 from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels, tracking
+from roomrec_core.same_place import LookAlike
 from roomrec_core.stereo import Camera, StereoView
 
 
@@ -54,11 +55,17 @@ class Workers:
         return self.ready
 
     def decide(
-        self, models: Mapping[int, RoomModel], points_xy: np.ndarray, config: RecognitionConfig
+        self,
+        models: Mapping[int, RoomModel],
+        points_xy: np.ndarray,
+        config: RecognitionConfig,
+        look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
     ) -> Decision:
-        """``roomrec_core.decide`` among ``models`` with every knob of ``config``."""
+        """``roomrec_core.decide`` among ``models`` with every knob of ``config`` (and the
+        rooms' known look-alikes, in lost mode)."""
+        alikes = None if not look_alikes else {r: tuple(a) for r, a in look_alikes.items()}
         return self._pool.submit(
-            roomrec_core.decide, dict(models), points_xy, config=config
+            roomrec_core.decide, dict(models), points_xy, config=config, look_alikes=alikes
         ).result()
 
     def track(self, *args: Any) -> tracking.TrackResult | None:

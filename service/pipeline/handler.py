@@ -271,11 +271,16 @@ class Pipeline:
                 decision = UNRECOGNIZED
             else:
                 t = time.perf_counter()
+                # lost mode (every room searched): tell each room from its known look-alikes
+                alikes = self.store.known_look_alikes() if how == "all" else None
                 decision = self.workers.decide(
                     {rid: vm.model for rid, vm in models.items()},
                     points,
                     self.settings.recognition_config(),
+                    alikes,
                 )
+                if decision.same_place:  # one place in two rooms: the merge job's business
+                    self.store.add_merge_candidates(decision.same_place)
                 self.metrics.recognition_seconds.observe(time.perf_counter() - t)
             if decision.outcome != "unrecognized":
                 break

@@ -208,11 +208,16 @@ class TrackingLocalizer:
             models.update(found)
             if not found or len(occupied_cells(points)) < 3:
                 continue
+            # lost mode (every room searched): tell each room from its known look-alikes
+            alikes = self.store.known_look_alikes() if how == "all" else None
             decision = self.workers.decide(
                 {rid: vm.model for rid, vm in found.items()},
                 points,
                 self.settings.recognition_config(),
+                alikes,
             )
+            if decision.same_place:  # one place in two rooms: the merge job's business
+                self.store.add_merge_candidates(decision.same_place)
             if decision.outcome != "unrecognized":
                 break
         return decision, searched

@@ -15,6 +15,7 @@ from service.store.errors import Conflict, Invalid, JobBusy, NotFound, VersionCo
 from service.store.history import HistoryStore
 from service.store.keys import KeyStore, prefix_of, secret_matches
 from service.store.leases import JobHold, LeaseStore
+from service.store.look_alikes import LookAlikeRecord, LookAlikeStore
 from service.store.maintenance import MaintenanceStore
 from service.store.map import MapStore
 from service.store.pages import (
@@ -66,6 +67,7 @@ class Store(
     HistoryStore,
     MapStore,
     MaintenanceStore,
+    LookAlikeStore,
     LeaseStore,
     RecoveryStore,
     KeyStore,
@@ -97,6 +99,7 @@ __all__ = [
     "JobHold",
     "JobRunRecord",
     "KeyRecord",
+    "LookAlikeRecord",
     "MatchRecord",
     "MergeRecord",
     "ModelCache",

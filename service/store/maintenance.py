@@ -8,7 +8,7 @@ from dataclasses import replace
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import func, or_, select, text, update
+from sqlalchemy import delete, func, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from roomrec_core import Pose2, RoomModel
@@ -106,6 +106,8 @@ class MaintenanceStore(StoreBase):
                 .execution_options(synchronize_session=False)
             )
             _move_into(s, aid, sid, tf, now)
+            for pairs in (t.LookAlike, t.MergeCandidate):  # the next pass finds them again
+                s.execute(delete(pairs).where(or_(pairs.room_id == aid, pairs.other_room_id == aid)))
             _move_tracks(s, aid, sid, tf)
             _rekey_edges(s, aid, sid, tf, now)
             s.add(

@@ -186,6 +186,38 @@ class Merge(Base):
     at: Mapped[datetime] = mapped_column(UTCDateTime)
 
 
+class LookAlike(Base):
+    """A place room ``room_id``'s model fits that is not the same place (written by the merge
+    job; ``share`` of the smaller model matched)."""
+
+    __tablename__ = "look_alikes"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    room_id: Mapped[int] = mapped_column(ForeignKey("rooms.id", ondelete="CASCADE"), index=True)
+    other_room_id: Mapped[int] = mapped_column(ForeignKey("rooms.id", ondelete="CASCADE"))
+    # other_from_room: maps this room's frame into the other room's where the two look alike
+    tx: Mapped[float] = mapped_column(Double)
+    ty: Mapped[float] = mapped_column(Double)
+    ttheta: Mapped[float] = mapped_column(Double)
+    share: Mapped[float] = mapped_column(Double)
+    found_at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+
+class MergeCandidate(Base):
+    """Two rooms a recognition found to be one place (``Decision.same_place``), for the next
+    merge pass to try first; ``room_from_other`` in ``tx, ty, ttheta``."""
+
+    __tablename__ = "merge_candidates"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    room_id: Mapped[int] = mapped_column(ForeignKey("rooms.id", ondelete="CASCADE"), index=True)
+    other_room_id: Mapped[int] = mapped_column(ForeignKey("rooms.id", ondelete="CASCADE"))
+    tx: Mapped[float] = mapped_column(Double)
+    ty: Mapped[float] = mapped_column(Double)
+    ttheta: Mapped[float] = mapped_column(Double)
+    found_at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+
 class RoomVersion(Base):
     """One version of a room's model, written with the change that made it: its size, its
     total weight and the cause (``service.store.records.ModelChange``)."""
