@@ -212,6 +212,23 @@ class RoomDetail(RoomOut):
     annotations: list[AnnotationOut]
 
 
+class LookAlikeOut(BaseModel):
+    """Another place the room's model fits that is not the same place (found by the merge
+    job); a lost robot must tell the room from it."""
+
+    other_room_id: int = Field(description="The other room (the room itself: turned or moved)")
+    other_from_room: Pose = Field(
+        description="Maps the room's frame into the other room's where the two look alike"
+    )
+    share: float = Field(description="Share of the smaller model matched, in [0, 1]")
+    found_at: AwareDatetime
+
+
+class LookAlikeList(BaseModel):
+    data: list[LookAlikeOut]
+    count: int
+
+
 class RoomPatch(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str | None = Field(max_length=200)

@@ -190,6 +190,8 @@ class Pipeline:
         )
         if scan.mode == "query":
             return self.outcomes.answer(None, decision, searched, ctx), None
+        if decision.same_place:  # one place in two rooms: the merge job's business
+            self.store.add_merge_candidates(decision.same_place)
 
         # 4. Decide what changes; the store applies it in one transaction.
         assert scan_id is not None
@@ -279,8 +281,6 @@ class Pipeline:
                     self.settings.recognition_config(),
                     alikes,
                 )
-                if decision.same_place:  # one place in two rooms: the merge job's business
-                    self.store.add_merge_candidates(decision.same_place)
                 self.metrics.recognition_seconds.observe(time.perf_counter() - t)
             if decision.outcome != "unrecognized":
                 break

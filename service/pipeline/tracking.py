@@ -176,6 +176,8 @@ class TrackingLocalizer:
         if res is not None:
             return res, "hint"
         decision, searched = self._search(hint_room, ctx, points, models)
+        if decision.same_place and scan_id is not None:  # one place in two rooms (not for a
+            self.store.add_merge_candidates(decision.same_place)  # query: it stores nothing)
         res = self.workers.track(
             hyps, motion, points, plain, ctx.transforms, decision, serial, self.config
         )
@@ -216,8 +218,6 @@ class TrackingLocalizer:
                 self.settings.recognition_config(),
                 alikes,
             )
-            if decision.same_place:  # one place in two rooms: the merge job's business
-                self.store.add_merge_candidates(decision.same_place)
             if decision.outcome != "unrecognized":
                 break
         return decision, searched

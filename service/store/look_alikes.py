@@ -127,7 +127,9 @@ class LookAlikeStore(StoreBase):
         """Every recorded candidate pair, oldest first, removed from the table."""
         with self.writing() as s:
             rows = s.scalars(select(t.MergeCandidate).order_by(t.MergeCandidate.id)).all()
-            pairs = [SamePlace(r.room_id, r.other_room_id, Pose2(r.tx, r.ty, r.ttheta)) for r in rows]
+            pairs = [
+                SamePlace(r.room_id, r.other_room_id, Pose2(r.tx, r.ty, r.ttheta)) for r in rows
+            ]
             s.execute(delete(t.MergeCandidate))
         return pairs
 

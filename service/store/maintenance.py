@@ -107,7 +107,9 @@ class MaintenanceStore(StoreBase):
             )
             _move_into(s, aid, sid, tf, now)
             for pairs in (t.LookAlike, t.MergeCandidate):  # the next pass finds them again
-                s.execute(delete(pairs).where(or_(pairs.room_id == aid, pairs.other_room_id == aid)))
+                s.execute(
+                    delete(pairs).where(or_(pairs.room_id == aid, pairs.other_room_id == aid))
+                )
             _move_tracks(s, aid, sid, tf)
             _rekey_edges(s, aid, sid, tf, now)
             s.add(

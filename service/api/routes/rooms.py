@@ -61,6 +61,24 @@ def get_room_history(
     return convert.room_history(store.room_history(room_id, limit, cursor))
 
 
+@router.get("/{room_id}/look-alikes", dependencies=[READER])
+def get_room_look_alikes(room_id: IdPath, store: StoreDep) -> s.LookAlikeList:
+    """The places the room's model fits that are not the same place (best share first), as
+    the last merge job found them: a lost robot there is told them apart or ``ambiguous``."""
+    rows = [
+        s.LookAlikeOut(
+            other_room_id=r.other_room_id,
+            other_from_room=s.Pose(
+                x=r.other_from_room.x, y=r.other_from_room.y, theta=r.other_from_room.theta
+            ),
+            share=r.share,
+            found_at=r.found_at,
+        )
+        for r in store.look_alikes_of(room_id)
+    ]
+    return s.LookAlikeList(data=rows, count=len(rows))
+
+
 @router.patch("/{room_id}", dependencies=[ADMIN])
 def update_room(room_id: IdPath, body: s.RoomPatch, store: StoreDep) -> s.RoomOut:
     """Rename a room."""
