@@ -30,13 +30,22 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
+import numpy as np
+
 from roomrec_core.duplicates import candidate_pairs
-from roomrec_core.geometry import Pose2
+from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.model import RoomModel
-from roomrec_core.recognize import match_hypotheses
+from roomrec_core.recognize import (
+    DEFAULT_RECOGNITION,
+    Decision,
+    RecognitionConfig,
+    decide,
+    differences,
+    match_hypotheses,
+)
 from roomrec_core.same_place import LookAlike, same_place_at
 from roomrec_core.tracking import EdgeTransform, neighbours
 
@@ -184,3 +193,56 @@ def _fits(
 def _close(p: Pose2, q: Pose2, max_m: float, max_rad: float) -> bool:
     dt, dr = p.distance_to(q)
     return dt <= max_m and dr <= max_rad
+
+
+def decide_knowing_look_alikes(
+    models: Mapping[int, RoomModel],
+    data_points_xy: FloatArray,
+    *,
+    config: RecognitionConfig | None = None,
+    look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
+) -> Decision:
+    """:func:`roomrec_core.recognize.decide` with the rooms' known look-alikes, whose records
+    also overrule its same-place test (:func:`overrule_same_place`)."""
+    decision = decide(models, data_points_xy, config=config, look_alikes=look_alikes)
+    return overrule_same_place(decision, look_alikes or {}, models, config or DEFAULT_RECOGNITION)
+
+
+def overrule_same_place(
+    decision: Decision,
+    look_alikes: Mapping[int, Sequence[LookAlike]],
+    models: Mapping[int, RoomModel],
+    config: RecognitionConfig = DEFAULT_RECOGNITION,
+) -> Decision:
+    """A recognition whose same-place pairs (``Decision.same_place``) include one a look-alike
+    record names (that room, at about that transform: the records were found knowing the map,
+    which ``decide`` does not) is ``ambiguous``: the two fits are two places. Its
+    discriminating places are where the two models differ, mapped into the data frame (none
+    when the two are exact copies: nothing the robot can see tells them apart)."""
+    if decision.outcome != "recognized" or decision.match is None or decision.room_id is None:
+        return decision
+    tol = (config.same_pose_m, config.same_pose_rad)
+    apart = [
+        p
+        for p in decision.same_place
+        if any(
+            k.room_id == p.other_id and _close(k.room_from_other, p.room_from_other, *tol)
+            for k in look_alikes.get(p.room_id, ())
+        )
+    ]
+    if not apart:
+        return decision
+    data_from_room = decision.match.pose.inverse()
+    mine = data_from_room.apply(models[decision.room_id].points_xy)
+    places = [
+        differences(
+            mine,
+            (data_from_room @ p.room_from_other).apply(models[p.other_id].points_xy),
+            config.radius_m,
+        )
+        for p in apart
+    ]
+    kept = tuple(p for p in decision.same_place if p not in apart)
+    return replace(
+        decision, outcome="ambiguous", discriminating=np.concatenate(places), same_place=kept
+    )

@@ -894,7 +894,10 @@ def _lost(
         h = Hypothesis(-1, Pose2.identity(), 1.0, True, 1.0, 1)
         return TrackResult("new_room", None, None, 0.0, (h,), lost=True, reason="lost-new")
     floor = max(config.start_below, config.keep_ratio * best)
-    hyps = _unconfirmed([c for c in decision.fits if c.match.matched_fraction >= floor], serial)
+    kept = [c for c in decision.fits if c.match.matched_fraction >= floor]
+    hyps = _unconfirmed(
+        [c for c in kept if not _same_place_as_answer(decision, c, edges, config)], serial
+    )
     alive = _dedupe(hyps, edges, config)
     if len(alive) == 1 and decision.outcome == "recognized":
         # one place fits: the answer, but the model waits for the next scan to confirm it
@@ -911,6 +914,25 @@ def _lost(
             reason="lost-single",
         )
     return _ambiguous(alive, edges, config, reason="lost", lost=True)
+
+
+def _same_place_as_answer(
+    decision: Decision, c: Candidate, edges: Sequence[EdgeTransform], config: TrackingConfig
+) -> bool:
+    """Whether a fit of another room is the answer's place by ``decision.same_place`` (the
+    duplicate test at the transform the two fits imply): one hypothesis, not two. Where the
+    map links the two rooms, the map says (:func:`_dedupe`), not the test."""
+    if decision.match is None or decision.room_id is None:
+        return False
+    if path_transform(edges, decision.room_id, c.room_id) is not None:
+        return False
+    tol_m, tol_rad = _path_tolerance(0.0, config)
+    return any(
+        p.room_id == decision.room_id
+        and p.other_id == c.room_id
+        and _within(p.room_from_other @ c.match.pose, decision.match.pose, tol_m, tol_rad)
+        for p in decision.same_place
+    )
 
 
 def describe(model: RoomModel, points_xy: ArrayLike, pose: Pose2, *, radius_m: float) -> Match:

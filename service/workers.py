@@ -11,6 +11,7 @@ import numpy as np
 
 import roomrec_core
 from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels, tracking
+from roomrec_core import look_alikes as look_alikes_mod
 from roomrec_core.same_place import LookAlike
 from roomrec_core.stereo import Camera, StereoView
 
@@ -61,11 +62,16 @@ class Workers:
         config: RecognitionConfig,
         look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
     ) -> Decision:
-        """``roomrec_core.decide`` among ``models`` with every knob of ``config`` (and the
-        rooms' known look-alikes, in lost mode)."""
+        """``roomrec_core.decide`` among ``models`` with every knob of ``config`` and, in lost
+        mode, the rooms' known look-alikes (which also overrule its same-place test:
+        ``roomrec_core.look_alikes.decide_knowing_look_alikes``)."""
         alikes = None if not look_alikes else {r: tuple(a) for r, a in look_alikes.items()}
         return self._pool.submit(
-            roomrec_core.decide, dict(models), points_xy, config=config, look_alikes=alikes
+            look_alikes_mod.decide_knowing_look_alikes,
+            dict(models),
+            points_xy,
+            config=config,
+            look_alikes=alikes,
         ).result()
 
     def track(self, *args: Any) -> tracking.TrackResult | None:

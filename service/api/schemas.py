@@ -310,6 +310,19 @@ class MergeJobOut(BaseModel):
         description="Duplicate pairs not merged because the map's edge transforms relate the "
         "two rooms differently (look-alike places, not one place).",
     )
+    handed: int = Field(
+        0,
+        description="Pairs of rooms recognitions found to be one place, handed to this run "
+        "(tried before the duplicate finder's) and still one place on the current models.",
+    )
+    look_alikes: int = Field(
+        0,
+        description="Look-alike records written (each room's fits elsewhere that are not the "
+        "same place; GET /v1/rooms/{room_id}/look-alikes).",
+    )
+    look_alike_ms_per_room: float = Field(
+        0.0, description="Time to find the look-alikes, per active room (milliseconds)."
+    )
     ran: bool = Field(
         description="Always true: a run refused because the job is running answers 409."
     )

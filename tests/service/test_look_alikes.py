@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -27,21 +28,12 @@ TWO_FROM_ONE = Pose2(3.0, -1.0, 2.5)  # where room 2's points look like room 1's
 ELSEWHERE = Pose2(40.0, -25.0, 1.0)  # where the map puts room 2: far from room 1
 
 
-def _furniture_room_1_lacks() -> np.ndarray:
-    """Points in room 1's area (x from 1.9 to 3.3 m), none near one of its points."""
-    gx, gy = np.meshgrid(np.arange(1.9, 3.3, 0.35), np.arange(-2.2, 2.21, 0.35))
-    grid = np.column_stack((gx.ravel(), gy.ravel()))
-    d = np.min(np.hypot(*(grid[:, None, :] - ROOM[None, :, :]).transpose(2, 0, 1)), axis=1)
-    return grid[d > 0.3]
-
-
 def _alike_rooms(store: Store) -> tuple[int, int]:
-    """Room 1 (``ROOM``) and room 2, which saw room 1's part with x < 1.5 m in another frame
-    and has furniture room 1 lacks; the map puts room 2 far from room 1 (``ELSEWHERE``): they
+    """Room 1 (``ROOM``) and room 2, a copy of it in another frame (its points are room 1's
+    mapped by ``TWO_FROM_ONE``), which the map puts far from room 1 (``ELSEWHERE``): they
     look alike where they fit, they are not one place."""
-    seen = np.concatenate((ROOM[ROOM[:, 0] < 1.5], _furniture_room_1_lacks()))
     one = found_room(store, ROOM)
-    two = found_room(store, TWO_FROM_ONE.apply(seen), robot="r2")
+    two = found_room(store, TWO_FROM_ONE.apply(ROOM), robot="r2")
     _measured_edge(store, one, two, ELSEWHERE)
     return one, two
 
@@ -86,7 +78,7 @@ def test_migration_0008_adds_the_look_alike_tables_and_goes_back(db_url: str) ->
 def test_the_merge_job_records_look_alikes_and_a_merge_drops_them(store: Store) -> None:
     one, two = _alike_rooms(store)
     out = _jobs(store).merge_duplicates()
-    assert out["merged"] == 0 and out["look_alikes"] >= 2
+    assert out["merged"] == 0 and out["refused_by_map"] == 1 and out["look_alikes"] >= 2
     of_one = [r for r in store.look_alikes_of(one) if r.other_room_id == two]
     assert of_one and any(_close(r.other_from_room, TWO_FROM_ONE) for r in of_one)
     assert all(0.5 <= r.share <= 1.0 for r in of_one)
@@ -100,36 +92,41 @@ def test_the_merge_job_records_look_alikes_and_a_merge_drops_them(store: Store) 
     assert two not in store.known_look_alikes()
 
 
-def test_the_map_relating_two_copies_elsewhere_makes_them_look_alikes(store: Store) -> None:
-    """Two rooms with the same model that the map puts 20 m apart: not merged (the map refuses
-    it), recorded as look-alikes of each other at the transform where they fit."""
-    one, two = found_room(store, ROOM), found_room(store, ROOM, robot="r2")
-    _measured_edge(store, one, two, Pose2(20.0, 0.0, 0.0))
+def test_two_rooms_the_map_relates_as_they_fit_are_merged_not_look_alikes(store: Store) -> None:
+    one = found_room(store, ROOM)
+    two = found_room(store, TWO_FROM_ONE.apply(ROOM), robot="r2")
+    _measured_edge(store, one, two, TWO_FROM_ONE.inverse())  # the map: one place
     out = _jobs(store).merge_duplicates()
-    assert out["merged"] == 0 and out["refused_by_map"] == 1
-    assert any(
-        r.other_room_id == two and _close(r.other_from_room, Pose2())
-        for r in store.look_alikes_of(one)
-    )
+    assert out["merged"] == 1 and out["look_alikes"] == 0
+    assert store.look_alikes_of(one) == []
 
 
+@pytest.mark.parametrize("tracking", [True, False])
 def test_a_lost_query_that_cannot_tell_a_room_from_its_look_alike_is_ambiguous(
-    tmp_path: Path,
+    tmp_path: Path, tracking: bool
 ) -> None:
-    query = TRUTH.inverse().apply(ROOM[ROOM[:, 0] < 2.0])  # the shared part, and a bit more
-    with make_client(tmp_path) as c:
+    """Without the records, ``decide`` calls the two copies one place (its same-place test
+    does not know the map) and a scan decided alone is recognized in room 1; the tracker
+    already keeps both (it asks the map). With the records, both answer ``ambiguous``."""
+    query = TRUTH.inverse().apply(ROOM)
+
+    def ask() -> dict[str, Any]:
+        r = c.post("/v1/scans", json=body(query, mode="query", robot_id="lost"))
+        assert r.status_code == 200
+        answer: dict[str, Any] = r.json()
+        return answer
+
+    with make_client(tmp_path, tracking=tracking) as c:
         store = Store(app_engine(c))
         one, two = _alike_rooms(store)
-        before = c.post("/v1/scans", json=body(query, mode="query", robot_id="lost")).json()
-        assert before["outcome"] == "recognized" and before["room_id"] == one
+        assert ask()["outcome"] == ("ambiguous" if tracking else "recognized")
         assert c.get(f"/v1/rooms/{one}/look-alikes").json() == {"data": [], "count": 0}
         assert c.post("/v1/admin/jobs/merge-duplicates").json()["look_alikes"] >= 2
         listed = c.get(f"/v1/rooms/{one}/look-alikes").json()
         assert two in [r["other_room_id"] for r in listed["data"]] and listed["count"] >= 1
-        after = c.post("/v1/scans", json=body(query, mode="query", robot_id="lost")).json()
+        after = ask()
         assert after["outcome"] == "ambiguous"
         assert {one, two} <= {cand["room_id"] for cand in after["candidates"]}
-        assert len(after["discriminating_places"]) > 0
         assert c.get("/v1/rooms/999/look-alikes").status_code == 404
 
 
