@@ -65,18 +65,17 @@ def find_look_alikes(
     candidates_per_room: int = 16,
     all_pairs_up_to: int = 24,
 ) -> dict[int, tuple[LookAlike, ...]]:
-    """Each room's look-alikes (the module notes), best overlap first.
+    """Each room's look-alikes (the module notes), best overlap first; only the rooms that
+    have some.
 
     Parameters
     ----------
     models : mapping of int to RoomModel
         Room id -> model, each in its own frame.
-    building_from_room : mapping of int to Pose2, optional
-        The rooms the map relates, in one frame; a fit of two of them is the same place when
-        it agrees with this.
-    map_of : mapping of int to int, optional
-        Which connected map each room of ``building_from_room`` is in (see :func:`map_frames`):
-        the map relates two rooms only when they are in the same one. ``None``: all in one.
+    building_from_room, map_of : mapping of int to Pose2, of int to int, optional
+        The rooms the map relates, each in the frame of its connected map, and which one
+        (:func:`map_frames`; ``map_of`` None: all in one): a fit of two rooms of one map is
+        the same place when it agrees with their frames.
     min_overlap, radius_m : float
         Least overlap of a look-alike, in (0, 1]; match radius of a point pair.
     same_pose_m, same_pose_rad : float
@@ -86,11 +85,6 @@ def find_look_alikes(
         The duplicate finder's test for rooms the map does not relate.
     min_points, candidates_per_room, all_pairs_up_to : int
         As in :func:`roomrec_core.duplicates.find_duplicates`.
-
-    Returns
-    -------
-    dict of int to tuple of LookAlike
-        Only the rooms that have look-alikes.
     """
     if not 0.0 < min_overlap <= 1.0:
         raise ValueError(f"min_overlap must be in (0, 1], got {min_overlap}")

@@ -302,7 +302,8 @@ def test_job_runs_are_listed_newest_first_with_duration_and_result(
     ]
     assert runs.count == 3 and runs.next_cursor is None
     assert runs.items[0].detail == {"running": "other-daemon/1"}
-    assert runs.items[1].detail == {"merged": 0, "compared": 0, "refused_by_map": 0}
+    counts = ("merged", "compared", "refused_by_map", "handed", "look_alikes")
+    assert {k: runs.items[1].detail[k] for k in counts} == dict.fromkeys(counts, 0)
     assert all(r.duration_s >= 0 and r.holder == "me" for r in runs.items)
     decays = store.list_job_runs("decay", 1)
     assert [r.status for r in decays.items] == ["refused"] and decays.count == 2

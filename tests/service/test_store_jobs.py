@@ -230,7 +230,9 @@ def test_merge_job_merges_a_duplicate_room(store: Store, clock: FakeClock) -> No
     b = found_room(store, tf.inverse().apply(pts[5:]), robot="r2")
     clock.advance(10)
     out = _jobs(store).merge_duplicates()
-    assert out == {"ran": True, "merged": 1, "compared": 1, "refused_by_map": 0}
+    counts = {k: out[k] for k in ("ran", "merged", "compared", "refused_by_map", "handed")}
+    assert counts == {"ran": True, "merged": 1, "compared": 1, "refused_by_map": 0, "handed": 0}
+    assert out["look_alikes"] == 0 and out["look_alike_ms_per_room"] >= 0.0  # one room left
     m = store.merges()[0]
     assert {m.survivor, m.absorbed} == {a, b}
     expected = tf if m.survivor == a else tf.inverse()
@@ -281,7 +283,9 @@ def test_merge_job_merges_the_pairs_it_is_given_once_each(store: Store) -> None:
         holder="me",
         find_duplicates=finder,
     )
-    assert jobs.merge_duplicates() == {"ran": True, "merged": 1, "compared": 3, "refused_by_map": 0}
+    out = jobs.merge_duplicates()
+    counts = {k: out[k] for k in ("ran", "merged", "compared", "refused_by_map")}
+    assert counts == {"ran": True, "merged": 1, "compared": 3, "refused_by_map": 0}
     assert found == [([a, b, c], 0.65)]
     merged = store.get_room(a)
     assert merged.record.version == 2
