@@ -155,6 +155,11 @@ class AsyncClient:
         """``GET /v1/rooms/{room_id}/history``: its versions (a page, newest first), merges."""
         return await self._run(op.room_history(room_id, limit, cursor))
 
+    async def room_look_alikes(self, room_id: int) -> m.LookAlikeList:
+        """``GET /v1/rooms/{room_id}/look-alikes``: the places its model fits that are not
+        the same place, best share first (as the last merge job found them)."""
+        return await self._run(op.room_look_alikes(room_id))
+
     async def rename_room(self, room_id: int, name: str | None) -> m.RoomOut:
         """``PATCH /v1/rooms/{room_id}``."""
         return await self._run(op.rename_room(room_id, name))

@@ -282,6 +282,9 @@ class MergeJobOut(_Model):
     merged: int
     compared: int
     refused_by_map: int = 0
+    handed: int = 0
+    look_alikes: int = 0
+    look_alike_ms_per_room: float = 0.0
     ran: bool
 
 
@@ -302,6 +305,21 @@ class MergeOut(_Model):
 
 class MergeList(_Model):
     data: list[MergeOut]
+    count: int
+
+
+class LookAlikeOut(_Model):
+    """Another place the room's model fits that is not the same place: ``other_from_room``
+    maps the room's frame into the other room's where the two look alike."""
+
+    other_room_id: int
+    other_from_room: Pose
+    share: float
+    found_at: datetime
+
+
+class LookAlikeList(_Model):
+    data: list[LookAlikeOut]
     count: int
 
 

@@ -31,6 +31,7 @@ OPERATIONS: dict[str, str] = {
     "rooms-list-rooms": "rooms",
     "rooms-get-room": "room",
     "rooms-get-room-history": "room_history",
+    "rooms-get-room-look-alikes": "room_look_alikes",
     "rooms-update-room": "rename_room",
     "rooms-delete-room": "delete_room",
     "rooms-room-image-svg": "room_image_svg",
@@ -256,6 +257,10 @@ def rooms(include_merged: bool) -> Call[m.RoomList]:
 
 def room(room_id: int) -> Call[m.RoomDetail]:
     return Call("GET", f"/v1/rooms/{room_id}", model(m.RoomDetail))
+
+
+def room_look_alikes(room_id: int) -> Call[m.LookAlikeList]:
+    return Call("GET", f"/v1/rooms/{room_id}/look-alikes", model(m.LookAlikeList))
 
 
 def rename_room(room_id: int, name: str | None) -> Call[m.RoomOut]:
