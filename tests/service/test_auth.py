@@ -28,6 +28,7 @@ EXPECTED_ROLES: dict[tuple[str, str], set[str] | None] = {
     ("GET", "/v1/rooms"): ROBOT_OR_VIEWER,
     ("GET", "/v1/rooms/{room_id}"): ROBOT_OR_VIEWER,
     ("GET", "/v1/rooms/{room_id}/history"): ROBOT_OR_VIEWER,
+    ("GET", "/v1/rooms/{room_id}/look-alikes"): ROBOT_OR_VIEWER,
     ("GET", "/v1/rooms/{room_id}/image.svg"): ROBOT_OR_VIEWER,
     ("GET", "/v1/rooms/{room_id}/image.png"): ROBOT_OR_VIEWER,
     ("PATCH", "/v1/rooms/{room_id}"): set(),
