@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from roomrec_core import Pose2, RoomModel, decide
-from roomrec_core.look_alikes import find_look_alikes
+from roomrec_core.look_alikes import decide_knowing_look_alikes, find_look_alikes, map_frames
 from roomrec_core.same_place import LookAlike, same_place_at
+from roomrec_core.tracking import EdgeTransform
 from tests.core.test_recognize import ROOM, TRUTH, room
 
 ELSEWHERE = Pose2(40.0, -25.0, 1.0)  # where the map puts the look-alike: far from the room
@@ -136,3 +137,39 @@ def test_a_query_that_sees_what_the_look_alike_lacks_is_recognized() -> None:
 def test_look_alike_options_are_checked() -> None:
     with pytest.raises(ValueError):
         find_look_alikes({}, min_overlap=0.0)
+
+
+def test_map_frames_puts_each_connected_map_in_one_frame() -> None:
+    one_from_two, two_from_three = Pose2(4.0, 1.0, 0.5), Pose2(-2.0, 3.0, -1.0)
+    edges = [
+        EdgeTransform(1, 2, one_from_two),
+        EdgeTransform(2, 3, two_from_three),
+        EdgeTransform(7, 8, Pose2(1.0, 0.0, 0.0)),
+    ]
+    frames, map_of = map_frames(edges)
+    assert map_of == {1: 1, 2: 1, 3: 1, 7: 7, 8: 7}
+    assert _close(frames[1].inverse() @ frames[3], one_from_two @ two_from_three)
+    assert _close(frames[7], Pose2(0.0, 0.0, 0.0))
+    assert _close(frames[8], Pose2(1.0, 0.0, 0.0))  # 7 is its map's origin: 7_from_8
+
+
+def test_rooms_of_two_maps_are_not_related_by_their_frames() -> None:
+    """Copies of one room in two unlinked maps: the duplicate test decides (one place), while
+    the same copies in one map far apart are look-alikes."""
+    models = {1: RoomModel.from_points(ROOM), 2: RoomModel.from_points(ROOM)}
+    frames = {1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE}
+    assert find_look_alikes(models, building_from_room=frames, map_of={1: 1, 2: 2}) == {}
+    found = find_look_alikes(models, building_from_room=frames, map_of={1: 1, 2: 1})
+    assert any(k.room_id == 2 and _close(k.room_from_other, Pose2(0, 0, 0)) for k in found[1])
+
+
+def test_a_look_alike_record_overrules_the_same_place_test_of_decide() -> None:
+    models = {1: RoomModel.from_points(ROOM), 2: RoomModel.from_points(ROOM)}
+    query = TRUTH.inverse().apply(ROOM)
+    plain = decide(models, query)
+    assert plain.outcome == "recognized" and len(plain.same_place) == 1  # one place, it says
+    found = find_look_alikes(models, building_from_room={1: Pose2(0, 0, 0), 2: ELSEWHERE})
+    d = decide_knowing_look_alikes(models, query, look_alikes=found)
+    assert d.outcome == "ambiguous" and d.same_place == ()
+    assert len(d.discriminating) == 0  # exact copies: nothing the robot sees tells them apart
+    assert decide_knowing_look_alikes(models, query).outcome == "recognized"
