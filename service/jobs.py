@@ -1,4 +1,11 @@
-"""Background jobs: merging duplicate rooms, and time decay with low-weight pruning.
+"""Background jobs: merging duplicate rooms (then recording each room's look-alikes), and
+time decay with low-weight pruning.
+
+The merge job tries first the pairs stored scans' recognitions found to be one place
+(``Decision.same_place``, kept in ``merge_candidates``), then the duplicate finder's. After
+merging it replaces every room's look-alikes (``roomrec_core.look_alikes.find_look_alikes``,
+with the map's frames from its edge transforms): lost-mode recognition reads them
+(``Store.known_look_alikes``, read again only when the table changed).
 
 One run of a job at a time across every daemon on the database and within one daemon
 (:class:`service.job_guard.JobGuard`); a run asked for while another runs is refused
