@@ -34,19 +34,20 @@ from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from roomrec_core.duplicates import candidate_pairs
 from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import (
     DEFAULT_RECOGNITION,
     Decision,
     RecognitionConfig,
-    decide,
     differences,
     match_hypotheses,
 )
-from roomrec_core.same_place import LookAlike, same_place_at
+from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
 from roomrec_core.tracking import EdgeTransform, neighbours
 
 
@@ -189,30 +190,23 @@ def _close(p: Pose2, q: Pose2, max_m: float, max_rad: float) -> bool:
     return dt <= max_m and dr <= max_rad
 
 
-def decide_knowing_look_alikes(
-    models: Mapping[int, RoomModel],
-    data_points_xy: FloatArray,
-    *,
-    config: RecognitionConfig | None = None,
-    look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
-) -> Decision:
-    """:func:`roomrec_core.recognize.decide` with the rooms' known look-alikes, whose records
-    also overrule its same-place test (:func:`overrule_same_place`)."""
-    decision = decide(models, data_points_xy, config=config, look_alikes=look_alikes)
-    return overrule_same_place(decision, look_alikes or {}, models, config or DEFAULT_RECOGNITION)
-
-
 def overrule_same_place(
     decision: Decision,
+    data_points_xy: FloatArray,
     look_alikes: Mapping[int, Sequence[LookAlike]],
     models: Mapping[int, RoomModel],
     config: RecognitionConfig = DEFAULT_RECOGNITION,
 ) -> Decision:
-    """A recognition whose same-place pairs (``Decision.same_place``) include one a look-alike
-    record names (that room, at about that transform: the records were found knowing the map,
-    which ``decide`` does not) is ``ambiguous``: the two fits are two places. Its
-    discriminating places are where the two models differ, mapped into the data frame (none
-    when the two are exact copies: nothing the robot can see tells them apart)."""
+    """Look-alike records overrule ``decide``'s same-place test, which does not know the map.
+
+    A same-place pair of a recognition (``Decision.same_place``) that a look-alike record names
+    (that room at about that transform: the records were found knowing the map) is two places.
+    The data must then tell them apart as ``decide``'s step 5 does: of the data cells one of the
+    two fits matches and the other does not, the winner's must outnumber the other's by
+    ``rival_z`` standard errors of a sign test; else the answer is ``ambiguous``, discriminating
+    where the two models differ in the data frame (nowhere for exact copies: nothing the robot
+    sees tells them apart).
+    """
     if decision.outcome != "recognized" or decision.match is None or decision.room_id is None:
         return decision
     tol = (config.same_pose_m, config.same_pose_rad)
@@ -224,19 +218,52 @@ def overrule_same_place(
             for k in look_alikes.get(p.room_id, ())
         )
     ]
-    if not apart:
+    mine = models[decision.room_id]
+    cells = occupied_cells(data_points_xy, cell_size_m=mine.cell_size_m)
+    room_from_data = decision.match.pose
+    rivals = [
+        p
+        for p in apart
+        if not _told_apart(mine, models[p.other_id], room_from_data, p, cells, config)
+    ]
+    if not rivals:
         return decision
-    data_from_room = decision.match.pose.inverse()
-    mine = data_from_room.apply(models[decision.room_id].points_xy)
+    seen = room_from_data.inverse()
     places = [
         differences(
-            mine,
-            (data_from_room @ p.room_from_other).apply(models[p.other_id].points_xy),
+            seen.apply(mine.points_xy),
+            (seen @ p.room_from_other).apply(models[p.other_id].points_xy),
             config.radius_m,
         )
-        for p in apart
+        for p in rivals
     ]
-    kept = tuple(p for p in decision.same_place if p not in apart)
+    kept = tuple(p for p in decision.same_place if p not in rivals)
     return replace(
         decision, outcome="ambiguous", discriminating=np.concatenate(places), same_place=kept
     )
+
+
+def _told_apart(
+    mine: RoomModel,
+    other: RoomModel,
+    room_from_data: Pose2,
+    pair: SamePlace,
+    cells: FloatArray,
+    config: RecognitionConfig,
+) -> bool:
+    """The sign test of ``decide``'s step 5 between the winner's fit and the other room's fit
+    at the pair's transform."""
+    other_from_data = pair.room_from_other.inverse() @ room_from_data
+    win = _hits(mine, room_from_data, cells, config.radius_m)
+    alt = _hits(other, other_from_data, cells, config.radius_m)
+    n_win, n_alt = int(np.count_nonzero(win & ~alt)), int(np.count_nonzero(alt & ~win))
+    return n_win > n_alt and n_win - n_alt >= config.rival_z * math.sqrt(n_win + n_alt)
+
+
+def _hits(
+    model: RoomModel, room_from_data: Pose2, cells: FloatArray, radius_m: float
+) -> np.ndarray:
+    dist, _ = cKDTree(model.points_xy).query(
+        room_from_data.apply(cells), distance_upper_bound=radius_m
+    )
+    return np.isfinite(dist)

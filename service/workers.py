@@ -11,7 +11,7 @@ import numpy as np
 
 import roomrec_core
 from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels, tracking
-from roomrec_core import look_alikes as look_alikes_mod
+from roomrec_core.look_alikes import overrule_same_place
 from roomrec_core.same_place import LookAlike
 from roomrec_core.stereo import Camera, StereoView
 
@@ -64,15 +64,14 @@ class Workers:
     ) -> Decision:
         """``roomrec_core.decide`` among ``models`` with every knob of ``config`` and, in lost
         mode, the rooms' known look-alikes (which also overrule its same-place test:
-        ``roomrec_core.look_alikes.decide_knowing_look_alikes``)."""
+        ``roomrec_core.look_alikes.overrule_same_place``)."""
         alikes = None if not look_alikes else {r: tuple(a) for r, a in look_alikes.items()}
-        return self._pool.submit(
-            look_alikes_mod.decide_knowing_look_alikes,
-            dict(models),
-            points_xy,
-            config=config,
-            look_alikes=alikes,
+        decision = self._pool.submit(
+            roomrec_core.decide, dict(models), points_xy, config=config, look_alikes=alikes
         ).result()
+        if alikes and decision.same_place:
+            decision = overrule_same_place(decision, points_xy, alikes, models, config)
+        return decision
 
     def track(self, *args: Any) -> tracking.TrackResult | None:
         """``roomrec_core.tracking.step(hypotheses, motion, points, models, edges,

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 from fastapi.testclient import TestClient
-from sqlalchemy import create_engine, select, text
+from sqlalchemy import create_engine, select, text, update
 from sqlalchemy.engine import Engine, make_url
 
 from roomrec_core import Pose2, RoomModel
@@ -151,6 +151,19 @@ def found_room(store: Store, points: np.ndarray, *, robot: str = "r1", seen_s: f
     )
     assert room_id is not None
     return room_id
+
+
+def measured_edge(store: Store, a: int, b: int, a_from_b: Pose2) -> None:
+    """An edge from room ``a`` to ``b`` whose transform the map measured (as tracking would
+    have: ``a_from_b`` maps room ``b``'s frame into room ``a``'s)."""
+    store.add_edge(a, b, "door")
+    with store.writing() as s:
+        tf = {"tx": a_from_b.x, "ty": a_from_b.y, "ttheta": a_from_b.theta}
+        s.execute(
+            update(tables.Edge)
+            .where(tables.Edge.a == min(a, b), tables.Edge.b == max(a, b))
+            .values(**tf, observations=3)
+        )
 
 
 # ---- drawings ------------------------------------------------------------------------

@@ -4,13 +4,14 @@ and decide's step 5 (a lost query must tell its room from the room's known look-
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from roomrec_core import Pose2, RoomModel, decide
-from roomrec_core.look_alikes import decide_knowing_look_alikes, find_look_alikes, map_frames
-from roomrec_core.same_place import LookAlike, same_place_at
+from roomrec_core.look_alikes import find_look_alikes, map_frames, overrule_same_place
+from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
 from roomrec_core.tracking import EdgeTransform
 from tests.core.test_recognize import ROOM, TRUTH, room
 
@@ -169,7 +170,20 @@ def test_a_look_alike_record_overrules_the_same_place_test_of_decide() -> None:
     plain = decide(models, query)
     assert plain.outcome == "recognized" and len(plain.same_place) == 1  # one place, it says
     found = find_look_alikes(models, building_from_room={1: Pose2(0, 0, 0), 2: ELSEWHERE})
-    d = decide_knowing_look_alikes(models, query, look_alikes=found)
+    d = overrule_same_place(decide(models, query, look_alikes=found), query, found, models)
     assert d.outcome == "ambiguous" and d.same_place == ()
     assert len(d.discriminating) == 0  # exact copies: nothing the robot sees tells them apart
-    assert decide_knowing_look_alikes(models, query).outcome == "recognized"
+    assert overrule_same_place(plain, query, {}, models) == plain  # no record, no change
+
+
+def test_a_look_alike_the_data_tells_apart_leaves_the_recognition() -> None:
+    """Room 2 lacks a wall room 1 has where the query looks: the sign test keeps room 1."""
+    wall = ROOM[:, 1] < 0.3
+    models = {1: RoomModel.from_points(ROOM), 2: RoomModel.from_points(ROOM[~wall])}
+    query = TRUTH.inverse().apply(ROOM)
+    record = {1: (LookAlike(2, Pose2(0.0, 0.0, 0.0), 0.8),)}
+    plain = decide(models, query)
+    assert plain.outcome == "recognized" and plain.room_id == 1
+    pair = SamePlace(1, 2, Pose2(0.0, 0.0, 0.0))
+    with_pair = replace(plain, same_place=(pair,))
+    assert overrule_same_place(with_pair, query, record, models).outcome == "recognized"

@@ -14,7 +14,16 @@ import pytest
 from fastapi.testclient import TestClient
 
 from roomrec_core import Pose2
-from tests.support import FakeClock, app_engine, body, dump, make_client, separated_points
+from service.store import Store
+from tests.support import (
+    FakeClock,
+    app_engine,
+    body,
+    dump,
+    make_client,
+    measured_edge,
+    separated_points,
+)
 
 pytestmark = pytest.mark.postgres
 
@@ -54,6 +63,9 @@ def test_an_ambiguous_scan_keeps_every_candidate_and_the_discriminating_places(
     a, b = _look_alikes(np.random.default_rng(12))
     room_a = daemon.post("/v1/scans", json=body(a, mode="new_room")).json()["room_id"]
     room_b = daemon.post("/v1/scans", json=body(b, mode="new_room")).json()["room_id"]
+    # the map puts room b 30 m from room a: two places (else b, which saw a and more, would
+    # be a's place, answered recognized in a and handed to the merge job)
+    measured_edge(Store(app_engine(daemon)), room_a, room_b, Pose2(30.0, 0.0, 0.0))
     at = Pose2(6.0, 4.0, 0.3)
     answer = daemon.post("/v1/scans", json=body(at.inverse().apply(a), robot_id="r2", hint=None))
     ans = answer.json()

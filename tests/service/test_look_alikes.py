@@ -11,16 +11,16 @@ from typing import Any
 
 import numpy as np
 import pytest
-from sqlalchemy import inspect, update
+from sqlalchemy import inspect
 
 from roomrec_core import Pose2
 from service import db
 from service.jobs import Jobs
 from service.metrics import Metrics
 from service.settings import Settings
-from service.store import Store, tables
+from service.store import Store
 from tests.core.test_recognize import ROOM, TRUTH
-from tests.support import FakeClock, app_engine, body, found_room, make_client
+from tests.support import FakeClock, app_engine, body, found_room, make_client, measured_edge
 
 pytestmark = pytest.mark.postgres
 
@@ -34,16 +34,8 @@ def _alike_rooms(store: Store) -> tuple[int, int]:
     look alike where they fit, they are not one place."""
     one = found_room(store, ROOM)
     two = found_room(store, TWO_FROM_ONE.apply(ROOM), robot="r2")
-    _measured_edge(store, one, two, ELSEWHERE)
+    measured_edge(store, one, two, ELSEWHERE)
     return one, two
-
-
-def _measured_edge(store: Store, a: int, b: int, a_from_b: Pose2) -> None:
-    """An edge from room ``a`` to ``b`` whose transform the map measured."""
-    store.add_edge(a, b, "door")
-    with store.writing() as s:
-        tf = {"tx": a_from_b.x, "ty": a_from_b.y, "ttheta": a_from_b.theta}
-        s.execute(update(tables.Edge).values(**tf, observations=3))
 
 
 def _close(got: Pose2, want: Pose2, *, m: float = 0.1, deg: float = 2.0) -> bool:
@@ -95,7 +87,7 @@ def test_the_merge_job_records_look_alikes_and_a_merge_drops_them(store: Store) 
 def test_two_rooms_the_map_relates_as_they_fit_are_merged_not_look_alikes(store: Store) -> None:
     one = found_room(store, ROOM)
     two = found_room(store, TWO_FROM_ONE.apply(ROOM), robot="r2")
-    _measured_edge(store, one, two, TWO_FROM_ONE.inverse())  # the map: one place
+    measured_edge(store, one, two, TWO_FROM_ONE.inverse())  # the map: one place
     out = _jobs(store).merge_duplicates()
     assert out["merged"] == 1 and out["look_alikes"] == 0
     assert store.look_alikes_of(one) == []
