@@ -193,29 +193,35 @@ def _close(p: Pose2, q: Pose2, max_m: float, max_rad: float) -> bool:
 def overrule_same_place(
     decision: Decision,
     data_points_xy: FloatArray,
-    look_alikes: Mapping[int, Sequence[LookAlike]],
     models: Mapping[int, RoomModel],
+    building_from_room: Mapping[int, Pose2],
+    map_of: Mapping[int, int] | None = None,
     config: RecognitionConfig = DEFAULT_RECOGNITION,
 ) -> Decision:
-    """Look-alike records overrule ``decide``'s same-place test, which does not know the map.
+    """The map overrules ``decide``'s same-place test, which does not know it.
 
-    A same-place pair of a recognition (``Decision.same_place``) that a look-alike record names
-    (that room at about that transform: the records were found knowing the map) is two places.
-    The data must then tell them apart as ``decide``'s step 5 does: of the data cells one of the
-    two fits matches and the other does not, the winner's must outnumber the other's by
-    ``rival_z`` standard errors of a sign test; else the answer is ``ambiguous``, discriminating
-    where the two models differ in the data frame (nowhere for exact copies: nothing the robot
-    sees tells them apart).
+    A same-place pair of a recognition (``Decision.same_place``) of two rooms the map relates
+    (``building_from_room``, ``map_of`` as in :func:`find_look_alikes`) at another transform
+    (beyond ``same_pose_m`` / ``same_pose_rad``) is two places: the look-alikes
+    :func:`find_look_alikes` records. The data must then tell them apart as ``decide``'s step
+    5 does: of the data cells one of the two fits matches and the other does not, the winner's
+    must outnumber the other's by ``rival_z`` standard errors of a sign test; else the answer
+    is ``ambiguous``, discriminating where the two models differ in the data frame (nowhere
+    for exact copies: nothing the robot sees tells them apart).
     """
     if decision.outcome != "recognized" or decision.match is None or decision.room_id is None:
         return decision
-    tol = (config.same_pose_m, config.same_pose_rad)
+    known = _Known(building_from_room, map_of)
+    frames = known.building_from_room
     apart = [
         p
         for p in decision.same_place
-        if any(
-            k.room_id == p.other_id and _close(k.room_from_other, p.room_from_other, *tol)
-            for k in look_alikes.get(p.room_id, ())
+        if known.related(p.room_id, p.other_id)
+        and not _close(
+            p.room_from_other,
+            frames[p.room_id].inverse() @ frames[p.other_id],
+            config.same_pose_m,
+            config.same_pose_rad,
         )
     ]
     mine = models[decision.room_id]

@@ -11,7 +11,7 @@ import numpy as np
 
 import roomrec_core
 from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels, tracking
-from roomrec_core.look_alikes import overrule_same_place
+from roomrec_core.look_alikes import map_frames, overrule_same_place
 from roomrec_core.same_place import LookAlike
 from roomrec_core.stereo import Camera, StereoView
 
@@ -61,16 +61,18 @@ class Workers:
         points_xy: np.ndarray,
         config: RecognitionConfig,
         look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
+        edges: Sequence[tracking.EdgeTransform] = (),
     ) -> Decision:
         """``roomrec_core.decide`` among ``models`` with every knob of ``config`` and, in lost
-        mode, the rooms' known look-alikes (which also overrule its same-place test:
-        ``roomrec_core.look_alikes.overrule_same_place``)."""
+        mode, the rooms' known look-alikes; the map's edge transforms ``edges`` overrule its
+        same-place test (``roomrec_core.look_alikes.overrule_same_place``)."""
         alikes = None if not look_alikes else {r: tuple(a) for r, a in look_alikes.items()}
         decision = self._pool.submit(
             roomrec_core.decide, dict(models), points_xy, config=config, look_alikes=alikes
         ).result()
-        if alikes and decision.same_place:
-            decision = overrule_same_place(decision, points_xy, alikes, models, config)
+        if edges and decision.same_place:
+            frames, map_of = map_frames(edges)
+            decision = overrule_same_place(decision, points_xy, models, frames, map_of, config)
         return decision
 
     def track(self, *args: Any) -> tracking.TrackResult | None:

@@ -280,6 +280,7 @@ class Pipeline:
                     points,
                     self.settings.recognition_config(),
                     alikes,
+                    ctx.transforms,
                 )
                 self.metrics.recognition_seconds.observe(time.perf_counter() - t)
             if decision.outcome != "unrecognized":

@@ -217,6 +217,7 @@ class TrackingLocalizer:
                 points,
                 self.settings.recognition_config(),
                 alikes,
+                ctx.transforms,
             )
             if decision.outcome != "unrecognized":
                 break

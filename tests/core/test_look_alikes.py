@@ -164,26 +164,28 @@ def test_rooms_of_two_maps_are_not_related_by_their_frames() -> None:
     assert any(k.room_id == 2 and _close(k.room_from_other, Pose2(0, 0, 0)) for k in found[1])
 
 
-def test_a_look_alike_record_overrules_the_same_place_test_of_decide() -> None:
+def test_the_map_overrules_the_same_place_test_of_decide() -> None:
     models = {1: RoomModel.from_points(ROOM), 2: RoomModel.from_points(ROOM)}
     query = TRUTH.inverse().apply(ROOM)
     plain = decide(models, query)
     assert plain.outcome == "recognized" and len(plain.same_place) == 1  # one place, it says
-    found = find_look_alikes(models, building_from_room={1: Pose2(0, 0, 0), 2: ELSEWHERE})
-    d = overrule_same_place(decide(models, query, look_alikes=found), query, found, models)
+    apart = {1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE}  # the map: copies 47 m apart
+    d = overrule_same_place(plain, query, models, apart)
     assert d.outcome == "ambiguous" and d.same_place == ()
     assert len(d.discriminating) == 0  # exact copies: nothing the robot sees tells them apart
-    assert overrule_same_place(plain, query, {}, models) == plain  # no record, no change
+    one = {1: Pose2(0.0, 0.0, 0.0), 2: Pose2(0.1, 0.0, 0.01)}  # the map agrees: one place
+    assert overrule_same_place(plain, query, models, one) == plain
+    assert overrule_same_place(plain, query, models, apart, {1: 1, 2: 2}) == plain  # unlinked
+    assert overrule_same_place(plain, query, models, {}) == plain
 
 
-def test_a_look_alike_the_data_tells_apart_leaves_the_recognition() -> None:
+def test_two_places_the_data_tells_apart_leave_the_recognition() -> None:
     """Room 2 lacks a wall room 1 has where the query looks: the sign test keeps room 1."""
     wall = ROOM[:, 1] < 0.3
     models = {1: RoomModel.from_points(ROOM), 2: RoomModel.from_points(ROOM[~wall])}
     query = TRUTH.inverse().apply(ROOM)
-    record = {1: (LookAlike(2, Pose2(0.0, 0.0, 0.0), 0.8),)}
     plain = decide(models, query)
     assert plain.outcome == "recognized" and plain.room_id == 1
-    pair = SamePlace(1, 2, Pose2(0.0, 0.0, 0.0))
-    with_pair = replace(plain, same_place=(pair,))
-    assert overrule_same_place(with_pair, query, record, models).outcome == "recognized"
+    with_pair = replace(plain, same_place=(SamePlace(1, 2, Pose2(0.0, 0.0, 0.0)),))
+    apart = {1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE}
+    assert overrule_same_place(with_pair, query, models, apart).outcome == "recognized"

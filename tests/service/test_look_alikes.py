@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from sqlalchemy import inspect
 
+import roomrec_core
 from roomrec_core import Pose2
 from service import db
 from service.jobs import Jobs
@@ -95,30 +96,42 @@ def test_two_rooms_the_map_relates_as_they_fit_are_merged_not_look_alikes(store:
 
 @pytest.mark.parametrize("tracking", [True, False])
 def test_a_lost_query_that_cannot_tell_a_room_from_its_look_alike_is_ambiguous(
-    tmp_path: Path, tracking: bool
+    tmp_path: Path, tracking: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Without the records, ``decide`` calls the two copies one place (its same-place test
-    does not know the map) and a scan decided alone is recognized in room 1; the tracker
-    already keeps both (it asks the map). With the records, both answer ``ambiguous``."""
+    """``decide`` alone calls the two copies one place (its same-place test does not know the
+    map); the daemon asks the map (the tracker, or the map's overrule for a scan decided
+    alone) and answers ``ambiguous`` naming both, and once the job recorded the look-alikes
+    lost-mode ``decide`` gets them."""
     query = TRUTH.inverse().apply(ROOM)
+    calls: list[dict[str, Any]] = []
+    real = roomrec_core.decide
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        calls.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(roomrec_core, "decide", spy)
 
     def ask() -> dict[str, Any]:
         r = c.post("/v1/scans", json=body(query, mode="query", robot_id="lost"))
         assert r.status_code == 200
         answer: dict[str, Any] = r.json()
+        assert answer["outcome"] == "ambiguous"
+        assert {one, two} <= {cand["room_id"] for cand in answer["candidates"]}
         return answer
 
     with make_client(tmp_path, tracking=tracking) as c:
         store = Store(app_engine(c))
         one, two = _alike_rooms(store)
-        assert ask()["outcome"] == ("ambiguous" if tracking else "recognized")
+        ask()
+        assert calls[-1]["look_alikes"] is None  # none recorded yet
         assert c.get(f"/v1/rooms/{one}/look-alikes").json() == {"data": [], "count": 0}
         assert c.post("/v1/admin/jobs/merge-duplicates").json()["look_alikes"] >= 2
         listed = c.get(f"/v1/rooms/{one}/look-alikes").json()
         assert two in [r["other_room_id"] for r in listed["data"]] and listed["count"] >= 1
-        after = ask()
-        assert after["outcome"] == "ambiguous"
-        assert {one, two} <= {cand["room_id"] for cand in after["candidates"]}
+        ask()
+        given = calls[-1]["look_alikes"]
+        assert two in [k.room_id for k in given[one]] and one in [k.room_id for k in given[two]]
         assert c.get("/v1/rooms/999/look-alikes").status_code == 404
 
 
