@@ -130,7 +130,7 @@ def test_a_lost_query_that_cannot_tell_a_room_from_its_look_alike_is_ambiguous(
         listed = c.get(f"/v1/rooms/{one}/look-alikes").json()
         assert two in [r["other_room_id"] for r in listed["data"]] and listed["count"] >= 1
         ask()
-        given = calls[-1]["look_alikes"]
+        given: dict[int, Any] = calls[-1]["look_alikes"]
         assert two in [k.room_id for k in given[one]] and one in [k.room_id for k in given[two]]
         assert c.get("/v1/rooms/999/look-alikes").status_code == 404
 
