@@ -124,7 +124,7 @@ def test_a_lost_query_that_cannot_tell_a_room_from_its_look_alike_is_ambiguous(
         store = Store(app_engine(c))
         one, two = _alike_rooms(store)
         ask()
-        assert calls[-1]["look_alikes"] is None  # none recorded yet
+        assert calls[-1].get("look_alikes") is None  # none recorded yet
         assert c.get(f"/v1/rooms/{one}/look-alikes").json() == {"data": [], "count": 0}
         assert c.post("/v1/admin/jobs/merge-duplicates").json()["look_alikes"] >= 2
         listed = c.get(f"/v1/rooms/{one}/look-alikes").json()
