@@ -1,8 +1,8 @@
 """Background jobs: merging duplicate rooms (then recording each room's look-alikes), and
 time decay with low-weight pruning.
 
-The merge job tries first the pairs stored scans' recognitions found to be one place
-(``Decision.same_place``, kept in ``merge_candidates``), then the duplicate finder's. After
+The merge job merges the duplicate finder's pairs, then the pairs stored scans' recognitions
+found to be one place (``Decision.same_place``, kept in ``merge_candidates``). After
 merging it replaces every room's look-alikes (``roomrec_core.look_alikes.find_look_alikes``,
 with the map's frames from its edge transforms): lost-mode recognition reads them
 (``Store.known_look_alikes``, read again only when the table changed).
@@ -185,30 +185,23 @@ class Jobs:
         """The merge job's work (no lease, not recorded): ``{merged, compared,
         refused_by_map, handed, look_alikes, look_alike_ms_per_room}``; it stops between two
         pairs when :meth:`_stopping` says so."""
-        # 1. Every active model, and the pairs to merge: first those recognitions handed on
-        # (``Decision.same_place``), then those the core's duplicate finder says are one place.
         if self._stopping(MERGE):
             return {"merged": 0, "compared": 0, "refused_by_map": 0}
+        counts = {"merged": 0, "refused_by_map": 0, "conflict": 0}
+        # 1. The pairs the core's duplicate finder says are one place, then 2. those
+        # recognitions handed on (``Decision.same_place``) that are still one place on the
+        # models after the first merges.
         states = self.store.active_models()
         n = len(states)
-        handed = self._handed_pairs(states)
-        pairs = handed + self.find_duplicates(
+        pairs = self.find_duplicates(
             {rid: st.model for rid, st in states.items()},
             threshold=self.settings.duplicate_threshold,
         )
-        # 2. Merge pair by pair (one transaction each); a room absorbed in this run takes no
-        # further part.
-        gone: set[int] = set()
-        counts = {"merged": 0, "refused_by_map": 0, "conflict": 0}
-        for pair in pairs:
-            if pair.survivor_id in gone or pair.absorbed_id in gone:
-                continue
-            if self._stopping(MERGE):
-                break
-            outcome = self._merge_pair(pair, states)
-            counts[outcome] += 1
-            if outcome == "merged":
-                gone.add(pair.absorbed_id)
+        self._merge_all(pairs, states, counts)
+        if counts["merged"]:
+            states = self.store.active_models()
+        handed = self._handed_pairs(states)
+        self._merge_all(handed, states, counts)
         # 3. What each room looks like that is not the same place, for lost-mode recognition.
         alikes = {} if self._stopping(MERGE) else self._record_look_alikes()
         return {
@@ -218,6 +211,20 @@ class Jobs:
             "handed": len(handed),
             **alikes,
         }
+
+    def _merge_all(self, pairs: list[Any], states: dict[int, Any], counts: dict[str, int]) -> None:
+        """Merge pair by pair (one transaction each), counting the outcomes; a room absorbed
+        here takes no further part."""
+        gone: set[int] = set()
+        for pair in pairs:
+            if pair.survivor_id in gone or pair.absorbed_id in gone:
+                continue
+            if self._stopping(MERGE):
+                break
+            outcome = self._merge_pair(pair, states)
+            counts[outcome] += 1
+            if outcome == "merged":
+                gone.add(pair.absorbed_id)
 
     def _handed_pairs(self, states: dict[int, Any]) -> list[duplicates.DuplicatePair]:
         """The pairs recognitions found to be one place, still one place by the duplicate

@@ -1,6 +1,6 @@
 """Look-alikes and merge candidates: the places each room's model fits that are not the same
 place (written by the merge job, read by lost-mode recognition), and the pairs of rooms a
-recognition found to be one place (tried first by the next merge pass).
+recognition found to be one place (tried by the next merge pass).
 
 Revision ID: 0008
 Revises: 0007

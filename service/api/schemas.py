@@ -313,7 +313,7 @@ class MergeJobOut(BaseModel):
     handed: int = Field(
         0,
         description="Pairs of rooms recognitions found to be one place, handed to this run "
-        "(tried before the duplicate finder's) and still one place on the current models.",
+        "(tried after the duplicate finder's), if still one place on the current models.",
     )
     look_alikes: int = Field(
         0,

@@ -1,6 +1,6 @@
 """Look-alikes (the places each room's model fits that are not the same place, written by the
 merge job, read by lost-mode recognition) and merge candidates (pairs of rooms a recognition
-found to be one place, tried first by the next merge pass)."""
+found to be one place, tried by the next merge pass)."""
 
 from __future__ import annotations
 

@@ -205,7 +205,7 @@ class LookAlike(Base):
 
 class MergeCandidate(Base):
     """Two rooms a recognition found to be one place (``Decision.same_place``), for the next
-    merge pass to try first; ``room_from_other`` in ``tx, ty, ttheta``."""
+    merge pass to try; ``room_from_other`` in ``tx, ty, ttheta``."""
 
     __tablename__ = "merge_candidates"
 

@@ -143,10 +143,14 @@ def test_every_merge_brings_the_absorbed_frame_in_with_the_true_transform(replay
     assert replay.merge_job is not None
     assert replay.duplicate is not None and replay.duplicate["outcome"] == "new_room"
     assert replay.merge_job["merged"] == len(replay.merges)
+    absorbed_by = {m["absorbed"]: m["survivor"] for m in replay.merges}
     for m in replay.merges:
         error = replay.frames.merge_error(m)
         assert not error_is_wrong(*error), (m, error)
-        assert replay.merged_into[m["absorbed"]] == m["survivor"]
+        final = m["survivor"]  # or the room that absorbed the survivor later in the run
+        while final in absorbed_by:
+            final = absorbed_by[final]
+        assert replay.merged_into[m["absorbed"]] == final
 
 
 def test_merge_job_absorbs_the_forced_duplicate(replay: Replay) -> None:
