@@ -28,20 +28,34 @@ each of the room's look-alikes (its step 5).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import partial
 
+import numpy as np
+from scipy.spatial import cKDTree
+
 from roomrec_core.duplicates import candidate_pairs
-from roomrec_core.geometry import Pose2
+from roomrec_core.geometry import FloatArray, Pose2
+from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
-from roomrec_core.recognize import match_hypotheses
-from roomrec_core.same_place import LookAlike, same_place_at
+from roomrec_core.recognize import (
+    DEFAULT_RECOGNITION,
+    Decision,
+    RecognitionConfig,
+    differences,
+    match_hypotheses,
+)
+from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
+from roomrec_core.tracking import EdgeTransform, neighbours
 
 
 def find_look_alikes(
     models: Mapping[int, RoomModel],
     *,
     building_from_room: Mapping[int, Pose2] | None = None,
+    map_of: Mapping[int, int] | None = None,
     min_overlap: float = 0.5,
     radius_m: float = 0.3,
     same_pose_m: float = 0.5,
@@ -52,15 +66,17 @@ def find_look_alikes(
     candidates_per_room: int = 16,
     all_pairs_up_to: int = 24,
 ) -> dict[int, tuple[LookAlike, ...]]:
-    """Each room's look-alikes (the module notes), best overlap first.
+    """Each room's look-alikes (the module notes), best overlap first; only the rooms that
+    have some.
 
     Parameters
     ----------
     models : mapping of int to RoomModel
         Room id -> model, each in its own frame.
-    building_from_room : mapping of int to Pose2, optional
-        The rooms the map relates, in one frame; a fit of two of them is the same place when
-        it agrees with this.
+    building_from_room, map_of : mapping of int to Pose2, of int to int, optional
+        The rooms the map relates, each in the frame of its connected map, and which one
+        (:func:`map_frames`; ``map_of`` None: all in one): a fit of two rooms of one map is
+        the same place when it agrees with their frames.
     min_overlap, radius_m : float
         Least overlap of a look-alike, in (0, 1]; match radius of a point pair.
     same_pose_m, same_pose_rad : float
@@ -70,15 +86,10 @@ def find_look_alikes(
         The duplicate finder's test for rooms the map does not relate.
     min_points, candidates_per_room, all_pairs_up_to : int
         As in :func:`roomrec_core.duplicates.find_duplicates`.
-
-    Returns
-    -------
-    dict of int to tuple of LookAlike
-        Only the rooms that have look-alikes.
     """
     if not 0.0 < min_overlap <= 1.0:
         raise ValueError(f"min_overlap must be in (0, 1], got {min_overlap}")
-    known = building_from_room or {}
+    known = _Known(building_from_room or {}, map_of)
     found: dict[int, list[LookAlike]] = {}
     same_place = partial(
         same_place_at, threshold=threshold, min_view_agreement=min_view_agreement, radius_m=radius_m
@@ -89,7 +100,7 @@ def find_look_alikes(
     for a, b in sorted(pairs) + selves:
         for a_from_b, overlap in _fits(models[a], models[b], min_overlap, radius_m):
             if _same(a, b, a_from_b, known, tol) or (
-                (a != b and not (a in known and b in known))
+                (a != b and not known.related(a, b))
                 and same_place(models[a], models[b], a_from_b) is not None
             ):
                 continue
@@ -100,15 +111,49 @@ def find_look_alikes(
     }
 
 
-def _same(
-    a: int, b: int, a_from_b: Pose2, known: Mapping[int, Pose2], tol: tuple[float, float]
-) -> bool:
+@dataclass(frozen=True)
+class _Known:
+    """The rooms the map relates: their frames, and which connected map each is in."""
+
+    building_from_room: Mapping[int, Pose2]
+    map_of: Mapping[int, int] | None
+
+    def related(self, a: int, b: int) -> bool:
+        known = self.building_from_room
+        if a not in known or b not in known:
+            return False
+        return self.map_of is None or self.map_of.get(a) == self.map_of.get(b)
+
+
+def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[int, int]]:
+    """Each room the edge transforms link, in the frame of its connected map
+    (``building_from_room``; the map's lowest room id is its origin, reached along a
+    breadth-first tree of edges), and which map it is in (that lowest id)."""
+    rooms = sorted({r for e in edges for r in (e.a, e.b)})
+    frames: dict[int, Pose2] = {}
+    map_of: dict[int, int] = {}
+    for root in rooms:
+        if root in frames:
+            continue
+        frames[root], map_of[root] = Pose2(0.0, 0.0, 0.0), root
+        queue = deque([root])
+        while queue:
+            r = queue.popleft()
+            for nb, nb_from_r in neighbours(edges, r):
+                if nb not in frames:
+                    frames[nb], map_of[nb] = frames[r] @ nb_from_r.inverse(), root
+                    queue.append(nb)
+    return frames, map_of
+
+
+def _same(a: int, b: int, a_from_b: Pose2, known: _Known, tol: tuple[float, float]) -> bool:
     """Whether the map says the fit is the same place: a room and itself at the identity, or
     two rooms it relates at its transform."""
     if a == b:
         return _close(a_from_b, Pose2(0.0, 0.0, 0.0), *tol)
-    if a in known and b in known:
-        return _close(a_from_b, known[a].inverse() @ known[b], *tol)
+    if known.related(a, b):
+        frames = known.building_from_room
+        return _close(a_from_b, frames[a].inverse() @ frames[b], *tol)
     return False
 
 
@@ -143,3 +188,88 @@ def _fits(
 def _close(p: Pose2, q: Pose2, max_m: float, max_rad: float) -> bool:
     dt, dr = p.distance_to(q)
     return dt <= max_m and dr <= max_rad
+
+
+def overrule_same_place(
+    decision: Decision,
+    data_points_xy: FloatArray,
+    models: Mapping[int, RoomModel],
+    building_from_room: Mapping[int, Pose2],
+    map_of: Mapping[int, int] | None = None,
+    config: RecognitionConfig = DEFAULT_RECOGNITION,
+) -> Decision:
+    """The map overrules ``decide``'s same-place test, which does not know it.
+
+    A same-place pair of a recognition (``Decision.same_place``) of two rooms the map relates
+    (``building_from_room``, ``map_of`` as in :func:`find_look_alikes`) at another transform
+    (beyond ``same_pose_m`` / ``same_pose_rad``) is two places: the look-alikes
+    :func:`find_look_alikes` records. The data must then tell them apart as ``decide``'s step
+    5 does: of the data cells one of the two fits matches and the other does not, the winner's
+    must outnumber the other's by ``rival_z`` standard errors of a sign test; else the answer
+    is ``ambiguous``, discriminating where the two models differ in the data frame (nowhere
+    for exact copies: nothing the robot sees tells them apart).
+    """
+    if decision.outcome != "recognized" or decision.match is None or decision.room_id is None:
+        return decision
+    known = _Known(building_from_room, map_of)
+    frames = known.building_from_room
+    apart = [
+        p
+        for p in decision.same_place
+        if known.related(p.room_id, p.other_id)
+        and not _close(
+            p.room_from_other,
+            frames[p.room_id].inverse() @ frames[p.other_id],
+            config.same_pose_m,
+            config.same_pose_rad,
+        )
+    ]
+    mine = models[decision.room_id]
+    cells = occupied_cells(data_points_xy, cell_size_m=mine.cell_size_m)
+    room_from_data = decision.match.pose
+    rivals = [
+        p
+        for p in apart
+        if not _told_apart(mine, models[p.other_id], room_from_data, p, cells, config)
+    ]
+    if not rivals:
+        return decision
+    seen = room_from_data.inverse()
+    places = [
+        differences(
+            seen.apply(mine.points_xy),
+            (seen @ p.room_from_other).apply(models[p.other_id].points_xy),
+            config.radius_m,
+        )
+        for p in rivals
+    ]
+    kept = tuple(p for p in decision.same_place if p not in rivals)
+    return replace(
+        decision, outcome="ambiguous", discriminating=np.concatenate(places), same_place=kept
+    )
+
+
+def _told_apart(
+    mine: RoomModel,
+    other: RoomModel,
+    room_from_data: Pose2,
+    pair: SamePlace,
+    cells: FloatArray,
+    config: RecognitionConfig,
+) -> bool:
+    """The sign test of ``decide``'s step 5 between the winner's fit and the other room's fit
+    at the pair's transform."""
+    other_from_data = pair.room_from_other.inverse() @ room_from_data
+    win = _hits(mine, room_from_data, cells, config.radius_m)
+    alt = _hits(other, other_from_data, cells, config.radius_m)
+    n_win, n_alt = int(np.count_nonzero(win & ~alt)), int(np.count_nonzero(alt & ~win))
+    return n_win > n_alt and n_win - n_alt >= config.rival_z * math.sqrt(n_win + n_alt)
+
+
+def _hits(
+    model: RoomModel, room_from_data: Pose2, cells: FloatArray, radius_m: float
+) -> np.ndarray:
+    dist, _ = cKDTree(model.points_xy).query(
+        room_from_data.apply(cells), distance_upper_bound=radius_m
+    )
+    return np.isfinite(dist)

@@ -15,7 +15,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from typing import Any, Literal
 
@@ -23,7 +23,17 @@ import numpy as np
 from numba.core.dispatcher import Dispatcher
 
 import roomrec_core
-from roomrec_core import Decision, Match, RecognitionConfig, RoomModel, kernels, tracking
+from roomrec_core import (
+    Decision,
+    Match,
+    RecognitionConfig,
+    RoomModel,
+    index_kernels,
+    kernels,
+    tracking,
+)
+from roomrec_core.look_alikes import map_frames, overrule_same_place
+from roomrec_core.same_place import LookAlike
 from roomrec_core.stereo import Camera, StereoView
 
 log = logging.getLogger("roomrec.workers")
@@ -33,10 +43,13 @@ COMPILE_CHILD = (sys.executable, "-c", "from roomrec_core import kernels; kernel
 
 
 def _kernels() -> list[Dispatcher]:
-    """The public kernels of :mod:`roomrec_core.kernels` (the private ones are helpers
-    compiled into the kernels that call them)."""
+    """The public kernels of :mod:`roomrec_core.kernels` and :mod:`roomrec_core.index_kernels`
+    (the private ones are helpers compiled into the kernels that call them)."""
     return [
-        v for k, v in vars(kernels).items() if isinstance(v, Dispatcher) and not k.startswith("_")
+        v
+        for module in (kernels, index_kernels)
+        for k, v in vars(module).items()
+        if isinstance(v, Dispatcher) and not k.startswith("_")
     ]
 
 
@@ -146,12 +159,24 @@ class Workers:
         return self.ready
 
     def decide(
-        self, models: Mapping[int, RoomModel], points_xy: np.ndarray, config: RecognitionConfig
+        self,
+        models: Mapping[int, RoomModel],
+        points_xy: np.ndarray,
+        config: RecognitionConfig,
+        look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
+        edges: Sequence[tracking.EdgeTransform] = (),
     ) -> Decision:
-        """``roomrec_core.decide`` among ``models`` with every knob of ``config``."""
-        return self._pool.submit(
-            roomrec_core.decide, dict(models), points_xy, config=config
+        """``roomrec_core.decide`` among ``models`` with every knob of ``config`` and, in lost
+        mode, the rooms' known look-alikes; the map's edge transforms ``edges`` overrule its
+        same-place test (``roomrec_core.look_alikes.overrule_same_place``)."""
+        alikes = None if not look_alikes else {r: tuple(a) for r, a in look_alikes.items()}
+        decision = self._pool.submit(
+            roomrec_core.decide, dict(models), points_xy, config=config, look_alikes=alikes
         ).result()
+        if edges and decision.same_place:
+            frames, map_of = map_frames(edges)
+            decision = overrule_same_place(decision, points_xy, models, frames, map_of, config)
+        return decision
 
     def track(self, *args: Any) -> tracking.TrackResult | None:
         """``roomrec_core.tracking.step(hypotheses, motion, points, models, edges,

@@ -212,6 +212,23 @@ class RoomDetail(RoomOut):
     annotations: list[AnnotationOut]
 
 
+class LookAlikeOut(BaseModel):
+    """Another place the room's model fits that is not the same place (found by the merge
+    job); a lost robot must tell the room from it."""
+
+    other_room_id: int = Field(description="The other room (the room itself: turned or moved)")
+    other_from_room: Pose = Field(
+        description="Maps the room's frame into the other room's where the two look alike"
+    )
+    share: float = Field(description="Share of the smaller model matched, in [0, 1]")
+    found_at: AwareDatetime
+
+
+class LookAlikeList(BaseModel):
+    data: list[LookAlikeOut]
+    count: int
+
+
 class RoomPatch(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str | None = Field(max_length=200)
@@ -292,6 +309,19 @@ class MergeJobOut(BaseModel):
         0,
         description="Duplicate pairs not merged because the map's edge transforms relate the "
         "two rooms differently (look-alike places, not one place).",
+    )
+    handed: int = Field(
+        0,
+        description="Pairs of rooms recognitions found to be one place, handed to this run "
+        "(tried after the duplicate finder's), if still one place on the current models.",
+    )
+    look_alikes: int = Field(
+        0,
+        description="Look-alike records written (each room's fits elsewhere that are not the "
+        "same place; GET /v1/rooms/{room_id}/look-alikes).",
+    )
+    look_alike_ms_per_room: float = Field(
+        0.0, description="Time to find the look-alikes, per active room (milliseconds)."
     )
     ran: bool = Field(
         description="Always true: a run refused because the job is running answers 409."

@@ -176,6 +176,8 @@ class TrackingLocalizer:
         if res is not None:
             return res, "hint"
         decision, searched = self._search(hint_room, ctx, points, models)
+        if decision.same_place and scan_id is not None:  # one place in two rooms (not for a
+            self.store.add_merge_candidates(decision.same_place)  # query: it stores nothing)
         res = self.workers.track(
             hyps, motion, points, plain, ctx.transforms, decision, serial, self.config
         )
@@ -208,10 +210,14 @@ class TrackingLocalizer:
             models.update(found)
             if not found or len(occupied_cells(points)) < 3:
                 continue
+            # lost mode (every room searched): tell each room from its known look-alikes
+            alikes = self.store.known_look_alikes() if how == "all" else None
             decision = self.workers.decide(
                 {rid: vm.model for rid, vm in found.items()},
                 points,
                 self.settings.recognition_config(),
+                alikes,
+                ctx.transforms,
             )
             if decision.outcome != "unrecognized":
                 break
