@@ -105,3 +105,8 @@ class Pose2:
             math.hypot(self.x - other.x, self.y - other.y),
             abs(wrap_angle(self.theta - other.theta)),
         )
+
+    def within(self, other: Pose2, max_m: float, max_rad: float) -> bool:
+        """Whether ``other`` lies within ``max_m`` and ``max_rad`` of this pose."""
+        dt, dr = self.distance_to(other)
+        return dt <= max_m and dr <= max_rad

@@ -34,7 +34,6 @@ from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from roomrec_core.duplicates import candidate_pairs
 from roomrec_core.geometry import FloatArray, Pose2
@@ -44,8 +43,10 @@ from roomrec_core.recognize import (
     DEFAULT_RECOGNITION,
     Decision,
     RecognitionConfig,
+    cells_hit,
     differences,
     match_hypotheses,
+    told_apart,
 )
 from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
 from roomrec_core.tracking import EdgeTransform, neighbours
@@ -150,10 +151,10 @@ def _same(a: int, b: int, a_from_b: Pose2, known: _Known, tol: tuple[float, floa
     """Whether the map says the fit is the same place: a room and itself at the identity, or
     two rooms it relates at its transform."""
     if a == b:
-        return _close(a_from_b, Pose2(0.0, 0.0, 0.0), *tol)
+        return a_from_b.within(Pose2(0.0, 0.0, 0.0), *tol)
     if known.related(a, b):
         frames = known.building_from_room
-        return _close(a_from_b, frames[a].inverse() @ frames[b], *tol)
+        return a_from_b.within(frames[a].inverse() @ frames[b], *tol)
     return False
 
 
@@ -164,7 +165,7 @@ def _add(
     kept = found.setdefault(a, [])
     if not any(
         k.room_id == alike.room_id
-        and _close(k.room_from_other, alike.room_from_other, max_m, max_rad)
+        and k.room_from_other.within(alike.room_from_other, max_m, max_rad)
         for k in kept
     ):
         kept.append(alike)
@@ -183,11 +184,6 @@ def _fits(
         if overlap >= min_overlap:
             out.append((m.pose, overlap))
     return out
-
-
-def _close(p: Pose2, q: Pose2, max_m: float, max_rad: float) -> bool:
-    dt, dr = p.distance_to(q)
-    return dt <= max_m and dr <= max_rad
 
 
 def overrule_same_place(
@@ -217,8 +213,7 @@ def overrule_same_place(
         p
         for p in decision.same_place
         if known.related(p.room_id, p.other_id)
-        and not _close(
-            p.room_from_other,
+        and not p.room_from_other.within(
             frames[p.room_id].inverse() @ frames[p.other_id],
             config.same_pose_m,
             config.same_pose_rad,
@@ -260,16 +255,6 @@ def _told_apart(
     """The sign test of ``decide``'s step 5 between the winner's fit and the other room's fit
     at the pair's transform."""
     other_from_data = pair.room_from_other.inverse() @ room_from_data
-    win = _hits(mine, room_from_data, cells, config.radius_m)
-    alt = _hits(other, other_from_data, cells, config.radius_m)
-    n_win, n_alt = int(np.count_nonzero(win & ~alt)), int(np.count_nonzero(alt & ~win))
-    return n_win > n_alt and n_win - n_alt >= config.rival_z * math.sqrt(n_win + n_alt)
-
-
-def _hits(
-    model: RoomModel, room_from_data: Pose2, cells: FloatArray, radius_m: float
-) -> np.ndarray:
-    dist, _ = cKDTree(model.points_xy).query(
-        room_from_data.apply(cells), distance_upper_bound=radius_m
-    )
-    return np.isfinite(dist)
+    win = cells_hit(mine, room_from_data, cells, config.radius_m)
+    alt = cells_hit(other, other_from_data, cells, config.radius_m)
+    return told_apart(win, alt, config.rival_z)

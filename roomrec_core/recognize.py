@@ -875,7 +875,7 @@ def _look_alike_rivals(
     above the threshold itself, is a rival.
     """
     win_model = models[best.room_id]
-    win_hit = _hits(win_model, best.match.pose, data, config.radius_m)
+    win_hit = cells_hit(win_model, best.match.pose, data, config.radius_m)
     out = []
     for alike in look_alikes:
         other = models.get(alike.room_id)
@@ -884,18 +884,12 @@ def _look_alike_rivals(
         start = alike.room_from_other.inverse() @ best.match.pose
         lookup = fit.model_lookup(other)
         pose = fit.polish_pose(lookup, data, start, radius_m=config.radius_m)
-        dt, dr = pose.distance_to(best.match.pose)
-        if (
-            alike.room_id == best.room_id
-            and dt <= config.same_pose_m
-            and dr <= config.same_pose_rad
+        if alike.room_id == best.room_id and pose.within(
+            best.match.pose, config.same_pose_m, config.same_pose_rad
         ):
             continue  # settled back onto the winner's own fit
-        other_hit = _hits(other, pose, data, config.radius_m)
-        n_win = int(np.count_nonzero(win_hit & ~other_hit))
-        n_other = int(np.count_nonzero(other_hit & ~win_hit))
-        if n_win - n_other >= config.rival_z * math.sqrt(n_win + n_other) and n_win > n_other:
-            continue  # told apart
+        if told_apart(win_hit, cells_hit(other, pose, data, config.radius_m), config.rival_z):
+            continue
         q = fit.fit_quality(lookup, data, pose, radius_m=config.radius_m)
         if q.matched_fraction < config.threshold:
             continue  # not a recognition by the memo's rule: no alternative
@@ -907,7 +901,16 @@ def _look_alike_rivals(
     return out
 
 
-def _hits(model: RoomModel, pose: Pose2, data: FloatArray, radius_m: float) -> np.ndarray:
+def cells_hit(model: RoomModel, pose: Pose2, data: FloatArray, radius_m: float) -> np.ndarray:
     """Which data cells have a point of ``model`` within ``radius_m`` at ``pose``."""
     dist, _ = cKDTree(model.points_xy).query(pose.apply(data), distance_upper_bound=radius_m)
     return np.isfinite(dist)
+
+
+def told_apart(win_hit: np.ndarray, other_hit: np.ndarray, rival_z: float) -> bool:
+    """The sign test of step 5: of the data cells one fit matches and the other does not
+    (``cells_hit`` of each), the winner's outnumber the other's by ``rival_z`` standard
+    errors (``n_win - n_other >= z sqrt(n_win + n_other)``)."""
+    n_win = int(np.count_nonzero(win_hit & ~other_hit))
+    n_other = int(np.count_nonzero(other_hit & ~win_hit))
+    return n_win > n_other and n_win - n_other >= rival_z * math.sqrt(n_win + n_other)

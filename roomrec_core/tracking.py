@@ -292,7 +292,7 @@ def scan_motion(
     if share < config.scan_motion_min_share:
         return None
     for other_total, _, other in scored[1:]:
-        if other_total >= 0.9 * total and not _within(other, best, config.gate_m, config.gate_rad):
+        if other_total >= 0.9 * total and not other.within(best, config.gate_m, config.gate_rad):
             return None  # two motions explain the overlap about as well
     return Motion(best, config.scan_motion_sigma_m, config.scan_motion_sigma_rad, "scan")
 
@@ -330,11 +330,6 @@ def local_fit(
     return pose, fit.fit_quality(lookup, cells, pose, radius_m=radius_m).matched_fraction
 
 
-def _within(a: Pose2, b: Pose2, m: float, rad: float) -> bool:
-    dt, dr = a.distance_to(b)
-    return dt <= m and dr <= rad
-
-
 def _gate(motion: Motion, config: TrackingConfig) -> tuple[float, float]:
     if motion.source == "bound":
         return motion.sigma_m + config.gate_m, math.pi
@@ -361,7 +356,7 @@ def _bounded_fit(
         return None
     gate_m, gate_rad = _gate(motion, config)
     prior = priors[d.room_id]
-    if not _within(d.match.pose, prior, gate_m, gate_rad):
+    if not d.match.pose.within(prior, gate_m, gate_rad):
         return None
     return d.room_id, d.match.pose, prior, d.match.matched_fraction
 
@@ -396,7 +391,7 @@ def local_fits(
             if model is None:
                 continue
             pose, share = local_fit(model, cells, prior, radius_m=config.radius_m)
-            if _within(pose, prior, gate_m, gate_rad):
+            if pose.within(prior, gate_m, gate_rad):
                 out.append(LocalFit(rid, pose, share, prior, k))
     out.sort(key=lambda f: -f.share)
     return out
@@ -467,7 +462,7 @@ def agrees_with_map(
     predicted = dst_from_src @ (tracked.pose @ motion.delta)
     tol_m, tol_rad = _path_tolerance(length, config)
     gate_m, gate_rad = _gate(motion, config)
-    return _within(pose, predicted, tol_m + gate_m, min(math.pi, tol_rad + gate_rad))
+    return pose.within(predicted, tol_m + gate_m, min(math.pi, tol_rad + gate_rad))
 
 
 def same_place(
@@ -482,7 +477,7 @@ def same_place(
         return False
     b_from_a, length = found
     tol_m, tol_rad = _path_tolerance(length, config)
-    return _within(b.pose, b_from_a @ a.pose, tol_m, tol_rad)
+    return b.pose.within(b_from_a @ a.pose, tol_m, tol_rad)
 
 
 # ---- 5. the step ----------------------------------------------------------------------------
@@ -660,7 +655,7 @@ def _confirmed_closure(
     for c in scan.carried:
         if c.room_id != decision.room_id:
             continue
-        if _within(m.pose, c.pose, config.gate_m, config.gate_rad):
+        if m.pose.within(c.pose, config.gate_m, config.gate_rad):
             share = m.matched_fraction
             h = Hypothesis(c.room_id, m.pose, c.evidence + share, True, share, c.scans, c.lineage)
             return _confirmed_here(scan.tracked, scan.motion, h, "closure")
@@ -682,7 +677,7 @@ def _recognized_nearby(
         f
         for f in own[1:]
         if f.share >= best.share - _rival_margin(best.share, n_cells)
-        and not _within(f.pose, best.pose, config.gate_m, config.gate_rad)
+        and not f.pose.within(best.pose, config.gate_m, config.gate_rad)
         and f.room_id == best.room_id
     ]
     if rivals:
@@ -930,7 +925,7 @@ def _same_place_as_answer(
     return any(
         p.room_id == decision.room_id
         and p.other_id == c.room_id
-        and _within(p.room_from_other @ c.match.pose, decision.match.pose, tol_m, tol_rad)
+        and (p.room_from_other @ c.match.pose).within(decision.match.pose, tol_m, tol_rad)
         for p in decision.same_place
     )
 
@@ -958,4 +953,4 @@ def merge_agrees_with_map(
         return True
     s_from_a, length = found
     tol_m, tol_rad = _path_tolerance(length, config)
-    return _within(survivor_from_absorbed, s_from_a, tol_m, tol_rad)
+    return survivor_from_absorbed.within(s_from_a, tol_m, tol_rad)
