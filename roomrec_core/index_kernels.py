@@ -116,7 +116,7 @@ def vote_poses(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _buckets(
+def bucket_points(
     px: np.ndarray, py: np.ndarray, ptr: np.ndarray, cell_m: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each room's points bucketed on a dense ``cell_m`` grid over the room (one cell of
@@ -169,7 +169,7 @@ def _buckets(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _nearest(
+def nearest_in_bucket(
     x: float,
     y: float,
     r: int,
@@ -180,9 +180,11 @@ def _nearest(
     order: np.ndarray,
     frame: np.ndarray,
     inv: float,
+    any_point: bool = False,
 ) -> int:
     """Index of room ``r``'s point nearest to ``(x, y)`` if closer than ``bound`` (at most
-    the bucket size), else -1 (the first of equally near points in bucket order)."""
+    the bucket size), else -1 (the first of equally near points in bucket order); ``any_point``:
+    any point closer than ``bound`` (the first found), for a test of whether there is one."""
     x0, y0, width, height, first = frame[r, 0], frame[r, 1], frame[r, 2], frame[r, 3], frame[r, 4]
     cx = int(math.floor(x * inv)) - x0
     cy = int(math.floor(y * inv)) - y0
@@ -195,6 +197,8 @@ def _nearest(
                 d2 = (px[k] - x) ** 2 + (py[k] - y) ** 2
                 if d2 < best:
                     best, best_k = d2, k
+                    if any_point:
+                        return k
     return best_k
 
 
@@ -260,7 +264,7 @@ def verify_shares(
     n_h, n = len(hyp_room), len(data_x)
     cell = 2.0 * radius_m
     inv = 1.0 / cell
-    start, order, frame = _buckets(px, py, ptr, cell)
+    start, order, frame = bucket_points(px, py, ptr, cell)
     shares = np.zeros(n_h)
     mx, my, dx, dy = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     idx = np.empty(n, dtype=np.int64)
@@ -273,7 +277,7 @@ def verify_shares(
         for bound in (2.0 * radius_m, radius_m):
             m = 0
             for i in range(n):
-                k = _nearest(mx[i], my[i], r, bound, px, py, start, order, frame, inv)
+                k = nearest_in_bucket(mx[i], my[i], r, bound, px, py, start, order, frame, inv)
                 if k >= 0:
                     idx[m] = i
                     dx[m], dy[m] = px[k], py[k]
@@ -282,7 +286,10 @@ def verify_shares(
                 _rigid_step(mx, my, dx, dy, idx, m)
         hit = 0
         for i in range(n):
-            if _nearest(mx[i], my[i], r, radius_m, px, py, start, order, frame, inv) >= 0:
+            if (
+                nearest_in_bucket(mx[i], my[i], r, radius_m, px, py, start, order, frame, inv, True)
+                >= 0
+            ):
                 hit += 1
         shares[h] = hit / n if n else 0.0
     return shares

@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from roomrec_core.geometry import FloatArray
+from roomrec_core.index_kernels import bucket_points, nearest_in_bucket
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -738,35 +739,13 @@ def pair_counts(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _buckets(
-    px: FloatArray, py: FloatArray, size_m: float
-) -> tuple[np.ndarray, np.ndarray, float, float, int, int]:
-    """The points bucketed on a ``size_m`` grid as compressed rows: ``starts`` (one per
-    bucket and one past the end) into ``members`` (point indices), the grid's lower-left
-    corner and its width and height in buckets (one empty bucket all around)."""
-    n = len(px)
-    ox, oy = px.min() - size_m, py.min() - size_m
-    width = int((px.max() - ox) / size_m) + 2
-    height = int((py.max() - oy) / size_m) + 2
-    key = np.empty(n, dtype=np.int64)
-    for k in range(n):
-        key[k] = int((py[k] - oy) / size_m) * width + int((px[k] - ox) / size_m)
-    counts = np.zeros(width * height + 1, dtype=np.int64)
-    for k in range(n):
-        counts[key[k] + 1] += 1
-    starts = np.cumsum(counts)
-    members = np.argsort(key, kind="mergesort")
-    return starts, members, ox, oy, width, height
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def _share_at(
     x: FloatArray,
     y: FloatArray,
     px: FloatArray,
     py: FloatArray,
     lookup: tuple[np.ndarray, np.ndarray, float, float, float, int, int],
-    buckets: tuple[np.ndarray, np.ndarray, float, float, int, int],
+    buckets: tuple[np.ndarray, np.ndarray, np.ndarray],
     pose: tuple[float, float, float],
     radius_m: float,
     at_least: int,
@@ -778,13 +757,13 @@ def _share_at(
 
     A point whose lookup cell lies wholly inside (or outside) the radius of the cell
     centre's nearest model point is decided by the cell; only cells across the radius look
-    at the model points of the surrounding ``buckets``.
+    at the model points of the surrounding ``buckets`` (:func:`index_kernels.bucket_points`
+    of the model as one room, ``radius_m`` buckets).
     """
     dist, nearest, ox, oy, inv_cell, width, height = lookup
-    starts, members, bx, by, b_width, b_height = buckets
+    start, order, frame = buckets
     half_diag = 0.7072 / inv_cell  # a cell's half diagonal, rounded up
     inv = 1.0 / radius_m
-    r2 = radius_m * radius_m
     c, s = math.cos(pose[2]), math.sin(pose[2])
     count = 0
     sq = 0.0
@@ -798,45 +777,15 @@ def _share_at(
         d_cell = dist[cell]
         if d_cell - half_diag >= radius_m:
             continue
-        if d_cell + half_diag >= radius_m and not _within(
-            mx, my, px, py, starts, members, bx, by, b_width, b_height, inv, r2
+        if (
+            d_cell + half_diag >= radius_m
+            and nearest_in_bucket(mx, my, 0, radius_m, px, py, start, order, frame, inv, True) < 0
         ):
             continue
         k = nearest[cell]
         count += 1
         sq += (px[k] - mx) ** 2 + (py[k] - my) ** 2
     return count, sq
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _within(
-    mx: float,
-    my: float,
-    px: FloatArray,
-    py: FloatArray,
-    starts: np.ndarray,
-    members: np.ndarray,
-    bx: float,
-    by: float,
-    b_width: int,
-    b_height: int,
-    inv: float,
-    r2: float,
-) -> bool:
-    """Whether a model point is closer than ``sqrt(r2)`` to ``(mx, my)`` (buckets of
-    :func:`_buckets`, of size ``1 / inv``)."""
-    col = int(math.floor((mx - bx) * inv))
-    row = int(math.floor((my - by) * inv))
-    if col < 0 or row < 0 or col >= b_width or row >= b_height:
-        return False
-    for rr in range(max(row - 1, 0), min(row + 2, b_height)):
-        for cc in range(max(col - 1, 0), min(col + 2, b_width)):
-            b = rr * b_width + cc
-            for m in range(starts[b], starts[b + 1]):
-                k = members[m]
-                if (px[k] - mx) ** 2 + (py[k] - my) ** 2 < r2:
-                    return True
-    return False
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -866,7 +815,7 @@ def share_search(
     ``bound_rad`` in angle, are not considered. Returns the pose (3,), angle not wrapped,
     and its matched count.
     """
-    buckets = _buckets(px, py, radius_m)
+    buckets = bucket_points(px, py, np.array([0, len(px)], dtype=np.int64), radius_m)
     tx, ty, th = pose[0], pose[1], pose[2]
     best_n, best_sq = _share_at(x, y, px, py, lookup, buckets, (tx, ty, th), radius_m, 0)
     for level in range(len(steps_m)):
