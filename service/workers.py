@@ -71,6 +71,21 @@ def cached_on_disk() -> bool:
         return False
 
 
+def _decide_on_map(
+    models: dict[int, RoomModel],
+    points_xy: np.ndarray,
+    config: RecognitionConfig,
+    look_alikes: Mapping[int, Sequence[LookAlike]] | None,
+    edges: tuple[tracking.EdgeTransform, ...],
+) -> Decision:
+    """``decide``, then the map's overrule of its same-place pairs (in the pool: both fit)."""
+    decision = roomrec_core.decide(models, points_xy, config=config, look_alikes=look_alikes)
+    if edges and decision.same_place:
+        frames, map_of = map_frames(edges)
+        decision = overrule_same_place(decision, points_xy, models, frames, map_of, config)
+    return decision
+
+
 class Workers:
     """A thread or process pool running ``decide``, ``match`` and stereo extraction.
 
@@ -169,14 +184,9 @@ class Workers:
         """``roomrec_core.decide`` among ``models`` with every knob of ``config`` and, in lost
         mode, the rooms' known look-alikes; the map's edge transforms ``edges`` overrule its
         same-place test (``roomrec_core.look_alikes.overrule_same_place``)."""
-        alikes = None if not look_alikes else {r: tuple(a) for r, a in look_alikes.items()}
-        decision = self._pool.submit(
-            roomrec_core.decide, dict(models), points_xy, config=config, look_alikes=alikes
+        return self._pool.submit(
+            _decide_on_map, dict(models), points_xy, config, look_alikes or None, tuple(edges)
         ).result()
-        if edges and decision.same_place:
-            frames, map_of = map_frames(edges)
-            decision = overrule_same_place(decision, points_xy, models, frames, map_of, config)
-        return decision
 
     def track(self, *args: Any) -> tracking.TrackResult | None:
         """``roomrec_core.tracking.step(hypotheses, motion, points, models, edges,
