@@ -89,6 +89,23 @@ class DuplicatePair:
     survivor_from_absorbed: Pose2
     overlap: float = 1.0
 
+    @classmethod
+    def oriented(
+        cls,
+        id_a: int,
+        a: RoomModel,
+        id_b: int,
+        b: RoomModel,
+        a_from_b: Pose2,
+        overlap: float = 1.0,
+    ) -> DuplicatePair:
+        """The pair of ``a`` and ``b`` with the heavier model (total weight; the lower id on
+        a tie) as the survivor."""
+        weight_a, weight_b = float(a.weights.sum()), float(b.weights.sum())
+        if weight_a > weight_b or (weight_a == weight_b and id_a < id_b):
+            return cls(id_a, id_b, a_from_b, overlap)
+        return cls(id_b, id_a, a_from_b.inverse(), overlap)
+
 
 def _overlap(m: Match, n_small: int) -> float:
     return min(1.0, m.matched_fraction * m.data_points / max(n_small, 1))
@@ -159,11 +176,7 @@ def check_pair(
     if view < min_view_agreement:
         return None
     quality = min(_overlap(ab, n_small), _overlap(ba, n_small), view)
-    weight_a, weight_b = float(a.weights.sum()), float(b.weights.sum())
-    a_survives = weight_a > weight_b or (weight_a == weight_b and id_a < id_b)
-    if a_survives:
-        return DuplicatePair(id_a, id_b, a_from_b, quality)
-    return DuplicatePair(id_b, id_a, a_from_b.inverse(), quality)
+    return DuplicatePair.oriented(id_a, a, id_b, b, a_from_b, quality)
 
 
 def find_duplicates(

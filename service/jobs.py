@@ -238,11 +238,7 @@ class Jobs:
             tf = same_place_at(a, b, p.room_from_other, threshold=self.settings.duplicate_threshold)
             if tf is None:
                 continue
-            w_a, w_b = float(a.weights.sum()), float(b.weights.sum())
-            if w_a > w_b or (w_a == w_b and p.room_id < p.other_id):
-                out.append(duplicates.DuplicatePair(p.room_id, p.other_id, tf))
-            else:
-                out.append(duplicates.DuplicatePair(p.other_id, p.room_id, tf.inverse()))
+            out.append(duplicates.DuplicatePair.oriented(p.room_id, a, p.other_id, b, tf))
         return out
 
     def _record_look_alikes(self) -> dict[str, Any]:
