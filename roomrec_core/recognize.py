@@ -903,8 +903,7 @@ def _look_alike_rivals(
 
 def cells_hit(model: RoomModel, pose: Pose2, data: FloatArray, radius_m: float) -> np.ndarray:
     """Which data cells have a point of ``model`` within ``radius_m`` at ``pose``."""
-    dist, _ = cKDTree(model.points_xy).query(pose.apply(data), distance_upper_bound=radius_m)
-    return np.isfinite(dist)
+    return _matched(pose.apply(data), model.points_xy, radius_m)
 
 
 def told_apart(win_hit: np.ndarray, other_hit: np.ndarray, rival_z: float) -> bool:
