@@ -116,7 +116,7 @@ def vote_poses(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def bucket_points(
+def _bucket_points(
     px: np.ndarray, py: np.ndarray, ptr: np.ndarray, cell_m: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each room's points bucketed on a dense ``cell_m`` grid over the room (one cell of
@@ -169,7 +169,7 @@ def bucket_points(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def nearest_in_bucket(
+def _nearest_in_bucket(
     x: float,
     y: float,
     r: int,
@@ -264,7 +264,7 @@ def verify_shares(
     n_h, n = len(hyp_room), len(data_x)
     cell = 2.0 * radius_m
     inv = 1.0 / cell
-    start, order, frame = bucket_points(px, py, ptr, cell)
+    start, order, frame = _bucket_points(px, py, ptr, cell)
     shares = np.zeros(n_h)
     mx, my, dx, dy = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     idx = np.empty(n, dtype=np.int64)
@@ -277,7 +277,7 @@ def verify_shares(
         for bound in (2.0 * radius_m, radius_m):
             m = 0
             for i in range(n):
-                k = nearest_in_bucket(mx[i], my[i], r, bound, px, py, start, order, frame, inv)
+                k = _nearest_in_bucket(mx[i], my[i], r, bound, px, py, start, order, frame, inv)
                 if k >= 0:
                     idx[m] = i
                     dx[m], dy[m] = px[k], py[k]
@@ -286,11 +286,10 @@ def verify_shares(
                 _rigid_step(mx, my, dx, dy, idx, m)
         hit = 0
         for i in range(n):
-            if (
-                nearest_in_bucket(mx[i], my[i], r, radius_m, px, py, start, order, frame, inv, True)
-                >= 0
-            ):
-                hit += 1
+            k = _nearest_in_bucket(
+                mx[i], my[i], r, radius_m, px, py, start, order, frame, inv, True
+            )
+            hit += k >= 0
         shares[h] = hit / n if n else 0.0
     return shares
 

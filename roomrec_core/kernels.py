@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from roomrec_core.geometry import FloatArray
-from roomrec_core.index_kernels import bucket_points, nearest_in_bucket
+from roomrec_core.index_kernels import _bucket_points, _nearest_in_bucket
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -757,7 +757,7 @@ def _share_at(
 
     A point whose lookup cell lies wholly inside (or outside) the radius of the cell
     centre's nearest model point is decided by the cell; only cells across the radius look
-    at the model points of the surrounding ``buckets`` (:func:`index_kernels.bucket_points`
+    at the model points of the surrounding ``buckets`` (:func:`index_kernels._bucket_points`
     of the model as one room, ``radius_m`` buckets).
     """
     dist, nearest, ox, oy, inv_cell, width, height = lookup
@@ -779,7 +779,7 @@ def _share_at(
             continue
         if (
             d_cell + half_diag >= radius_m
-            and nearest_in_bucket(mx, my, 0, radius_m, px, py, start, order, frame, inv, True) < 0
+            and _nearest_in_bucket(mx, my, 0, radius_m, px, py, start, order, frame, inv, True) < 0
         ):
             continue
         k = nearest[cell]
@@ -815,7 +815,7 @@ def share_search(
     ``bound_rad`` in angle, are not considered. Returns the pose (3,), angle not wrapped,
     and its matched count.
     """
-    buckets = bucket_points(px, py, np.array([0, len(px)], dtype=np.int64), radius_m)
+    buckets = _bucket_points(px, py, np.array([0, len(px)], dtype=np.int64), radius_m)
     tx, ty, th = pose[0], pose[1], pose[2]
     best_n, best_sq = _share_at(x, y, px, py, lookup, buckets, (tx, ty, th), radius_m, 0)
     for level in range(len(steps_m)):
