@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
+from service import db
+from service.store import Store
 from tests.support import PG_URL_ENV, FakeClock, make_client, postgres_schema, sqlite_url
 
 
@@ -41,3 +43,12 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
         pytest.skip(f"PostgreSQL tests need {PG_URL_ENV} (e.g. postgresql+psycopg://...)")
     with postgres_schema(base) as url:
         yield url
+
+
+@pytest.fixture
+def store(db_url: str, clock: FakeClock) -> Iterator[Store]:
+    """A migrated store on each backend, on the test's fake clock."""
+    engine = db.make_engine(db_url)
+    db.upgrade(engine)
+    yield Store(engine, clock=clock)
+    engine.dispose()

@@ -5,7 +5,6 @@ PostgreSQL: the paged lists (scans, robots, job runs), each room's history, and 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
@@ -45,14 +44,6 @@ pytestmark = pytest.mark.postgres
 @pytest.fixture
 def clock() -> FakeClock:
     return FakeClock()
-
-
-@pytest.fixture
-def store(db_url: str, clock: FakeClock) -> Iterator[Store]:
-    engine = db.make_engine(db_url)
-    db.upgrade(engine)
-    yield Store(engine, clock=clock)
-    engine.dispose()
 
 
 @dataclass(frozen=True)

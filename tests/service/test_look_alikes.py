@@ -5,7 +5,6 @@ reach the merge job. On SQLite and (when ROOMREC_TEST_PG_URL is set) PostgreSQL.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +20,7 @@ from service.metrics import Metrics
 from service.settings import Settings
 from service.store import Store
 from tests.core.test_recognize import ROOM, TRUTH
-from tests.support import FakeClock, app_engine, body, found_room, make_client, measured_edge
+from tests.support import app_engine, body, found_room, make_client, measured_edge
 
 pytestmark = pytest.mark.postgres
 
@@ -42,14 +41,6 @@ def _alike_rooms(store: Store) -> tuple[int, int]:
 def _close(got: Pose2, want: Pose2, *, m: float = 0.1, deg: float = 2.0) -> bool:
     dt, dr = got.distance_to(want)
     return dt < m and dr < math.radians(deg)
-
-
-@pytest.fixture
-def store(db_url: str) -> Iterator[Store]:
-    engine = db.make_engine(db_url)
-    db.upgrade(engine)
-    yield Store(engine, clock=FakeClock())
-    engine.dispose()
 
 
 def _jobs(store: Store, **kw: object) -> Jobs:

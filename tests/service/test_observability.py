@@ -19,7 +19,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service import logs
-from service.build import CHECKOUT, build_info
+from service.build import CHECKOUT, _checkout_sha, build_info
 from service.commands import openapi_document
 from tests.support import T0, FakeClock, body, make_client, room_points
 
@@ -292,6 +292,7 @@ def test_metrics_expose_the_process_and_the_build(tmp_path: Path) -> None:
 
 
 def test_build_info_reads_the_package_and_the_checkout() -> None:
+    _checkout_sha.cache_clear()  # read once per process: a commit made since must not fail this
     info = build_info()
     assert info.version == metadata.version("roomrec")
     head = subprocess.run(

@@ -3,10 +3,7 @@ before migration 0007 read back without any (scored over all the data, as before
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
 from sqlalchemy import inspect, text
 
@@ -16,14 +13,6 @@ from service import db
 from service.store import ModelUpdate, Store
 from service.store.codecs import pack
 from tests.support import FakeClock, found_room, room_points
-
-
-@pytest.fixture
-def store(db_url: str) -> Iterator[Store]:
-    engine = db.make_engine(db_url)
-    db.upgrade(engine)
-    yield Store(engine, clock=FakeClock())
-    engine.dispose()
 
 
 def test_a_rooms_viewpoints_round_trip_and_a_room_without_reads_back_without(

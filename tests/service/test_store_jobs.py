@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import timedelta
 from pathlib import Path
@@ -29,14 +28,6 @@ pytestmark = pytest.mark.postgres
 @pytest.fixture
 def clock() -> FakeClock:
     return FakeClock()
-
-
-@pytest.fixture
-def store(db_url: str, clock: FakeClock) -> Iterator[Store]:
-    engine = db.make_engine(db_url)
-    db.upgrade(engine)
-    yield Store(engine, clock=clock)
-    engine.dispose()
 
 
 def _jobs(store: Store, **settings: object) -> Jobs:

@@ -2,22 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import pytest
 from sqlalchemy import select
 
-from service import db
 from service.store import Conflict, Invalid, NotFound, Store, prefix_of, secret_matches, tables
 from tests.support import FakeClock
-
-
-@pytest.fixture
-def store(db_url: str, clock: FakeClock) -> Iterator[Store]:
-    engine = db.make_engine(db_url)
-    db.upgrade(engine)
-    yield Store(engine, clock=clock)
-    engine.dispose()
 
 
 def test_a_new_key_is_random_and_only_its_hash_and_prefix_are_stored(store: Store) -> None:
