@@ -5,7 +5,9 @@ this node has never run. Its pure-Python parts are tested: the station cut
 (``roomrec_core.stations``, ``tests/core/test_stations.py``), the message conversions
 (``roomrec_eval.bag_reader``, ``tests/eval/test_bag.py``) and the client (``tests/client``).
 
-It subscribes to a ``sensor_msgs/msg/LaserScan`` and a ``nav_msgs/msg/Odometry`` topic, keeps
+It subscribes to a ``sensor_msgs/msg/LaserScan`` and a ``nav_msgs/msg/Odometry`` topic, puts
+the scans into the robot's ``base_frame`` through ``/tf_static`` (as ``roomrec import bag``
+does; scans the static transforms cannot place yet are dropped, with a warning), keeps
 the scans of the last few metres with their odometry poses, and every ``spacing_m`` of travel
 cuts one station view (the same cut as ``roomrec import bag``), sends it with the odometry
 since the previous view, and publishes a recognized pose as
@@ -24,14 +26,18 @@ import numpy as np
 from roomrec_client import ApiError, Client
 from roomrec_core.geometry import Pose2
 from roomrec_core.stations import LaserScan2D, interpolate_poses, station_views, travelled_m
-from roomrec_eval.bag_reader import pose_of, scan_of
+from roomrec_eval.bag import in_base_frame
+from roomrec_eval.bag_reader import pose_of, scan_of, static_transforms_of
+from roomrec_eval.laser_mount import FrameError, Mount, StaticTransform, frame_name, mount_of
 
 try:  # rclpy and the message packages come with a ROS 2 installation, not with pip
     import rclpy
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile
     from sensor_msgs.msg import LaserScan
+    from tf2_msgs.msg import TFMessage
 except ImportError:  # pragma: no cover - no ROS 2 here
     rclpy = None
     Node = object
@@ -39,6 +45,15 @@ except ImportError:  # pragma: no cover - no ROS 2 here
 
 def _t(stamp: Any) -> float:
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def laser_on_robot(transforms: list[StaticTransform], base_frame: str, laser_frame: str) -> Mount:
+    """``base_from_laser`` of scans in ``laser_frame``: none to apply when the scans are in the
+    base frame already, else composed from ``/tf_static`` (:func:`mount_of`; raises
+    :class:`FrameError` while the static transforms cannot place the laser)."""
+    if frame_name(laser_frame) in ("", frame_name(base_frame)):
+        return Mount.identity()
+    return mount_of(transforms, base_frame, laser_frame)
 
 
 class RoomrecBridge(Node):
@@ -51,6 +66,9 @@ class RoomrecBridge(Node):
         self.robot_id = self.declare_parameter("robot_id", "r1").value
         self.spacing_m = float(self.declare_parameter("spacing_m", 2.0).value)
         self.window_m = float(self.declare_parameter("window_m", 3.0).value)
+        self.base_frame = str(self.declare_parameter("base_frame", "base_link").value)
+        self.static: list[StaticTransform] = []
+        self.mounts: dict[str, Mount] = {}
         self.client = Client(url, api_key=key)
         self.scans: list[LaserScan2D] = []
         self.odom_t: list[float] = []
@@ -59,13 +77,31 @@ class RoomrecBridge(Node):
         self.pub = self.create_publisher(PoseWithCovarianceStamped, "roomrec/pose", 10)
         self.create_subscription(Odometry, "odom", self.on_odom, 50)
         self.create_subscription(LaserScan, "scan", self.on_scan, 10)
+        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(TFMessage, "/tf_static", self.on_tf_static, latched)
+
+    def on_tf_static(self, msg: Any) -> None:
+        self.static.extend(static_transforms_of(msg))
+        self.mounts.clear()  # placed again with what is known now
+
+    def mount(self, laser_frame: str) -> Mount | None:
+        if laser_frame not in self.mounts:
+            try:
+                self.mounts[laser_frame] = laser_on_robot(self.static, self.base_frame, laser_frame)
+            except FrameError as exc:
+                self.get_logger().warning(f"scan dropped: {exc}", throttle_duration_sec=10.0)
+                return None
+        return self.mounts[laser_frame]
 
     def on_odom(self, msg: Any) -> None:
         self.odom_t.append(_t(msg.header.stamp))
         self.odom.append(pose_of(msg))
 
     def on_scan(self, msg: Any) -> None:
-        self.scans.append(scan_of(msg, _t(msg.header.stamp)))
+        mount = self.mount(msg.header.frame_id)
+        if mount is None:
+            return
+        self.scans.append(in_base_frame(scan_of(msg, _t(msg.header.stamp)), mount))
         if len(self.odom) < 2 or self.scans[-1].t_s > self.odom_t[-1]:
             return  # wait for odometry past this scan
         scans = [s for s in self.scans if s.t_s >= self.odom_t[0]]

@@ -244,3 +244,24 @@ def test_the_ros2_bridge_imports_without_ros_and_says_what_it_needs() -> None:
     if bridge["rclpy"] is None:
         with pytest.raises(SystemExit, match="needs ROS 2"):
             bridge["main"]()
+
+
+def test_the_ros2_bridge_puts_the_scans_on_the_robot_through_tf_static() -> None:
+    import runpy
+
+    from roomrec_eval.laser_mount import FrameError, StaticTransform
+
+    bridge = runpy.run_path(str(Path(__file__).resolve().parents[2] / "examples/ros2_bridge.py"))
+    on_robot = bridge["laser_on_robot"]
+    # the laser 0.2 m ahead of the base, turned to look backwards (yaw pi), 0.3 m up
+    static = [StaticTransform("base_link", "laser", (0.2, 0.0, 0.3), (0.0, 0.0, 1.0, 0.0))]
+    np.testing.assert_allclose(
+        on_robot(static, "base_link", "laser").apply([[1.0, 0.0]]), [[-0.8, 0.0]], atol=1e-9
+    )
+    np.testing.assert_allclose(
+        on_robot([], "base_link", "/base_link").apply([[1.0, 2.0]]), [[1.0, 2.0]]
+    )
+    with pytest.raises(
+        FrameError, match="no chain of /tf_static transforms joins base_link to laser"
+    ):
+        on_robot([], "base_link", "laser")
