@@ -57,6 +57,7 @@ EXPECTED_ROLES: dict[tuple[str, str], set[str] | None] = {
     ("GET", "/healthz"): None,  # public
     ("GET", "/readyz"): None,  # public, like /healthz
     ("GET", "/static/{name}"): None,  # public: the pages' script, style, Swagger UI's files
+    ("GET", "/"): None,  # public: a redirect to /dashboard, which asks for the key
 }
 PATH_VALUES = {
     "scan_id": "1",
@@ -159,14 +160,16 @@ def test_role_matrix(matrix: tuple[TestClient, dict[str, str]], method: str, pat
     client, keys = matrix
     allowed = EXPECTED_ROLES[(method, path)]
     url = _concrete(path)
-    r = client.request(method, url)
+    r = client.request(method, url, follow_redirects=False)  # this route's role, not its target's
     if allowed is None:
         assert r.status_code not in (401, 403)
     else:
         assert r.status_code == 401, r.text
         assert r.headers["www-authenticate"] == "Bearer"
     for role, key in keys.items():
-        r = client.request(method, url, headers={"Authorization": f"Bearer {key}"})
+        r = client.request(
+            method, url, headers={"Authorization": f"Bearer {key}"}, follow_redirects=False
+        )
         if allowed is None or role == "admin" or role in allowed:
             assert r.status_code not in (401, 403), (role, r.status_code, r.text)
         else:

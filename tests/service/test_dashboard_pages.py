@@ -230,3 +230,9 @@ def test_the_jobs_page_lists_runs_with_duration_and_result(client: TestClient) -
     assert "pruned_points: 0" in page and "compared: 0" in page
     only = client.get("/dashboard/jobs?job=decay").text
     assert "1 runs recorded" in only
+
+
+def test_the_daemons_bare_address_sends_a_browser_to_the_dashboard(client: TestClient) -> None:
+    answer = client.get("/", follow_redirects=False)
+    assert answer.status_code == 307 and answer.headers["location"] == "/dashboard"
+    assert client.get("/").url.path == "/dashboard"

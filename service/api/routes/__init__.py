@@ -22,6 +22,7 @@ ROUTERS: tuple[APIRouter, ...] = (
     admin.router,
     system.router,
     dashboard.router,
+    dashboard.home,
     docs.router,
     static.router,
 )

@@ -12,10 +12,10 @@ from typing import Annotated
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, HTTPException, Query
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, RedirectResponse
 from starlette.concurrency import run_in_threadpool
 
-from service.api.auth import VIEWER
+from service.api.auth import OPEN, VIEWER
 from service.api.deps import IdPath, SettingsDep, StateDep, StoreDep
 from service.api.errors import AUTH_ERRORS, UNAVAILABLE
 from service.api.pages import page
@@ -36,6 +36,16 @@ SCANS_PER_PAGE = 50
 TABLE_ROWS = 100  # rooms and edges listed under the building (all of them are drawn)
 Cursor = Annotated[str | None, Query(max_length=400, description="next_cursor of a page")]
 Text = Annotated[str | None, Query(max_length=200)]
+
+
+# the daemon's bare address (a person's browser): to the dashboard, which asks for a key if needed
+home = APIRouter(include_in_schema=False, dependencies=[OPEN])
+
+
+@home.get("/")
+def root() -> RedirectResponse:
+    """``/`` answers 307 to ``/dashboard``."""
+    return RedirectResponse("/dashboard", status_code=307)
 
 
 @router.get("/dashboard", response_class=HTMLResponse)
