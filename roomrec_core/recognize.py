@@ -138,6 +138,10 @@ class Match:
         viewpoints, :func:`viewpoint_scored`): the data and model points each side could
         have seen, over which ``matched_fraction`` is taken; ``None`` when it is the memo's
         share, over all ``data_points``.
+    memo_fraction : float or None
+        When the share is viewpoint-aware: the memo's share of the same fit, over all
+        ``data_points`` (what the same-place test's overlap is comparable with); ``None``
+        when ``matched_fraction`` is that share.
     """
 
     pose: Pose2
@@ -146,6 +150,7 @@ class Match:
     data_points: int
     variance: float
     comparable_points: int | None = None
+    memo_fraction: float | None = None
 
 
 @dataclass(frozen=True)
@@ -555,7 +560,12 @@ def viewpoint_scored(model: RoomModel, found: Match, data: FloatArray, *, radius
     the share is the part of them, data and model points together, with a point of the
     other side within ``radius_m``. Counting the model's side too keeps a model that the
     data contradicts where it *did* look (its features absent from the data) from passing
-    on the little data it shares. The share stays the memo's, over all the data, when the
+    on the little data it shares. A model point counts in proportion to its weight (the
+    confidence the memo's weighted models put in it, Section 6): a weighted model's side is
+    its matched weight over its comparable weight, times its comparable points; a point seen
+    on one visit of ten, that the data does not see, weighs less against the match than one
+    seen on every visit (a unit-weight model: every point counts once). The share stays the
+    memo's, over all the data, when the
     model knows no viewpoints or when, on either side, fewer points are comparable than
     ``MIN_COMPARABLE_SHARE`` of the data (a share never rests on a minority of what the
     robot saw).
@@ -580,26 +590,43 @@ def viewpoint_scored(model: RoomModel, found: Match, data: FloatArray, *, radius
     """
     if len(model.viewpoints_xy) == 0 or len(data) == 0:
         return found
+    data_hit, data_seen, model_hit, model_seen = _comparable(model, found.pose, data, radius_m)
+    # too little comparable on either side: the memo's share stands
+    n_data, n_model = int(np.count_nonzero(data_seen)), int(np.count_nonzero(model_seen))
+    if min(n_data, n_model) < MIN_COMPARABLE_SHARE * len(data):
+        return found
+    # the share of both, the model's points weighed by their confidence
+    weights = np.asarray(model.weights, dtype=np.float64)
+    seen_weight = float(np.sum(weights[model_seen]))
+    model_hits = float(np.sum(weights[model_hit])) * n_model / seen_weight if seen_weight else 0.0
+    hits = int(np.count_nonzero(data_hit)) + model_hits
+    return replace(
+        found,
+        matched_fraction=hits / (n_data + n_model),
+        comparable_points=n_data + n_model,
+        memo_fraction=found.matched_fraction,
+    )
+
+
+def _comparable(
+    model: RoomModel, pose: Pose2, data: FloatArray, radius_m: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For :func:`viewpoint_scored`: which data cells are matched and comparable (in the
+    region the model's viewpoints observed), and which model points are matched and
+    comparable (in the region the data observed from its origin), at ``pose``."""
     # 1. the data the model's viewpoints could have seen, and which of it is matched
-    data_room = found.pose.apply(data)
+    data_room = pose.apply(data)
     data_hit = _matched(data_room, model.points_xy, radius_m)
     data_seen = data_hit | viewpoints.comparable_mask(
         model.points_xy, model.viewpoints_xy, data_room, margin_m=radius_m
     )
     # 2. the model the data could have seen from where it was taken, and which is matched
-    model_in_data = found.pose.inverse().apply(model.points_xy)
+    model_in_data = pose.inverse().apply(model.points_xy)
     model_hit = _matched(model_in_data, data, radius_m)
     model_seen = model_hit | viewpoints.comparable_mask(
         data, np.zeros((1, 2)), model_in_data, margin_m=radius_m
     )
-    # 3. the share of both, unless too little is comparable
-    n_data, n_model = int(np.count_nonzero(data_seen)), int(np.count_nonzero(model_seen))
-    if min(n_data, n_model) < MIN_COMPARABLE_SHARE * len(data):
-        return found
-    hits = int(np.count_nonzero(data_hit)) + int(np.count_nonzero(model_hit))
-    return replace(
-        found, matched_fraction=hits / (n_data + n_model), comparable_points=n_data + n_model
-    )
+    return data_hit, data_seen, model_hit, model_seen
 
 
 def _matched(query_xy: FloatArray, ref_xy: FloatArray, radius_m: float) -> np.ndarray:
@@ -804,7 +831,9 @@ def _same_place(
         return SamePlace(best.room_id, h.room_id, a_from_b)
     bar_overlap, bar_view = config.threshold, config.same_place_view_agreement
     if n_cells is not None:
-        bar_overlap, bar_view = _same_place_bars(config, h.match.matched_fraction, n_cells)
+        # the bars from the data's agreement with h over all of it, as the overlap is taken
+        share = h.match.matched_fraction if h.match.memo_fraction is None else h.match.memo_fraction
+        bar_overlap, bar_view = _same_place_bars(config, share, n_cells)
     refined = same_place_at(
         a,
         b,
@@ -850,10 +879,27 @@ def _rivals(
         exclude_m=config.same_pose_m,
         exclude_rad=config.same_pose_rad,
     )
-    if ratio >= config.slide_ratio:
-        slid_match = Match(slid, best.match.matched_fraction * ratio, 0, len(data), math.nan)
+    slid_share = best.match.matched_fraction * ratio
+    if best.match.comparable_points is not None and ratio > 0.0:
+        slid_share = _viewpoint_share_at(
+            models[best.room_id], slid, data, config.radius_m, slid_share
+        )
+    if slid_share >= config.slide_ratio * best.match.matched_fraction:
+        slid_match = Match(slid, slid_share, 0, len(data), math.nan)
         rivals.append(_Hypothesis(best.room_id, slid_match, np.empty((0, 2))))
     return rivals, tuple(same.values())
+
+
+def _viewpoint_share_at(
+    model: RoomModel, pose: Pose2, data: FloatArray, radius_m: float, otherwise: float
+) -> float:
+    """The viewpoint-aware share (:func:`viewpoint_scored`) of the data at ``pose`` in the
+    model; ``otherwise`` when too little is comparable there for it. The slid fit of step 4
+    is scored as the winner's fit was: a share over what each side could have seen."""
+    lookup = fit.model_lookup(model)
+    q = fit.fit_quality(lookup, data, pose, radius_m=radius_m)
+    scored = viewpoint_scored(model, _to_match(q, pose), data, radius_m=radius_m)
+    return scored.matched_fraction if scored.comparable_points is not None else otherwise
 
 
 def _look_alike_rivals(

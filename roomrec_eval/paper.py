@@ -169,6 +169,8 @@ class PaperResult:
         The seed the rooms and scans were drawn from.
     noise : str
         The scans' range error (a key of :data:`NOISE_MODELS`).
+    viewpoints : bool
+        Whether the models knew where their data sets were taken (viewpoint-aware shares).
     """
 
     similar: tuple[Tally, ...]
@@ -178,6 +180,7 @@ class PaperResult:
     seed: int
     weighted: tuple[Tally, ...] = ()
     noise: str = "gentle"
+    viewpoints: bool = False
 
     @property
     def trials(self) -> int:
@@ -228,6 +231,9 @@ class PaperSetup:
     ``viewpoints``: the models know where their data sets were taken (each from one spot),
     and ``decide`` takes each fit's share over what either side could have seen
     (:func:`roomrec_core.recognize.viewpoint_scored`; the weighted models' merge gate too).
+    ``None`` (the default): as the daemon does, which gives a stereo scan (turning in place
+    at one spot) its viewpoint and a points scan none: on for ``stereo`` noise, off for
+    ``gentle`` (see :attr:`knows_viewpoints`).
     ``noise``: the scans' range error, a key of :data:`NOISE_MODELS`.
     """
 
@@ -240,12 +246,18 @@ class PaperSetup:
     max_pose_error_m: float = MAX_ERROR_M
     max_pose_error_rad: float = MAX_ERROR_RAD
     weighted_min_weight: float = 2.0
-    viewpoints: bool = False
+    viewpoints: bool | None = None
     noise: str = "gentle"
 
     def __post_init__(self) -> None:
         if self.noise not in NOISE_MODELS:
             raise ValueError(f"noise must be one of {sorted(NOISE_MODELS)}, got {self.noise!r}")
+
+    @property
+    def knows_viewpoints(self) -> bool:
+        """Whether the models know where their data sets were taken (``viewpoints``, or
+        by default: stereo data sets do, as stereo scans do in the daemon)."""
+        return self.noise == "stereo" if self.viewpoints is None else self.viewpoints
 
 
 DEFAULT_SETUP = PaperSetup()
@@ -390,7 +402,7 @@ class _Trial:
             left = []
             for j in pending:
                 m = match(model, self.scans[j])
-                if m is not None and self.setup.viewpoints:
+                if m is not None and self.setup.knows_viewpoints:
                     cells = occupied_cells(self.scans[j], cell_size_m=model.cell_size_m)
                     m = viewpoint_scored(model, m, cells, radius_m=DEFAULT_RECOGNITION.radius_m)
                 if m is not None and m.matched_fraction >= self.threshold:
@@ -465,7 +477,7 @@ def run_trial(
     The ``weighted`` tally is empty unless ``weighted`` is true.
     """
     labels, poses, scans = _data_sets(rng, setup)
-    spot = (0.0, 0.0) if setup.viewpoints else None
+    spot = (0.0, 0.0) if setup.knows_viewpoints else None
     models = {i: RoomModel.from_points(s, viewpoint_xy=spot) for i, s in enumerate(scans)}
     trial = _Trial(labels, poses, scans, models, threshold, setup, decide_fn)
     n_similar = setup.n_first + setup.n_second
@@ -523,7 +535,16 @@ def run_paper_experiment(
     ]
     similar, novel, third_own, built = (tuple(group) for group in zip(*tallies, strict=True))
     built_or_none = built if weighted else ()
-    return PaperResult(similar, novel, third_own, threshold, seed, built_or_none, setup.noise)
+    return PaperResult(
+        similar,
+        novel,
+        third_own,
+        threshold,
+        seed,
+        built_or_none,
+        setup.noise,
+        setup.knows_viewpoints,
+    )
 
 
 def _pct(x: float) -> str:
@@ -552,7 +573,12 @@ def _memo_table(result: PaperResult) -> list[str]:
     n_pairs = memo_tests.pairs_same + memo_tests.pairs_other
     return [
         f"Memo 1186 experiment on simulated rooms: {result.trials} trials, seed {result.seed}, "
-        f"threshold {result.threshold:.2f}, {result.noise} range noise",
+        f"threshold {result.threshold:.2f}, {result.noise} range noise, "
+        + (
+            "models know their viewpoints (shares over what each side could see)"
+            if result.viewpoints
+            else "the memo's share (over all the data)"
+        ),
         "rooms 914 and 913 of similar size, 11 + 6 data sets each against the other 16; "
         "a third room of another size",
         "",
@@ -646,8 +672,11 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--viewpoints",
-        action="store_true",
-        help="models know where their data sets were taken: shares over what each side saw",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="models know where their data sets were taken: shares over what each side saw "
+        "(default: with --noise stereo, as the daemon's stereo scans; --no-viewpoints: the "
+        "memo's share over all the data)",
     )
     p.set_defaults(func=run)
 

@@ -139,3 +139,24 @@ def test_too_little_comparable_data_keeps_the_share_over_all_of_it() -> None:
     data = np.vstack([walls[:5], far])
     plain = _match_at_identity(len(data))
     assert viewpoint_scored(model, plain, data, radius_m=0.3) is plain
+
+
+def test_a_weighted_model_s_points_count_against_the_match_by_their_confidence() -> None:
+    walls = _square_walls()
+    # the model: the walls seen on every one of four visits (weight 4), and 12 points seen
+    # once (weight 1) along a line through the room; the data sees the walls only
+    once = np.column_stack([np.linspace(-2.0, 2.0, 12), np.full(12, 1.0)])
+    points = np.vstack([walls, once])
+    weights = np.concatenate([np.full(len(walls), 4.0), np.ones(len(once))])
+    weighted = RoomModel(points, weights, viewpoints_xy=np.zeros((1, 2)))
+    unit = RoomModel.from_points(points, viewpoint_xy=(0.0, 0.0))
+    plain = _match_at_identity(len(walls))
+    by_weight = viewpoint_scored(weighted, plain, walls, radius_m=0.3)
+    by_count = viewpoint_scored(unit, plain, walls, radius_m=0.3)
+    # every data point matched (40 of 40); the model's side: 40 of 52 points, or by weight
+    # 160 of 172, times its 52 comparable points
+    assert by_count.matched_fraction == (40 + 40) / (40 + 52)
+    assert by_weight.matched_fraction == (40 + 160 * 52 / 172) / (40 + 52)
+    assert by_weight.comparable_points == by_count.comparable_points == 40 + 52
+    # the memo's share of the same fit is kept beside it
+    assert by_weight.memo_fraction == plain.matched_fraction

@@ -95,8 +95,16 @@ def test_stereo_noise_makes_no_false_recognition() -> None:
     # `--noise stereo` (0.1 m near, 0.5 m at 6 m): misses many (see the README), never wrong
     result = run_paper_experiment(trials=1, seed=0, setup=PaperSetup(noise="stereo"))
     assert result.noise == "stereo"
+    assert result.viewpoints  # stereo data sets are taken from one spot each, as in the daemon
     assert result.total.false_positives == 0
     assert result.similar_total.queries == 17
+
+
+def test_stereo_data_sets_know_their_viewpoints_unless_told_not_to() -> None:
+    assert PaperSetup(noise="stereo").knows_viewpoints
+    assert not PaperSetup(noise="stereo", viewpoints=False).knows_viewpoints
+    assert not PaperSetup().knows_viewpoints  # gentle noise: points scans, as the memo's share
+    assert PaperSetup(viewpoints=True).knows_viewpoints
 
 
 def test_an_unknown_noise_model_is_refused() -> None:
