@@ -128,3 +128,25 @@ def test_noisy_views_of_one_place_agreeing_as_well_as_the_data_are_not_rivals() 
     assert labels[d.room_id] == "914"
     assert _pose_check(d.room_id, d.match.pose, dict(enumerate(poses)), poses[9], setup)[0]
     assert 6 in {p.other_id for p in d.same_place}
+
+
+def test_same_place_bars_come_from_the_share_over_all_the_data_when_it_is_viewpoint_aware() -> None:
+    # The same data set with models that know their viewpoints (the default for stereo): the
+    # fits' shares are over what each side could see (model 6: 0.76, its share over all the
+    # data lower), and the same-place test's overlap is over all of the two models' points.
+    # Bars taken from the viewpoint-aware share (0.67) made model 6 (overlap 0.66) a rival;
+    # taken from the share over all the data, as the overlap is, it is the same place.
+    setup = PaperSetup(noise="stereo")
+    labels, poses, scans = _data_sets(np.random.default_rng([0, 0]), setup)
+    spot = (0.0, 0.0)
+    models = {
+        j: RoomModel.from_points(s, viewpoint_xy=spot) for j, s in enumerate(scans[:17]) if j != 9
+    }
+    d = decide(models, scans[9])
+    assert d.outcome == "recognized"
+    assert d.room_id is not None and d.match is not None
+    assert d.match.comparable_points is not None and d.match.memo_fraction is not None
+    assert d.match.memo_fraction < d.match.matched_fraction
+    assert labels[d.room_id] == "914"
+    assert _pose_check(d.room_id, d.match.pose, dict(enumerate(poses)), poses[9], setup)[0]
+    assert 6 in {p.other_id for p in d.same_place}
