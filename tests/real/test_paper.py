@@ -95,8 +95,16 @@ def test_stereo_noise_makes_no_false_recognition() -> None:
     # `--noise stereo` (0.1 m near, 0.5 m at 6 m): misses many (see the README), never wrong
     result = run_paper_experiment(trials=1, seed=0, setup=PaperSetup(noise="stereo"))
     assert result.noise == "stereo"
+    assert result.viewpoints  # stereo data sets are taken from one spot each, as in the daemon
     assert result.total.false_positives == 0
     assert result.similar_total.queries == 17
+
+
+def test_stereo_data_sets_know_their_viewpoints_unless_told_not_to() -> None:
+    assert PaperSetup(noise="stereo").knows_viewpoints
+    assert not PaperSetup(noise="stereo", viewpoints=False).knows_viewpoints
+    assert not PaperSetup().knows_viewpoints  # gentle noise: points scans, as the memo's share
+    assert PaperSetup(viewpoints=True).knows_viewpoints
 
 
 def test_an_unknown_noise_model_is_refused() -> None:
@@ -117,6 +125,28 @@ def test_noisy_views_of_one_place_agreeing_as_well_as_the_data_are_not_rivals() 
     d = decide(models, scans[9])
     assert d.outcome == "recognized"
     assert d.room_id is not None and d.match is not None
+    assert labels[d.room_id] == "914"
+    assert _pose_check(d.room_id, d.match.pose, dict(enumerate(poses)), poses[9], setup)[0]
+    assert 6 in {p.other_id for p in d.same_place}
+
+
+def test_same_place_bars_come_from_the_share_over_all_the_data_when_it_is_viewpoint_aware() -> None:
+    # The same data set with models that know their viewpoints (the default for stereo): the
+    # fits' shares are over what each side could see (model 6: 0.76, its share over all the
+    # data lower), and the same-place test's overlap is over all of the two models' points.
+    # Bars taken from the viewpoint-aware share (0.67) made model 6 (overlap 0.66) a rival;
+    # taken from the share over all the data, as the overlap is, it is the same place.
+    setup = PaperSetup(noise="stereo")
+    labels, poses, scans = _data_sets(np.random.default_rng([0, 0]), setup)
+    spot = (0.0, 0.0)
+    models = {
+        j: RoomModel.from_points(s, viewpoint_xy=spot) for j, s in enumerate(scans[:17]) if j != 9
+    }
+    d = decide(models, scans[9])
+    assert d.outcome == "recognized"
+    assert d.room_id is not None and d.match is not None
+    assert d.match.comparable_points is not None and d.match.memo_fraction is not None
+    assert d.match.memo_fraction < d.match.matched_fraction
     assert labels[d.room_id] == "914"
     assert _pose_check(d.room_id, d.match.pose, dict(enumerate(poses)), poses[9], setup)[0]
     assert 6 in {p.other_id for p in d.same_place}
