@@ -37,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from roomrec_core import align, fit
+from roomrec_core import align, fit, kernels
 from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
@@ -291,10 +291,90 @@ def scan_motion(
     total, share, best = scored[0]
     if share < config.scan_motion_min_share:
         return None
-    for other_total, _, other in scored[1:]:
-        if other_total >= 0.9 * total and not other.within(best, config.gate_m, config.gate_rad):
-            return None  # two motions explain the overlap about as well
+    rivals = [
+        other
+        for other_total, _, other in scored[1:]
+        if other_total >= 0.9 * total and not other.within(best, config.gate_m, config.gate_rad)
+    ]
+    if rivals:  # two motions explain the overlap about as well
+        pinned = pin_slide(previous, here, best, rivals, bound_m=bound, config=config)
+        if pinned is None:
+            return None
+        best = pinned
     return Motion(best, config.scan_motion_sigma_m, config.scan_motion_sigma_rad, "scan")
+
+
+SLIDE_STEP_M = 0.05  # a sixth of the match radius: the residual's minimum is about one wide
+SLIDE_Z = 2.0  # standard errors: decide's rival rule
+
+
+def pin_slide(
+    previous: RoomModel,
+    here: RoomModel,
+    best: Pose2,
+    rivals: Sequence[Pose2],
+    *,
+    bound_m: float,
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> Pose2 | None:
+    """The motion along a corridor that slides, when the residual pins it; else ``None``.
+
+    The rival motions must lie on one line at one heading (within one fit's accuracy): the
+    scans slide along it, and the matched share, flat along the line, cannot tell where. The
+    residual can: every pose of the line within ``bound_m`` is scored by each cell's squared
+    distance to its nearest cell of the other scan, capped at the match radius, both ways.
+    The least costly pose is the motion when every pose of the line farther than
+    ``gate_m`` from it costs more by ``SLIDE_Z`` standard errors of the paired per-cell
+    differences (the rival rule of ``decide``, on the residual instead of the share).
+    """
+    ends = [p for p in rivals if p.within(best, math.inf, config.gate_rad)]
+    if len(ends) < len(rivals):
+        return None  # a rival at another heading: not a slide
+    far = max(rivals, key=lambda p: math.hypot(p.x - best.x, p.y - best.y))
+    u = np.array([far.x - best.x, far.y - best.y]) / math.hypot(far.x - best.x, far.y - best.y)
+    if any(abs(u[0] * (p.y - best.y) - u[1] * (p.x - best.x)) > config.gate_m for p in rivals):
+        return None  # not on one line
+    along = np.arange(-2.0 * bound_m, 2.0 * bound_m + 1e-9, SLIDE_STEP_M)
+    xy = np.array([best.x, best.y]) + along[:, None] * u
+    inside = np.hypot(xy[:, 0], xy[:, 1]) <= bound_m
+    along, xy = along[inside], xy[inside]
+    if len(along) < 2:
+        return None
+    poses = [Pose2(float(x), float(y), best.theta) for x, y in xy]
+    cost = np.concatenate(
+        [
+            _capped_residuals(previous.points_xy, here.points_xy, poses, config.radius_m),
+            _capped_residuals(
+                here.points_xy, previous.points_xy, [p.inverse() for p in poses], config.radius_m
+            ),
+        ],
+        axis=1,
+    )
+    k = int(np.argmin(cost.mean(axis=1)))
+    away = np.abs(along - along[k]) > config.gate_m
+    if not np.any(away):
+        return None
+    diff = cost[away] - cost[k]
+    se = diff.std(axis=1, ddof=1) / math.sqrt(diff.shape[1])
+    z = diff.mean(axis=1) / np.maximum(se, 1e-12)
+    return poses[k] if float(np.min(z)) >= SLIDE_Z else None
+
+
+def _capped_residuals(
+    model_xy: FloatArray, cells: FloatArray, poses: Sequence[Pose2], radius_m: float
+) -> FloatArray:
+    """``(len(poses), len(cells))``: each cell's squared distance at each pose to its
+    nearest model point, capped at ``radius_m``."""
+    moved = np.concatenate([p.apply(cells) for p in poses])
+    dist, _ = kernels.nearest_within(
+        np.ascontiguousarray(moved[:, 0]),
+        np.ascontiguousarray(moved[:, 1]),
+        np.ascontiguousarray(model_xy[:, 0]),
+        np.ascontiguousarray(model_xy[:, 1]),
+        radius_m,
+    )
+    capped: FloatArray = np.minimum(dist, radius_m) ** 2
+    return capped.reshape(len(poses), len(cells))
 
 
 ArrayLike = FloatArray | Sequence[Sequence[float]]
