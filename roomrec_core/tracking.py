@@ -43,7 +43,7 @@ from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import Candidate, Decision, Match, decide, match_hypotheses
 
-Source = Literal["odometry", "scan", "bound"]
+Source = Literal["odometry", "scan", "slide", "bound"]
 
 
 @dataclass(frozen=True)
@@ -117,12 +117,24 @@ DEFAULT_TRACKING = TrackingConfig()
 
 @dataclass(frozen=True)
 class Motion:
-    """This scan's frame in the previous scan's frame, with its uncertainty."""
+    """This scan's frame in the previous scan's frame, with its uncertainty.
+
+    A ``"slide"`` (the scans slide along a corridor, and their residual does not pin where)
+    knows the heading (within ``sigma_rad``) and the offset across ``axis``, a unit vector of
+    the previous scan's frame; along it, only the bound (``sigma_m``).
+    """
 
     delta: Pose2
     sigma_m: float
     sigma_rad: float
     source: Source
+    axis: tuple[float, float] | None = None
+
+    @property
+    def measured(self) -> bool:
+        """Whether the motion is known within its sigmas (odometry, or the scans' overlap):
+        not a bound, nor a slide."""
+        return self.source in ("odometry", "scan")
 
 
 @dataclass(frozen=True)
@@ -297,9 +309,12 @@ def scan_motion(
         if other_total >= 0.9 * total and not other.within(best, config.gate_m, config.gate_rad)
     ]
     if rivals:  # two motions explain the overlap about as well
-        pinned = pin_slide(previous, here, best, rivals, bound_m=bound, config=config)
-        if pinned is None:
+        axis = slide_axis(best, rivals, config)
+        if axis is None:
             return None
+        pinned = pin_slide(previous, here, best, axis, bound_m=bound, config=config)
+        if pinned is None:  # known in heading and across the corridor only
+            return Motion(best, bound, config.scan_motion_sigma_rad, "slide", axis)
         best = pinned
     return Motion(best, config.scan_motion_sigma_m, config.scan_motion_sigma_rad, "scan")
 
@@ -308,48 +323,55 @@ SLIDE_STEP_M = 0.05  # a sixth of the match radius: the residual's minimum is ab
 SLIDE_Z = 2.0  # standard errors: decide's rival rule
 
 
+def slide_axis(
+    best: Pose2, rivals: Sequence[Pose2], config: TrackingConfig = DEFAULT_TRACKING
+) -> tuple[float, float] | None:
+    """The unit vector along which ``best`` and its rival motions slide, when they all lie
+    on one line at one heading (within one fit's accuracy); ``None`` otherwise."""
+    if not all(p.within(best, math.inf, config.gate_rad) for p in rivals):
+        return None  # a rival at another heading: not a slide
+    far = max(rivals, key=lambda p: math.hypot(p.x - best.x, p.y - best.y))
+    length = math.hypot(far.x - best.x, far.y - best.y)
+    ux, uy = (far.x - best.x) / length, (far.y - best.y) / length
+    if any(abs(ux * (p.y - best.y) - uy * (p.x - best.x)) > config.gate_m for p in rivals):
+        return None  # not on one line
+    return ux, uy
+
+
 def pin_slide(
     previous: RoomModel,
     here: RoomModel,
     best: Pose2,
-    rivals: Sequence[Pose2],
+    axis: tuple[float, float],
     *,
     bound_m: float,
     config: TrackingConfig = DEFAULT_TRACKING,
 ) -> Pose2 | None:
-    """The motion along a corridor that slides, when the residual pins it; else ``None``.
+    """The motion along a corridor that slides (``best`` moved along ``axis``), when the
+    residual pins it; else ``None``.
 
-    The rival motions must lie on one line at one heading (within one fit's accuracy): the
-    scans slide along it, and the matched share, flat along the line, cannot tell where. The
-    residual can: every pose of the line within ``bound_m`` is scored by each cell's squared
-    distance to its nearest cell of the other scan, capped at the match radius, both ways.
-    The least costly pose is the motion when every pose of the line farther than
-    ``gate_m`` from it costs more by ``SLIDE_Z`` standard errors of the paired per-cell
-    differences (the rival rule of ``decide``, on the residual instead of the share).
+    The matched share, flat along the corridor, cannot tell where on the line the scan is;
+    the residual can. Every pose of the line within ``bound_m`` of the previous scan
+    (``SLIDE_STEP_M`` apart) is scored by each cell's squared distance to its nearest cell
+    of the other scan, capped at the match radius, both ways. The least costly pose is the
+    motion when every pose of the line farther than ``gate_m`` from it costs more by
+    ``SLIDE_Z`` standard errors of the paired per-cell differences (the rival rule of
+    ``decide``, on the residual instead of the share).
     """
-    ends = [p for p in rivals if p.within(best, math.inf, config.gate_rad)]
-    if len(ends) < len(rivals):
-        return None  # a rival at another heading: not a slide
-    far = max(rivals, key=lambda p: math.hypot(p.x - best.x, p.y - best.y))
-    u = np.array([far.x - best.x, far.y - best.y]) / math.hypot(far.x - best.x, far.y - best.y)
-    if any(abs(u[0] * (p.y - best.y) - u[1] * (p.x - best.x)) > config.gate_m for p in rivals):
-        return None  # not on one line
     along = np.arange(-2.0 * bound_m, 2.0 * bound_m + 1e-9, SLIDE_STEP_M)
-    xy = np.array([best.x, best.y]) + along[:, None] * u
-    inside = np.hypot(xy[:, 0], xy[:, 1]) <= bound_m
-    along, xy = along[inside], xy[inside]
-    if len(along) < 2:
-        return None
-    poses = [Pose2(float(x), float(y), best.theta) for x, y in xy]
+    poses = [Pose2(best.x + o * axis[0], best.y + o * axis[1], best.theta) for o in along]
+    inside = [k for k, p in enumerate(poses) if math.hypot(p.x, p.y) <= bound_m]
+    along, poses = along[inside], [poses[k] for k in inside]
+    r = config.radius_m
     cost = np.concatenate(
         [
-            _capped_residuals(previous.points_xy, here.points_xy, poses, config.radius_m),
-            _capped_residuals(
-                here.points_xy, previous.points_xy, [p.inverse() for p in poses], config.radius_m
-            ),
+            _capped_residuals(previous.points_xy, here.points_xy, poses, r),
+            _capped_residuals(here.points_xy, previous.points_xy, [p.inverse() for p in poses], r),
         ],
         axis=1,
     )
+    if len(poses) < 2 or cost.shape[1] < 2:
+        return None
     k = int(np.argmin(cost.mean(axis=1)))
     away = np.abs(along - along[k]) > config.gate_m
     if not np.any(away):
@@ -413,6 +435,8 @@ def local_fit(
 def _gate(motion: Motion, config: TrackingConfig) -> tuple[float, float]:
     if motion.source == "bound":
         return motion.sigma_m + config.gate_m, math.pi
+    if motion.source == "slide":  # the bound along the corridor, the heading measured
+        return motion.sigma_m + config.gate_m, config.gate_rad + 2.0 * motion.sigma_rad
     return config.gate_m + 2.0 * motion.sigma_m, config.gate_rad + 2.0 * motion.sigma_rad
 
 
@@ -461,7 +485,7 @@ def local_fits(
         tried = [(h.room_id, predicted)]
         if with_neighbours:
             tried += [(nb, nb_from @ predicted) for nb, nb_from in neighbours(edges, h.room_id)]
-        if motion.source == "bound":
+        if not motion.measured:
             found = _bounded_fit(tried, models, cells, motion, config)
             if found is not None:
                 out.append(LocalFit(found[0], found[1], found[3], found[2], k))
@@ -644,7 +668,7 @@ def _carried(
     """A tracked robot's loop-closure candidates (its unconfirmed hypotheses) moved by a
     measured motion to where they still fit in their room; a bound cannot follow them: they
     are dropped."""
-    if motion.source == "bound" or not candidates:
+    if not motion.measured or not candidates:
         return []
     fits = local_fits(candidates, motion, cells, models, (), config, with_neighbours=False)
     out = []
@@ -658,8 +682,9 @@ def _carried(
 def _crossing(
     tracked: Hypothesis, motion: Motion, room_id: int, pose: Pose2
 ) -> EdgeTransform | None:
-    """The edge a tracked robot's move into another room measures (``None``: same room)."""
-    if room_id == tracked.room_id:
+    """The edge a tracked robot's move into another room measures (``None``: same room, or
+    a motion not measured, which does not tell where the scan is in the robot's room)."""
+    if room_id == tracked.room_id or not motion.measured:
         return None
     return EdgeTransform(tracked.room_id, room_id, (tracked.pose @ motion.delta) @ pose.inverse())
 
@@ -679,19 +704,19 @@ def _tracked(
         return _with_candidates(res, scan.carried, config)
     if global_decision is None:
         return None
-    if motion.source != "bound":  # a bound checks no jump
+    if motion.source != "bound":  # a bound checks no jump; a slide checks the heading
         closed = _loop_closure(tracked, motion, global_decision, edges, config)
-        if closed is None:
+        if closed is None and motion.measured:
             closed = _confirmed_closure(scan, global_decision, config)
         if closed is not None:
             return closed
     hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
-    if hits and scan.own_share < config.drop_below and motion.source != "bound":
+    if hits and scan.own_share < config.drop_below and motion.measured:
         return _stale(tracked, motion, scan.own_share, hits, edges, config, scan.serial)
     # nothing explains the scan where the robot is: a new room, linked by the motion
     h = Hypothesis(-1, Pose2.identity(), tracked.evidence, True, 1.0, tracked.scans + 1)
     edge = None
-    if motion.source != "bound":
+    if motion.measured:
         room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
         edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
     res = TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
