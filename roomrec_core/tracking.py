@@ -63,7 +63,8 @@ class TrackingConfig:
     scan_motion_sigma_m, scan_motion_sigma_rad : float
         Uncertainty of a motion measured from two scans' overlap.
     scan_motion_min_share : float
-        Least share of the scan a scan-to-scan match needs to be trusted as motion.
+        Least share of one scan matched by the other for a scan-to-scan match to be
+        trusted as motion.
     max_speed_m_s : float
         Top speed of a robot: bounds the scan-to-scan match (times the time between scans).
     max_scan_motion_m : float
@@ -269,8 +270,11 @@ def scan_motion(
     Each scan is matched against the other (one direction alone can miss the true fit); every
     fit within the motion bound (top speed times ``dt_s``, or ``max_scan_motion_m``) is
     refined and scored both ways (the shares of each scan matched by the other). The best
-    counts if the new scan matches the previous at ``scan_motion_min_share`` or more and no
-    other distinct fit scores nearly as well (a corridor that slides).
+    counts if one scan matches the other at ``scan_motion_min_share`` or more (the robot
+    turning into a new place sees little of the last one, which still sees this scan's
+    start) and no other distinct fit scores nearly as well; rivals along one line (a
+    corridor that slides) leave the motion to the residual (:func:`pin_slide`), else a
+    ``"slide"``.
     """
     prev_cells, cells = previous.points_xy, here.points_xy
     if len(prev_cells) < 3 or len(cells) < 3:
@@ -301,8 +305,8 @@ def scan_motion(
         return None
     scored.sort(key=lambda t: -t[0])
     total, share, best = scored[0]
-    if share < config.scan_motion_min_share:
-        return None
+    if max(share, total - share) < config.scan_motion_min_share:
+        return None  # neither scan sees enough of the other's place
     rivals = [
         other
         for other_total, _, other in scored[1:]
