@@ -76,7 +76,8 @@ class TrackingConfig:
     confirm_margin, confirm_scans : float, int
         A lost robot's hypothesis is confirmed when it is the only one left that the motion
         explains, or when after ``confirm_scans`` scans its evidence (the sum of its
-        matched shares) leads every rival's by ``confirm_margin``.
+        matched shares) leads every rival's by ``confirm_margin`` over the scans both were
+        followed.
     drop_below : float
         A hypothesis whose best local share falls below this is dropped.
     max_hypotheses : int
@@ -357,40 +358,44 @@ def pin_slide(
     The matched share, flat along the corridor, cannot tell where on the line the scan is;
     the residual can. Every pose of the line within ``bound_m`` of the previous scan
     (``SLIDE_STEP_M`` apart) is scored by each cell's squared distance to its nearest cell
-    of the other scan, capped at the match radius, both ways. The least costly pose is the
-    motion when every pose of the line farther than ``gate_m`` from it costs more by
-    ``SLIDE_Z`` standard errors of the paired per-cell differences (the rival rule of
-    ``decide``, on the residual instead of the share).
+    of the other scan, capped at the match radius, both ways, where the other scan could
+    have seen it (a scan slid back onto the last one overlaps it more, and would win on the
+    cells seen by one scan only). The least costly pose is the motion when every pose of
+    the line farther than ``gate_m`` from it costs more by ``SLIDE_Z`` standard errors of
+    the paired per-cell differences on the cells both poses let the other scan see (the
+    rival rule of ``decide``, on the residual instead of the share).
     """
     along = np.arange(-2.0 * bound_m, 2.0 * bound_m + 1e-9, SLIDE_STEP_M)
     poses = [Pose2(best.x + o * axis[0], best.y + o * axis[1], best.theta) for o in along]
     inside = [k for k, p in enumerate(poses) if math.hypot(p.x, p.y) <= bound_m]
     along, poses = along[inside], [poses[k] for k in inside]
+    if len(poses) < 2 or len(previous) < 3 or len(here) < 3:
+        return None
     r = config.radius_m
-    cost = np.concatenate(
-        [
-            _capped_residuals(previous.points_xy, here.points_xy, poses, r),
-            _capped_residuals(here.points_xy, previous.points_xy, [p.inverse() for p in poses], r),
-        ],
-        axis=1,
-    )
-    if len(poses) < 2 or cost.shape[1] < 2:
-        return None
-    k = int(np.argmin(cost.mean(axis=1)))
-    away = np.abs(along - along[k]) > config.gate_m
-    if not np.any(away):
-        return None
-    diff = cost[away] - cost[k]
-    se = diff.std(axis=1, ddof=1) / math.sqrt(diff.shape[1])
-    z = diff.mean(axis=1) / np.maximum(se, 1e-12)
-    return poses[k] if float(np.min(z)) >= SLIDE_Z else None
+    cost_a, seen_a = _capped_residuals(previous.points_xy, here.points_xy, poses, r)
+    back = [p.inverse() for p in poses]
+    cost_b, seen_b = _capped_residuals(here.points_xy, previous.points_xy, back, r)
+    cost, seen = np.hstack([cost_a, cost_b]), np.hstack([seen_a, seen_b])
+    mean = np.where(seen, cost, 0.0).sum(axis=1) / np.maximum(seen.sum(axis=1), 1)
+    k = int(np.argmin(mean))
+    for j in np.flatnonzero(np.abs(along - along[k]) > config.gate_m):
+        both = seen[k] & seen[j]
+        diff = cost[j, both] - cost[k, both]
+        if len(diff) < 2:
+            return None
+        se = float(diff.std(ddof=1)) / math.sqrt(len(diff))
+        if float(diff.mean()) < SLIDE_Z * max(se, 1e-12):
+            return None
+    return poses[k] if np.any(np.abs(along - along[k]) > config.gate_m) else None
 
 
 def _capped_residuals(
     model_xy: FloatArray, cells: FloatArray, poses: Sequence[Pose2], radius_m: float
-) -> FloatArray:
-    """``(len(poses), len(cells))``: each cell's squared distance at each pose to its
-    nearest model point, capped at ``radius_m``."""
+) -> tuple[FloatArray, np.ndarray]:
+    """``(len(poses), len(cells))`` each: each cell's squared distance at each pose to its
+    nearest model point, capped at ``radius_m``; and whether the cell lies where the model
+    (one scan, at its origin) could have seen it: within its range and outside the widest
+    gap of its bearings (a laser's blind side). Elsewhere a cell unmatched says nothing."""
     moved = np.concatenate([p.apply(cells) for p in poses])
     dist, _ = kernels.nearest_within(
         np.ascontiguousarray(moved[:, 0]),
@@ -400,7 +405,14 @@ def _capped_residuals(
         radius_m,
     )
     capped: FloatArray = np.minimum(dist, radius_m) ** 2
-    return capped.reshape(len(poses), len(cells))
+    reach = float(np.max(np.hypot(model_xy[:, 0], model_xy[:, 1]))) + radius_m
+    bearings = np.sort(np.arctan2(model_xy[:, 1], model_xy[:, 0]))
+    gaps = np.diff(np.append(bearings, bearings[0] + 2.0 * math.pi))
+    g = int(np.argmax(gaps))  # the blind side: from bearings[g] on, gaps[g] wide
+    turn = np.mod(np.arctan2(moved[:, 1], moved[:, 0]) - bearings[g], 2.0 * math.pi)
+    seen = (np.hypot(moved[:, 0], moved[:, 1]) <= reach) & ~((turn > 0.0) & (turn < gaps[g]))
+    shape = (len(poses), len(cells))
+    return capped.reshape(shape), seen.reshape(shape)
 
 
 ArrayLike = FloatArray | Sequence[Sequence[float]]
@@ -934,7 +946,7 @@ def _confirming(
         return None if global_decision is None else _lost(global_decision, edges, config, serial)
     best = alive[0]
     outlived = best.scans >= config.confirm_scans and all(
-        best.evidence - r.evidence >= config.confirm_margin for r in alive[1:]
+        _lead(best, r) >= config.confirm_margin for r in alive[1:]
     )
     if best.share >= config.threshold and (len(alive) == 1 or outlived):
         h = replace(best, confirmed=True)
@@ -961,6 +973,15 @@ def _confirming(
         config,
         reason="confirming",
     )
+
+
+def _lead(best: Hypothesis, rival: Hypothesis) -> float:
+    """How much more evidence ``best`` gathered than ``rival`` over the scans both were
+    followed (``best``'s mean share over the rival's scans): a place that joined later has
+    not been tested by the motion as long, and is not outlived by the scans before it."""
+    if rival.scans >= best.scans:
+        return best.evidence - rival.evidence
+    return best.evidence * rival.scans / best.scans - rival.evidence
 
 
 def _searched_on(
