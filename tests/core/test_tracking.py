@@ -358,3 +358,56 @@ def test_a_lost_robot_searches_every_room_again_only_after_its_confirmation_step
                 global_decision=decide(models, pts, 0.7),
             )
             assert searched is not None and searched.outcome == "ambiguous"
+
+
+def bare_corridor(rng: np.random.Generator, *, side_at_m: float | None) -> np.ndarray:
+    """Two plain walls 3 m apart, 10 points a metre at random, as one look of a laser
+    samples them (each look its own points); with ``side_at_m``, a side corridor 2 m wide
+    opens there, the only thing that tells where along the corridor a look was taken."""
+    xs = np.sort(rng.uniform(0.0, LENGTH_M, int(10 * LENGTH_M)))
+    parts = [np.column_stack((xs, np.full(len(xs), -1.5)))]
+    if side_at_m is None:
+        parts.append(np.column_stack((xs, np.full(len(xs), 1.5))))
+    else:
+        upper = xs[np.abs(xs - side_at_m) > 1.0]
+        ys = rng.uniform(1.5, 4.5, (2, 30))
+        parts += [
+            np.column_stack((upper, np.full(len(upper), 1.5))),
+            np.column_stack((np.full(30, side_at_m - 1.0), ys[0])),
+            np.column_stack((np.full(30, side_at_m + 1.0), ys[1])),
+        ]
+    walls = np.concatenate(parts)
+    return walls + rng.normal(0.0, 0.02, walls.shape)
+
+
+def test_a_corridor_that_slides_is_pinned_where_a_side_corridor_opens():
+    rng = np.random.default_rng(20)
+    previous = tr.scan_model(view(bare_corridor(rng, side_at_m=21.0), at(18.0), rng))
+    here = tr.scan_model(view(bare_corridor(rng, side_at_m=21.0), at(20.0), rng))
+    # the share cannot tell: every motion along the corridor matches the walls
+    slid = Pose2(0.5, 0.0, 0.0)
+    pinned = tr.pin_slide(previous, here, slid, (1.0, 0.0), bound_m=4.0)
+    assert pinned is not None
+    assert pinned.distance_to(at(2.0))[0] < 0.15
+
+
+def test_a_bare_corridor_beyond_the_lasers_reach_is_a_slide_not_a_guess():
+    rng = np.random.default_rng(21)
+    previous = tr.scan_model(view(bare_corridor(rng, side_at_m=None), at(18.0), rng))
+    here = tr.scan_model(view(bare_corridor(rng, side_at_m=None), at(20.0), rng))
+    # slid back onto the last scan, the new one overlaps it best: only the cells each scan
+    # could have seen tell, and they tell nothing
+    assert tr.pin_slide(previous, here, Pose2(0.5, 0.0, 0.0), (1.0, 0.0), bound_m=4.0) is None
+    motion = tr.scan_motion(previous, here, dt_s=2.0)
+    assert motion is None or motion.source == "slide"
+    if motion is not None:
+        assert motion.axis is not None and abs(motion.axis[1]) < 0.1  # along the walls
+        assert abs(motion.delta.y) < 0.2 and abs(motion.delta.theta) < math.radians(2.0)
+
+
+def test_a_place_that_joined_later_is_not_outlived_by_the_scans_before_it():
+    old = tr.Hypothesis(1, at(5.0), 3.8, False, 0.8, scans=5)
+    fresh = tr.Hypothesis(2, at(9.0), 0.8, False, 0.8, scans=1)
+    aged = tr.Hypothesis(3, at(9.0), 2.0, False, 0.4, scans=5)
+    assert tr._lead(old, fresh) < tr.DEFAULT_TRACKING.confirm_margin
+    assert tr._lead(old, aged) >= tr.DEFAULT_TRACKING.confirm_margin

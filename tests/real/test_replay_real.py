@@ -18,31 +18,9 @@ from roomrec_eval.replay import ReplayReport, replay
 BUILDINGS = ["intel", "aces", "csail", "freiburg-101"]
 RECALL = 0.9
 
-# Measured (README, Results): without odometry the robot's motion comes from its own scans'
-# overlap, which ACES's long bare corridors leave ambiguous along their length; the tracker
-# then founds a room rather than guess. Of ACES's 26 misses, 21 are scans whose every motion
-# from the previous scan lies on one line at one heading (a corridor that slides) and whose
-# fit in the robot's room and its neighbours slides too (`decide` there: ambiguous): no rule
-# that does not guess along the corridor recognizes them when they are sent, which caps the
-# recall near 0.86. Everything else is still checked for these cases (no wrong recognition,
-# no false merge, the kidnaps recovered); only the recall is expected to fall short, and a
-# recall that reaches the target fails the test until its entry goes.
-SHORT_OF_RECALL = {
-    ("aces", False, 0): "measured recall 0.83 (124 of 150) in ACES without odometry: the "
-    "scans slide along its bare corridors against each other and in the map (README, Results)",
-    ("aces", False, 25): "measured recall 0.76 (78 of 102) in ACES without odometry, with "
-    "kidnaps: the corridors as above (README, Results)",
-}
 
-
-def _check_recall(report: ReplayReport, key: tuple[str, bool, int]) -> None:
-    reason = SHORT_OF_RECALL.get(key)
-    if reason is None:
-        assert report.recall >= RECALL, (report.recognized_in_map, report.in_map)
-    elif report.recall >= RECALL:
-        pytest.fail(f"{key} now reaches recall {report.recall:.2f}: drop it from SHORT_OF_RECALL")
-    else:
-        pytest.xfail(f"{reason}; this run: {report.recognized_in_map} of {report.in_map}")
+def _check_recall(report: ReplayReport) -> None:
+    assert report.recall >= RECALL, (report.recognized_in_map, report.in_map)
 
 
 def _cases() -> list[object]:
@@ -61,7 +39,7 @@ def test_a_whole_log_is_recognized_and_never_wrong(
     report = replay(carmen_log(name), odometry=odometry)
     assert not report.wrong, [str(w) for w in report.wrong]
     assert report.false_merges == 0
-    _check_recall(report, (name, odometry, 0))
+    _check_recall(report)
 
 
 @pytest.mark.slow
@@ -75,4 +53,4 @@ def test_a_kidnapped_robot_is_recognized_again(
     assert report.false_merges == 0
     assert report.kidnaps > 0
     assert report.recovered >= RECALL * report.kidnaps, (report.recovered, report.kidnaps)
-    _check_recall(report, (name, False, 25))
+    _check_recall(report)
