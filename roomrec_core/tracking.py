@@ -277,34 +277,14 @@ def scan_motion(
     corridor that slides) leave the motion to the residual (:func:`pin_slide`), else a
     ``"slide"``.
     """
-    prev_cells, cells = previous.points_xy, here.points_xy
-    if len(prev_cells) < 3 or len(cells) < 3:
+    if len(previous) < 3 or len(here) < 3:
         return None
     bound = config.max_scan_motion_m
     if dt_s is not None and dt_s > 0:
         bound = min(bound, config.max_speed_m_s * dt_s + config.gate_m)
-    r = config.radius_m
-    # a scan model's points are its cells: its cached lines are the data's lines
-    forward = match_hypotheses(
-        previous, cells, radius_m=r, data_lines=align.model_lines(here), data_are_cells=True
-    )
-    backward = match_hypotheses(
-        here, prev_cells, radius_m=r, data_lines=align.model_lines(previous), data_are_cells=True
-    )
-    guesses = [m.pose for m in forward] + [m.pose.inverse() for m in backward]
-    back = fit.model_lookup(here)
-    scored: list[tuple[float, float, Pose2]] = []
-    for guess in guesses:
-        if math.hypot(guess.x, guess.y) > bound:
-            continue
-        pose, share = local_fit(previous, cells, guess, radius_m=r)
-        if math.hypot(pose.x, pose.y) > bound:
-            continue
-        back_share = fit.fit_quality(back, prev_cells, pose.inverse(), radius_m=r).matched_fraction
-        scored.append((share + back_share, share, pose))
+    scored = _scored_motions(previous, here, bound, config.radius_m)
     if not scored:
         return None
-    scored.sort(key=lambda t: -t[0])
     total, share, best = scored[0]
     if max(share, total - share) < config.scan_motion_min_share:
         return None  # neither scan sees enough of the other's place
@@ -322,6 +302,34 @@ def scan_motion(
             return Motion(best, bound, config.scan_motion_sigma_rad, "slide", axis)
         best = pinned
     return Motion(best, config.scan_motion_sigma_m, config.scan_motion_sigma_rad, "scan")
+
+
+def _scored_motions(
+    previous: RoomModel, here: RoomModel, bound_m: float, r: float
+) -> list[tuple[float, float, Pose2]]:
+    """Every fit of one scan to the other within ``bound_m``, refined: ``(both shares'
+    sum, the new scan's share, motion)``, best first."""
+    prev_cells, cells = previous.points_xy, here.points_xy
+    # a scan model's points are its cells: its cached lines are the data's lines
+    forward = match_hypotheses(
+        previous, cells, radius_m=r, data_lines=align.model_lines(here), data_are_cells=True
+    )
+    backward = match_hypotheses(
+        here, prev_cells, radius_m=r, data_lines=align.model_lines(previous), data_are_cells=True
+    )
+    guesses = [m.pose for m in forward] + [m.pose.inverse() for m in backward]
+    back = fit.model_lookup(here)
+    scored: list[tuple[float, float, Pose2]] = []
+    for guess in guesses:
+        if math.hypot(guess.x, guess.y) > bound_m:
+            continue
+        pose, share = local_fit(previous, cells, guess, radius_m=r)
+        if math.hypot(pose.x, pose.y) > bound_m:
+            continue
+        back_share = fit.fit_quality(back, prev_cells, pose.inverse(), radius_m=r).matched_fraction
+        scored.append((share + back_share, share, pose))
+    scored.sort(key=lambda t: -t[0])
+    return scored
 
 
 SLIDE_STEP_M = 0.05  # a sixth of the match radius: the residual's minimum is about one wide
@@ -642,7 +650,8 @@ def step(
         scan = _TrackedScan(tracked, motion, len(cells), own, carried, serial)
         return _tracked(scan, edges, global_decision, config)
     fits = local_fits(hypotheses, motion, cells, models, edges, config)
-    return _confirming(hypotheses, fits, len(cells), edges, global_decision, config, serial)
+    looked = (cells, models)
+    return _confirming(hypotheses, fits, looked, edges, global_decision, config, serial)
 
 
 def _moved(parent: Hypothesis, f: LocalFit, *, confirmed: bool) -> Hypothesis:
@@ -926,15 +935,16 @@ def _ambiguous(
 def _confirming(
     hypotheses: Sequence[Hypothesis],
     fits: list[LocalFit],
-    n_cells: int,
+    scan: tuple[FloatArray, Mapping[int, RoomModel]],
     edges: Sequence[EdgeTransform],
     global_decision: Decision | None,
     config: TrackingConfig,
     serial: int,
 ) -> TrackResult | None:
     """Unconfirmed hypotheses (a lost robot): keep those the motion explains as well as the
-    best one does (``keep_ratio`` of its share); one left that fits above the threshold is
-    confirmed."""
+    best one does (``keep_ratio`` of its share); one left that fits above the threshold, and
+    that the scan pins in its room (:func:`_pinned_in_room`), is confirmed. ``scan``: its
+    cells and the models of the hypotheses' rooms."""
     moved: list[Hypothesis] = []
     for k, h in enumerate(hypotheses):
         own = [f for f in fits if f.parent == k]
@@ -948,7 +958,8 @@ def _confirming(
     outlived = best.scans >= config.confirm_scans and all(
         _lead(best, r) >= config.confirm_margin for r in alive[1:]
     )
-    if best.share >= config.threshold and (len(alive) == 1 or outlived):
+    alone = len(alive) == 1 or outlived
+    if best.share >= config.threshold and alone and _pinned_in_room(best, *scan, config):
         h = replace(best, confirmed=True)
         return TrackResult(
             "recognized",
@@ -973,6 +984,21 @@ def _confirming(
         config,
         reason="confirming",
     )
+
+
+def _pinned_in_room(
+    h: Hypothesis, cells: FloatArray, models: Mapping[int, RoomModel], config: TrackingConfig
+) -> bool:
+    """Whether the scan alone pins ``h``'s place in its room (``decide`` there recognizes it
+    within one fit's accuracy of ``h``): along a corridor that slides, every place the motion
+    carries a lost robot to fits as well as the true one, so being left alone tells nothing."""
+    model = models.get(h.room_id)
+    if model is None:
+        return False
+    d = decide({h.room_id: model}, cells, config.threshold, radius_m=config.radius_m)
+    if d.outcome != "recognized" or d.match is None:
+        return False
+    return d.match.pose.within(h.pose, config.gate_m, config.gate_rad)
 
 
 def _lead(best: Hypothesis, rival: Hypothesis) -> float:
