@@ -411,3 +411,16 @@ def test_a_place_that_joined_later_is_not_outlived_by_the_scans_before_it():
     aged = tr.Hypothesis(3, at(9.0), 2.0, False, 0.4, scans=5)
     assert tr._lead(old, fresh) < tr.DEFAULT_TRACKING.confirm_margin
     assert tr._lead(old, aged) >= tr.DEFAULT_TRACKING.confirm_margin
+
+
+def test_a_lost_robot_left_alone_in_a_corridor_that_slides_is_not_confirmed():
+    rng = np.random.default_rng(22)
+    xs = np.arange(10.0, 42.0, 4.0)
+    looks = [at(x).apply(view(bare_corridor(rng, side_at_m=None), at(x), rng)) for x in xs]
+    model = RoomModel.from_points(np.concatenate(looks))
+    # the one place the search kept is 5 m along the corridor from the truth (18 m)
+    hyps = [tr.Hypothesis(1, at(23.0), 0.8, False, 0.8, 1, lineage=9)]
+    here = at(20.0)
+    seen = view(bare_corridor(rng, side_at_m=None), here, rng)
+    res = _step(hyps, odometry(at(18.0), here), seen, {1: model}, [], serial=2)
+    assert res.outcome != "recognized"
