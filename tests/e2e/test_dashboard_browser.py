@@ -26,6 +26,8 @@ from urllib.parse import urlsplit
 import httpx
 import pytest
 
+from roomrec_core.datasets.carmen import load_station_views
+from roomrec_eval.demo import DEFAULT_LOG
 from roomrec_eval.launch import Daemon, daemon_process, free_port
 
 pytestmark = pytest.mark.slow
@@ -205,14 +207,26 @@ def test_clicking_a_scan_opens_its_overlay(browser: Any, daemon: Daemon) -> None
     assert_no_page_errors(browser)
 
 
+def _a_lost_scan_of_few_points(daemon: Daemon) -> None:
+    """The demo's lost robot sends one more scan: every fourth point of a view it explored,
+    which several places fit (its whole views are all recognized since tracking pins its
+    motion along corridors, so the demo leaves no ambiguous answer of its own)."""
+    views = load_station_views(DEFAULT_LOG)
+    points = views[20].points_xy[::4]
+    body = {"robot_id": "intel-robot", "points": points.tolist(), "hint": None}
+    answer = httpx.post(f"{daemon.base_url}/v1/scans", json=body, timeout=60.0).json()
+    assert answer["outcome"] == "ambiguous", answer
+
+
 def test_an_ambiguous_scan_shows_its_candidates(browser: Any, daemon: Daemon) -> None:
+    _a_lost_scan_of_few_points(daemon)
     browser.get(f"{daemon.base_url}/dashboard/scans?outcome=ambiguous")
     wait_for(browser, "table#scans a.scan-link")
     links = browser.find_elements(By.CSS_SELECTOR, "table#scans a.scan-link")
     scans = {a.text: httpx.get(f"{daemon.base_url}/v1/scans/{a.text}").json() for a in links}
     assert all(sc["outcome"] == "ambiguous" for sc in scans.values())
-    # one of the lost robot's ambiguous answers had two places that fit (others one: the
-    # tracked robot's motion left nothing, it dead-reckons)
+    # the lost robot's ambiguous answer had two places or more that fit (a tracked robot's
+    # may name one: its motion left nothing, it dead-reckons)
     rivals = [sid for sid, sc in scans.items() if len(sc["candidates"]) >= 2]
     assert rivals, {sid: len(sc["candidates"]) for sid, sc in scans.items()}
     scan = scans[rivals[0]]
