@@ -37,13 +37,13 @@ from typing import Literal
 
 import numpy as np
 
-from roomrec_core import align, fit
+from roomrec_core import align, fit, kernels
 from roomrec_core.geometry import FloatArray, Pose2, as_points
 from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel
 from roomrec_core.recognize import Candidate, Decision, Match, decide, match_hypotheses
 
-Source = Literal["odometry", "scan", "bound"]
+Source = Literal["odometry", "scan", "slide", "bound"]
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,8 @@ class TrackingConfig:
     scan_motion_sigma_m, scan_motion_sigma_rad : float
         Uncertainty of a motion measured from two scans' overlap.
     scan_motion_min_share : float
-        Least share of the scan a scan-to-scan match needs to be trusted as motion.
+        Least share of one scan matched by the other for a scan-to-scan match to be
+        trusted as motion.
     max_speed_m_s : float
         Top speed of a robot: bounds the scan-to-scan match (times the time between scans).
     max_scan_motion_m : float
@@ -75,7 +76,8 @@ class TrackingConfig:
     confirm_margin, confirm_scans : float, int
         A lost robot's hypothesis is confirmed when it is the only one left that the motion
         explains, or when after ``confirm_scans`` scans its evidence (the sum of its
-        matched shares) leads every rival's by ``confirm_margin``.
+        matched shares) leads every rival's by ``confirm_margin`` over the scans both were
+        followed.
     drop_below : float
         A hypothesis whose best local share falls below this is dropped.
     max_hypotheses : int
@@ -117,12 +119,24 @@ DEFAULT_TRACKING = TrackingConfig()
 
 @dataclass(frozen=True)
 class Motion:
-    """This scan's frame in the previous scan's frame, with its uncertainty."""
+    """This scan's frame in the previous scan's frame, with its uncertainty.
+
+    A ``"slide"`` (the scans slide along a corridor, and their residual does not pin where)
+    knows the heading (within ``sigma_rad``) and the offset across ``axis``, a unit vector of
+    the previous scan's frame; along it, only the bound (``sigma_m``).
+    """
 
     delta: Pose2
     sigma_m: float
     sigma_rad: float
     source: Source
+    axis: tuple[float, float] | None = None
+
+    @property
+    def measured(self) -> bool:
+        """Whether the motion is known within its sigmas (odometry, or the scans' overlap):
+        not a bound, nor a slide."""
+        return self.source in ("odometry", "scan")
 
 
 @dataclass(frozen=True)
@@ -257,16 +271,45 @@ def scan_motion(
     Each scan is matched against the other (one direction alone can miss the true fit); every
     fit within the motion bound (top speed times ``dt_s``, or ``max_scan_motion_m``) is
     refined and scored both ways (the shares of each scan matched by the other). The best
-    counts if the new scan matches the previous at ``scan_motion_min_share`` or more and no
-    other distinct fit scores nearly as well (a corridor that slides).
+    counts if one scan matches the other at ``scan_motion_min_share`` or more (the robot
+    turning into a new place sees little of the last one, which still sees this scan's
+    start) and no other distinct fit scores nearly as well; rivals along one line (a
+    corridor that slides) leave the motion to the residual (:func:`pin_slide`), else a
+    ``"slide"``.
     """
-    prev_cells, cells = previous.points_xy, here.points_xy
-    if len(prev_cells) < 3 or len(cells) < 3:
+    if len(previous) < 3 or len(here) < 3:
         return None
     bound = config.max_scan_motion_m
     if dt_s is not None and dt_s > 0:
         bound = min(bound, config.max_speed_m_s * dt_s + config.gate_m)
-    r = config.radius_m
+    scored = _scored_motions(previous, here, bound, config.radius_m)
+    if not scored:
+        return None
+    total, share, best = scored[0]
+    if max(share, total - share) < config.scan_motion_min_share:
+        return None  # neither scan sees enough of the other's place
+    rivals = [
+        other
+        for other_total, _, other in scored[1:]
+        if other_total >= 0.9 * total and not other.within(best, config.gate_m, config.gate_rad)
+    ]
+    if rivals:  # two motions explain the overlap about as well
+        axis = slide_axis(best, rivals, config)
+        if axis is None:
+            return None
+        pinned = pin_slide(previous, here, best, axis, bound_m=bound, config=config)
+        if pinned is None:  # known in heading and across the corridor only
+            return Motion(best, bound, config.scan_motion_sigma_rad, "slide", axis)
+        best = pinned
+    return Motion(best, config.scan_motion_sigma_m, config.scan_motion_sigma_rad, "scan")
+
+
+def _scored_motions(
+    previous: RoomModel, here: RoomModel, bound_m: float, r: float
+) -> list[tuple[float, float, Pose2]]:
+    """Every fit of one scan to the other within ``bound_m``, refined: ``(both shares'
+    sum, the new scan's share, motion)``, best first."""
+    prev_cells, cells = previous.points_xy, here.points_xy
     # a scan model's points are its cells: its cached lines are the data's lines
     forward = match_hypotheses(
         previous, cells, radius_m=r, data_lines=align.model_lines(here), data_are_cells=True
@@ -278,23 +321,106 @@ def scan_motion(
     back = fit.model_lookup(here)
     scored: list[tuple[float, float, Pose2]] = []
     for guess in guesses:
-        if math.hypot(guess.x, guess.y) > bound:
+        if math.hypot(guess.x, guess.y) > bound_m:
             continue
         pose, share = local_fit(previous, cells, guess, radius_m=r)
-        if math.hypot(pose.x, pose.y) > bound:
+        if math.hypot(pose.x, pose.y) > bound_m:
             continue
         back_share = fit.fit_quality(back, prev_cells, pose.inverse(), radius_m=r).matched_fraction
         scored.append((share + back_share, share, pose))
-    if not scored:
-        return None
     scored.sort(key=lambda t: -t[0])
-    total, share, best = scored[0]
-    if share < config.scan_motion_min_share:
+    return scored
+
+
+SLIDE_STEP_M = 0.05  # a sixth of the match radius: the residual's minimum is about one wide
+SLIDE_Z = 2.0  # standard errors: decide's rival rule
+
+
+def slide_axis(
+    best: Pose2, rivals: Sequence[Pose2], config: TrackingConfig = DEFAULT_TRACKING
+) -> tuple[float, float] | None:
+    """The unit vector along which ``best`` and its rival motions slide, when they all lie
+    on one line at one heading (within one fit's accuracy); ``None`` otherwise."""
+    if not all(p.within(best, math.inf, config.gate_rad) for p in rivals):
+        return None  # a rival at another heading: not a slide
+    far = max(rivals, key=lambda p: math.hypot(p.x - best.x, p.y - best.y))
+    length = math.hypot(far.x - best.x, far.y - best.y)
+    ux, uy = (far.x - best.x) / length, (far.y - best.y) / length
+    if any(abs(ux * (p.y - best.y) - uy * (p.x - best.x)) > config.gate_m for p in rivals):
+        return None  # not on one line
+    return ux, uy
+
+
+def pin_slide(
+    previous: RoomModel,
+    here: RoomModel,
+    best: Pose2,
+    axis: tuple[float, float],
+    *,
+    bound_m: float,
+    config: TrackingConfig = DEFAULT_TRACKING,
+) -> Pose2 | None:
+    """The motion along a corridor that slides (``best`` moved along ``axis``), when the
+    residual pins it; else ``None``.
+
+    The matched share, flat along the corridor, cannot tell where on the line the scan is;
+    the residual can. Every pose of the line within ``bound_m`` of the previous scan
+    (``SLIDE_STEP_M`` apart) is scored by each cell's squared distance to its nearest cell
+    of the other scan, capped at the match radius, both ways, where the other scan could
+    have seen it (a scan slid back onto the last one overlaps it more, and would win on the
+    cells seen by one scan only). The least costly pose is the motion when every pose of
+    the line farther than ``gate_m`` from it costs more by ``SLIDE_Z`` standard errors of
+    the paired per-cell differences on the cells both poses let the other scan see (the
+    rival rule of ``decide``, on the residual instead of the share).
+    """
+    along = np.arange(-2.0 * bound_m, 2.0 * bound_m + 1e-9, SLIDE_STEP_M)
+    poses = [Pose2(best.x + o * axis[0], best.y + o * axis[1], best.theta) for o in along]
+    inside = [k for k, p in enumerate(poses) if math.hypot(p.x, p.y) <= bound_m]
+    along, poses = along[inside], [poses[k] for k in inside]
+    if len(poses) < 2 or len(previous) < 3 or len(here) < 3:
         return None
-    for other_total, _, other in scored[1:]:
-        if other_total >= 0.9 * total and not other.within(best, config.gate_m, config.gate_rad):
-            return None  # two motions explain the overlap about as well
-    return Motion(best, config.scan_motion_sigma_m, config.scan_motion_sigma_rad, "scan")
+    r = config.radius_m
+    cost_a, seen_a = _capped_residuals(previous.points_xy, here.points_xy, poses, r)
+    back = [p.inverse() for p in poses]
+    cost_b, seen_b = _capped_residuals(here.points_xy, previous.points_xy, back, r)
+    cost, seen = np.hstack([cost_a, cost_b]), np.hstack([seen_a, seen_b])
+    mean = np.where(seen, cost, 0.0).sum(axis=1) / np.maximum(seen.sum(axis=1), 1)
+    k = int(np.argmin(mean))
+    for j in np.flatnonzero(np.abs(along - along[k]) > config.gate_m):
+        both = seen[k] & seen[j]
+        diff = cost[j, both] - cost[k, both]
+        if len(diff) < 2:
+            return None
+        se = float(diff.std(ddof=1)) / math.sqrt(len(diff))
+        if float(diff.mean()) < SLIDE_Z * max(se, 1e-12):
+            return None
+    return poses[k] if np.any(np.abs(along - along[k]) > config.gate_m) else None
+
+
+def _capped_residuals(
+    model_xy: FloatArray, cells: FloatArray, poses: Sequence[Pose2], radius_m: float
+) -> tuple[FloatArray, np.ndarray]:
+    """``(len(poses), len(cells))`` each: each cell's squared distance at each pose to its
+    nearest model point, capped at ``radius_m``; and whether the cell lies where the model
+    (one scan, at its origin) could have seen it: within its range and outside the widest
+    gap of its bearings (a laser's blind side). Elsewhere a cell unmatched says nothing."""
+    moved = np.concatenate([p.apply(cells) for p in poses])
+    dist, _ = kernels.nearest_within(
+        np.ascontiguousarray(moved[:, 0]),
+        np.ascontiguousarray(moved[:, 1]),
+        np.ascontiguousarray(model_xy[:, 0]),
+        np.ascontiguousarray(model_xy[:, 1]),
+        radius_m,
+    )
+    capped: FloatArray = np.minimum(dist, radius_m) ** 2
+    reach = float(np.max(np.hypot(model_xy[:, 0], model_xy[:, 1]))) + radius_m
+    bearings = np.sort(np.arctan2(model_xy[:, 1], model_xy[:, 0]))
+    gaps = np.diff(np.append(bearings, bearings[0] + 2.0 * math.pi))
+    g = int(np.argmax(gaps))  # the blind side: from bearings[g] on, gaps[g] wide
+    turn = np.mod(np.arctan2(moved[:, 1], moved[:, 0]) - bearings[g], 2.0 * math.pi)
+    seen = (np.hypot(moved[:, 0], moved[:, 1]) <= reach) & ~((turn > 0.0) & (turn < gaps[g]))
+    shape = (len(poses), len(cells))
+    return capped.reshape(shape), seen.reshape(shape)
 
 
 ArrayLike = FloatArray | Sequence[Sequence[float]]
@@ -333,6 +459,8 @@ def local_fit(
 def _gate(motion: Motion, config: TrackingConfig) -> tuple[float, float]:
     if motion.source == "bound":
         return motion.sigma_m + config.gate_m, math.pi
+    if motion.source == "slide":  # the bound along the corridor, the heading measured
+        return motion.sigma_m + config.gate_m, config.gate_rad + 2.0 * motion.sigma_rad
     return config.gate_m + 2.0 * motion.sigma_m, config.gate_rad + 2.0 * motion.sigma_rad
 
 
@@ -381,7 +509,7 @@ def local_fits(
         tried = [(h.room_id, predicted)]
         if with_neighbours:
             tried += [(nb, nb_from @ predicted) for nb, nb_from in neighbours(edges, h.room_id)]
-        if motion.source == "bound":
+        if not motion.measured:
             found = _bounded_fit(tried, models, cells, motion, config)
             if found is not None:
                 out.append(LocalFit(found[0], found[1], found[3], found[2], k))
@@ -522,7 +650,8 @@ def step(
         scan = _TrackedScan(tracked, motion, len(cells), own, carried, serial)
         return _tracked(scan, edges, global_decision, config)
     fits = local_fits(hypotheses, motion, cells, models, edges, config)
-    return _confirming(hypotheses, fits, len(cells), edges, global_decision, config, serial)
+    looked = (cells, models)
+    return _confirming(hypotheses, fits, looked, edges, global_decision, config, serial)
 
 
 def _moved(parent: Hypothesis, f: LocalFit, *, confirmed: bool) -> Hypothesis:
@@ -564,7 +693,7 @@ def _carried(
     """A tracked robot's loop-closure candidates (its unconfirmed hypotheses) moved by a
     measured motion to where they still fit in their room; a bound cannot follow them: they
     are dropped."""
-    if motion.source == "bound" or not candidates:
+    if not motion.measured or not candidates:
         return []
     fits = local_fits(candidates, motion, cells, models, (), config, with_neighbours=False)
     out = []
@@ -578,8 +707,9 @@ def _carried(
 def _crossing(
     tracked: Hypothesis, motion: Motion, room_id: int, pose: Pose2
 ) -> EdgeTransform | None:
-    """The edge a tracked robot's move into another room measures (``None``: same room)."""
-    if room_id == tracked.room_id:
+    """The edge a tracked robot's move into another room measures (``None``: same room, or
+    a motion not measured, which does not tell where the scan is in the robot's room)."""
+    if room_id == tracked.room_id or not motion.measured:
         return None
     return EdgeTransform(tracked.room_id, room_id, (tracked.pose @ motion.delta) @ pose.inverse())
 
@@ -599,19 +729,19 @@ def _tracked(
         return _with_candidates(res, scan.carried, config)
     if global_decision is None:
         return None
-    if motion.source != "bound":  # a bound checks no jump
+    if motion.source != "bound":  # a bound checks no jump; a slide checks the heading
         closed = _loop_closure(tracked, motion, global_decision, edges, config)
-        if closed is None:
+        if closed is None and motion.measured:
             closed = _confirmed_closure(scan, global_decision, config)
         if closed is not None:
             return closed
     hits = [c for c in global_decision.fits if c.match.matched_fraction >= config.threshold]
-    if hits and scan.own_share < config.drop_below and motion.source != "bound":
+    if hits and scan.own_share < config.drop_below and motion.measured:
         return _stale(tracked, motion, scan.own_share, hits, edges, config, scan.serial)
     # nothing explains the scan where the robot is: a new room, linked by the motion
     h = Hypothesis(-1, Pose2.identity(), tracked.evidence, True, 1.0, tracked.scans + 1)
     edge = None
-    if motion.source != "bound":
+    if motion.measured:
         room_from_scan = own[0].pose if own and own[0].share > 0 else tracked.pose @ motion.delta
         edge = EdgeTransform(tracked.room_id, -1, room_from_scan)
     res = TrackResult("new_room", None, None, 0.0, (h,), new_edge=edge, reason="extend")
@@ -805,15 +935,16 @@ def _ambiguous(
 def _confirming(
     hypotheses: Sequence[Hypothesis],
     fits: list[LocalFit],
-    n_cells: int,
+    scan: tuple[FloatArray, Mapping[int, RoomModel]],
     edges: Sequence[EdgeTransform],
     global_decision: Decision | None,
     config: TrackingConfig,
     serial: int,
 ) -> TrackResult | None:
     """Unconfirmed hypotheses (a lost robot): keep those the motion explains as well as the
-    best one does (``keep_ratio`` of its share); one left that fits above the threshold is
-    confirmed."""
+    best one does (``keep_ratio`` of its share); one left that fits above the threshold, and
+    that the scan pins in its room (:func:`_pinned_in_room`), is confirmed. ``scan``: its
+    cells and the models of the hypotheses' rooms."""
     moved: list[Hypothesis] = []
     for k, h in enumerate(hypotheses):
         own = [f for f in fits if f.parent == k]
@@ -825,9 +956,10 @@ def _confirming(
         return None if global_decision is None else _lost(global_decision, edges, config, serial)
     best = alive[0]
     outlived = best.scans >= config.confirm_scans and all(
-        best.evidence - r.evidence >= config.confirm_margin for r in alive[1:]
+        _lead(best, r) >= config.confirm_margin for r in alive[1:]
     )
-    if best.share >= config.threshold and (len(alive) == 1 or outlived):
+    alone = len(alive) == 1 or outlived
+    if best.share >= config.threshold and alone and _pinned_in_room(best, *scan, config):
         h = replace(best, confirmed=True)
         return TrackResult(
             "recognized",
@@ -852,6 +984,30 @@ def _confirming(
         config,
         reason="confirming",
     )
+
+
+def _pinned_in_room(
+    h: Hypothesis, cells: FloatArray, models: Mapping[int, RoomModel], config: TrackingConfig
+) -> bool:
+    """Whether the scan alone pins ``h``'s place in its room (``decide`` there recognizes it
+    within one fit's accuracy of ``h``): along a corridor that slides, every place the motion
+    carries a lost robot to fits as well as the true one, so being left alone tells nothing."""
+    model = models.get(h.room_id)
+    if model is None:
+        return False
+    d = decide({h.room_id: model}, cells, config.threshold, radius_m=config.radius_m)
+    if d.outcome != "recognized" or d.match is None:
+        return False
+    return d.match.pose.within(h.pose, config.gate_m, config.gate_rad)
+
+
+def _lead(best: Hypothesis, rival: Hypothesis) -> float:
+    """How much more evidence ``best`` gathered than ``rival`` over the scans both were
+    followed (``best``'s mean share over the rival's scans): a place that joined later has
+    not been tested by the motion as long, and is not outlived by the scans before it."""
+    if rival.scans >= best.scans:
+        return best.evidence - rival.evidence
+    return best.evidence * rival.scans / best.scans - rival.evidence
 
 
 def _searched_on(
