@@ -17,6 +17,7 @@ index, truncation towards zero and clipping to the grid (the border cells answer
 
 from __future__ import annotations
 
+import heapq
 import math
 
 import numpy as np
@@ -789,7 +790,59 @@ def _share_at(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def share_search(
+def _share_bound(
+    x: FloatArray,
+    y: FloatArray,
+    spread: FloatArray,
+    lookup: tuple[np.ndarray, np.ndarray, float, float, float, int, int],
+    model: tuple[FloatArray, FloatArray, np.ndarray, np.ndarray, np.ndarray, float],
+    pose: tuple[float, float, float],
+    radius_m: float,
+    far_m: float,
+    reach_m: float,
+    turn_rad: float,
+    above: int,
+) -> int:
+    """An upper bound on the data points any pose of a box can match: those with a model
+    point closer than ``radius_m`` plus how far the box can move them (``reach_m`` of
+    translation, ``turn_rad`` of rotation about the data centroid, ``spread`` their
+    distances from it), at the box centre ``pose``; ``-1`` as soon as it cannot exceed
+    ``above``. The lookup cell decides unless the reach crosses it; then ``model``'s
+    buckets (points, bucket table, bucket size) give the exact distance when the reach is
+    within a bucket, else the point counts. A point in a cell the lookup answers ``inf``
+    for is at least ``far_m`` from every model point (the lookup's reach)."""
+    dist, _, ox, oy, inv_cell, width, height = lookup
+    px, py, start, order, frame, bucket_m = model
+    half_diag = 0.7072 / inv_cell  # a cell's half diagonal, rounded up
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    turn = 2.0 * math.sin(0.5 * turn_rad)  # the chord a unit spread moves by
+    inv = 1.0 / bucket_m
+    count = 0
+    for i in range(len(x)):
+        if count + len(x) - i <= above:
+            return -1
+        mx = c * x[i] - s * y[i] + pose[0]
+        my = s * x[i] + c * y[i] + pose[1]
+        d = dist[_cell(mx, my, ox, oy, inv_cell, width, height)]
+        reach = radius_m + reach_m + spread[i] * turn
+        if math.isinf(d):
+            if far_m < reach:
+                count += 1
+            continue
+        if d - half_diag >= reach:
+            continue
+        if (
+            d + half_diag >= reach
+            and reach <= bucket_m
+            and _nearest_in_bucket(mx, my, 0, reach, px, py, start, order, frame, inv, True) < 0
+        ):
+            continue
+        count += 1
+    return count
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def share_optimum(
     x: FloatArray,
     y: FloatArray,
     px: FloatArray,
@@ -797,51 +850,90 @@ def share_search(
     lookup: tuple[np.ndarray, np.ndarray, float, float, float, int, int],
     pose: FloatArray,
     radius_m: float,
-    steps_m: FloatArray,
-    steps_rad: FloatArray,
-    half_steps: int,
-    max_moves: int,
-    bound_m: float,
-    bound_rad: float,
+    far_m: float,
+    half_m: float,
+    half_rad: float,
+    resolution_m: float,
+    max_boxes: int,
 ) -> tuple[FloatArray, int]:
-    """Pattern search for the pose matching the most data points (:func:`_share_at`).
+    """The pose of a box around ``pose`` that matches the most data points (:func:`_share_at`),
+    by branch and bound over the box (as Breuel's RAST does for its match counts).
 
-    ``lookup`` is a :class:`~roomrec_core.fit.ModelLookup`'s ``cell_dist_m`` and
-    ``nearest`` (flat) and grid geometry. At each scale ``(steps_m[k], steps_rad[k])``,
-    every pose of the ``(2 half_steps + 1)^3`` lattice around the current one is evaluated;
-    the search moves to the best one (most matched data points, then the least sum of
-    squared distances) while that improves, at most ``max_moves`` times, then goes to the
-    next (finer) scale. Poses farther from ``pose`` than ``bound_m`` in x or y, or
-    ``bound_rad`` in angle, are not considered. Returns the pose (3,), angle not wrapped,
-    and its matched count.
+    The box is ``half_m`` of translation of the data centroid either way in x and y and
+    ``half_rad`` of rotation about it. Boxes are taken best bound first; each is halved
+    along the axes that move the data most (a translation half-width ``a`` moves a point
+    up to ``sqrt(2) a``, a rotation half-width ``b`` up to the farthest data point's spread
+    times ``b``). Each half whose bound (:func:`_share_bound`) exceeds the best count so
+    far has its centre counted exactly, and is kept for halving unless it moves no point
+    more than ``resolution_m``. The search ends when no box left can beat the best count
+    (that count is then the box's optimum, to the resolution), or after ``max_boxes``
+    boxes halved. ``far_m``: the lookup's reach (see :func:`_share_bound`). Returns the
+    pose (3,), angle not wrapped, and its count, never below the count at ``pose``.
     """
-    buckets = _bucket_points(px, py, np.array([0, len(px)], dtype=np.int64), radius_m)
-    tx, ty, th = pose[0], pose[1], pose[2]
-    best_n, best_sq = _share_at(x, y, px, py, lookup, buckets, (tx, ty, th), radius_m, 0)
-    for level in range(len(steps_m)):
-        dm, dr = steps_m[level], steps_rad[level]
-        for _ in range(max_moves):
-            cx, cy, ct = tx, ty, th
-            moved = False
-            for a in range(-half_steps, half_steps + 1):
-                for i in range(-half_steps, half_steps + 1):
-                    for j in range(-half_steps, half_steps + 1):
-                        if a == 0 and i == 0 and j == 0:
-                            continue
-                        q = (cx + j * dm, cy + i * dm, ct + a * dr)
-                        if (
-                            abs(q[0] - pose[0]) > bound_m
-                            or abs(q[1] - pose[1]) > bound_m
-                            or abs(q[2] - pose[2]) > bound_rad
-                        ):
-                            continue
-                        n, sq = _share_at(x, y, px, py, lookup, buckets, q, radius_m, best_n)
-                        if n > best_n or (n == best_n and sq < best_sq - 1e-12):
-                            best_n, best_sq = n, sq
-                            tx, ty, th = q
-                            moved = True
-            if not moved:
-                break
+    n = len(x)
+    one = np.array([0, len(px)], dtype=np.int64)
+    buckets = _bucket_points(px, py, one, radius_m)
+    wide = _bucket_points(px, py, one, 2.0 * radius_m)
+    model = (px, py, wide[0], wide[1], wide[2], 2.0 * radius_m)
+    gx, gy = np.mean(x), np.mean(y)
+    # data about its centroid; a box centre (u, v, t) is the pose (R(t) g is the centroid)
+    rx, ry = x - gx, y - gy
+    spread = np.sqrt(rx * rx + ry * ry)
+    far = np.max(spread) if n else 0.0
+    c0, s0 = math.cos(pose[2]), math.sin(pose[2])
+    u0, v0 = pose[0] + c0 * gx - s0 * gy, pose[1] + s0 * gx + c0 * gy
+    best_n, _ = _share_at(rx, ry, px, py, lookup, buckets, (u0, v0, pose[2]), radius_m, 0)
+    bu, bv, bt = u0, v0, pose[2]
+    cap = 8 * max_boxes + 1
+    box = np.empty((cap, 5))
+    box[0] = (u0, v0, pose[2], half_m, half_rad)
+    heap = [(-n - 1, 0)]
+    used, taken = 1, 0
+    while heap and taken < max_boxes:
+        neg, k = heapq.heappop(heap)
+        if -neg <= best_n:
+            break
+        taken += 1
+        u, v, t, a, b = box[k]
+        move_t, move_r = 1.4143 * a, far * b
+        split_t = move_t >= 0.5 * move_r
+        split_r = move_r >= 0.5 * move_t
+        a2 = 0.5 * a if split_t else a
+        b2 = 0.5 * b if split_r else b
+        n_t, n_r = (2 if split_t else 1), (2 if split_r else 1)
+        for iu in range(n_t):
+            for iv in range(n_t):
+                for it in range(n_r):
+                    q = (
+                        u + (2 * iu - 1) * a2 if split_t else u,
+                        v + (2 * iv - 1) * a2 if split_t else v,
+                        t + (2 * it - 1) * b2 if split_r else t,
+                    )
+                    # the centre matches no more than the box's bound
+                    ub = _share_bound(
+                        rx,
+                        ry,
+                        spread,
+                        lookup,
+                        model,
+                        q,
+                        radius_m,
+                        far_m,
+                        1.4143 * a2,
+                        b2,
+                        best_n,
+                    )
+                    if ub <= best_n:
+                        continue
+                    m, _ = _share_at(rx, ry, px, py, lookup, buckets, q, radius_m, best_n + 1)
+                    if m > best_n:
+                        best_n, bu, bv, bt = m, q[0], q[1], q[2]
+                    leaf = 1.4143 * a2 + far * b2 <= resolution_m
+                    if not leaf and used < cap and ub > best_n:
+                        box[used] = (q[0], q[1], q[2], a2, b2)
+                        heapq.heappush(heap, (-ub, used))
+                        used += 1
     out = np.empty(3)
-    out[0], out[1], out[2] = tx, ty, th
+    cb, sb = math.cos(bt), math.sin(bt)
+    out[0], out[1], out[2] = bu - (cb * gx - sb * gy), bv - (sb * gx + cb * gy), bt
     return out, best_n

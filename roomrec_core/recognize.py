@@ -138,6 +138,11 @@ class Match:
         viewpoints, :func:`viewpoint_scored`): the data and model points each side could
         have seen, over which ``matched_fraction`` is taken; ``None`` when it is the memo's
         share, over all ``data_points``.
+    share_pose : Pose2 or None
+        When the share search found more matched data near ``pose`` than at it
+        (:func:`match`'s ``maximize_share``): the pose at which ``matched_fraction`` is
+        counted. ``pose`` stays the better pose estimate and ``matched_points`` and
+        ``variance`` are its. ``None``: the share is counted at ``pose``.
     """
 
     pose: Pose2
@@ -146,6 +151,7 @@ class Match:
     data_points: int
     variance: float
     comparable_points: int | None = None
+    share_pose: Pose2 | None = None
 
 
 @dataclass(frozen=True)
@@ -262,7 +268,9 @@ def match_hypotheses(
     data_lines : Lines, optional
         The data's Hough lines when already computed (``decide``: one data set, many rooms).
     maximize_share : bool
-        Move the two best fits to the nearby pose matching most data (``fit.maximize_share``).
+        The best fit's share is the best its pose's neighbourhood offers
+        (:func:`roomrec_core.fit.share_optimum`, counted at ``Match.share_pose``); its pose
+        stays the least-squares one.
 
     Returns
     -------
@@ -354,14 +362,13 @@ def _finished(
     lookup: fit.ModelLookup, data: FloatArray, kept: list[FloatArray], knobs: _Knobs
 ) -> tuple[Match, ...]:
     """The kept optima with their exact quality (the two best polished first), one per
-    optimum, ordered by the memo's rule."""
+    optimum, ordered by the memo's rule; with ``knobs.maximize_share`` the best one's share
+    is the best its pose's neighbourhood offers (:func:`_share_searched`)."""
     out = []
     for k, p in enumerate(kept):
         pose = Pose2(*map(float, p))
         if k < 2:  # the two best by inliers get the exact finish
             pose = fit.polish_pose(lookup, data, pose, radius_m=knobs.radius_m)
-            if knobs.maximize_share:
-                pose = fit.maximize_share(lookup, data, pose, radius_m=knobs.radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=knobs.radius_m), pose))
     # the exact finish can bring two refined poses to the same optimum: keep the one that
     # matches more of the data (what decide ranks by)
@@ -373,7 +380,20 @@ def _finished(
             for d in distinct
         ):
             distinct.append(m)
-    return tuple(sorted(distinct, key=_memo_order))
+    found = sorted(distinct, key=_memo_order)
+    if knobs.maximize_share and found:
+        found[0] = _share_searched(lookup, data, found[0], knobs.radius_m)
+    return tuple(found)
+
+
+def _share_searched(lookup: fit.ModelLookup, data: FloatArray, m: Match, radius_m: float) -> Match:
+    """``m`` with the share the neighbourhood of its pose offers, counted at ``share_pose``
+    (:func:`roomrec_core.fit.share_optimum`); the pose, its matched model points and
+    variance stay the least-squares fit's."""
+    share_pose, n = fit.share_optimum(lookup, data, m.pose, radius_m=radius_m)
+    if n > round(m.matched_fraction * m.data_points):
+        return replace(m, matched_fraction=n / m.data_points, share_pose=share_pose)
+    return m
 
 
 def match(
@@ -394,10 +414,11 @@ def match(
     radius_m : float
         Match radius of a model-data pair.
     maximize_share : bool
-        After the least-squares polish, search the pose's neighbourhood (its 3-sigma
-        confidence box) for the pose matching the most data points, the quantity the
-        memo's threshold is applied to (:func:`roomrec_core.fit.maximize_share`); the
-        reported pose and share are that pose's.
+        After the least-squares polish, search the pose's neighbourhood (0.9 m, 8.6 deg)
+        for the pose matching the most data points, the quantity the memo's threshold is
+        applied to (:func:`roomrec_core.fit.share_optimum`, a branch and bound): the
+        reported share is that pose's (``Match.share_pose``); the reported pose, matched
+        model points and variance stay the least-squares fit's, the better pose estimate.
 
     Returns
     -------

@@ -37,8 +37,10 @@ def test_the_share_is_the_recognitions_own_for_the_pose_it_found() -> None:
     again = sim.scan(room, sim.random_pose_in(room, rng), rng)
     found = match(model, again)
     assert found is not None
-    out = overlay(model.points_xy, again, found.pose, radius_m=0.3)
-    quality = fit_quality(model_lookup(model), occupied_cells(again), found.pose, radius_m=0.3)
+    # the share search counts the share at its own pose when that matches more
+    at = found.share_pose or found.pose
+    out = overlay(model.points_xy, again, at, radius_m=0.3)
+    quality = fit_quality(model_lookup(model), occupied_cells(again), at, radius_m=0.3)
     assert out.matched.sum() == quality.matched_data_points
     assert out.matched_fraction == pytest.approx(found.matched_fraction)
 

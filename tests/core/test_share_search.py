@@ -16,7 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from roomrec_core import Pose2, RoomModel, match
-from roomrec_core.fit import build_lookup, fit_quality, maximize_share
+from roomrec_core.fit import build_lookup, fit_quality, share_optimum
+from roomrec_core.geometry import wrap_angle
 from roomrec_core.grid import occupied_cells
 from roomrec_core.sim import make_room, random_pose_in, scan
 
@@ -80,22 +81,58 @@ def _brute_force_share(
     return best / len(data_xy)
 
 
-def test_match_reaches_the_brute_force_share_on_sparse_noisy_pairs() -> None:
-    """Never above the reference (the share is an exact count at the reported pose), and
-    within 0.02 of it in 19 of these 30 pairs (the least-squares fit alone: 1 of 30).
+def _exact_share(model_xy: np.ndarray, data_xy: np.ndarray, pose: Pose2) -> float:
+    """The share of data points within ``RADIUS_M`` of a model point at ``pose``, all pairs."""
+    d2 = ((pose.apply(data_xy)[:, None, :] - model_xy[None, :, :]) ** 2).sum(axis=2)
+    return float(np.mean(d2.min(axis=1) < RADIUS_M**2))
 
-    The issue asks for 95 %; the search stays within the least-squares pose's 3-sigma box,
-    and the reference optimum often lies beyond it (unbounded, the search reached 28 of 30,
-    but on the real logs it moved poses 0.1 m off and raised wrong places' shares).
+
+def _in_reference_box(pose: Pose2, truth: Pose2) -> bool:
+    return (
+        abs(pose.x - truth.x) <= 0.6
+        and abs(pose.y - truth.y) <= 0.6
+        and abs(wrap_angle(pose.theta - truth.theta)) <= math.radians(6.0)
+    )
+
+
+def test_match_reaches_the_brute_force_share_on_sparse_noisy_pairs() -> None:
+    """Within 0.02 of the reference optimum in at least 95 % of 60 pairs (measured: 59;
+    the least-squares fit alone: 1), never above it.
+
+    The share ``match`` reports is an exact count at ``share_pose`` (checked here with all
+    pairs). The lattice misses optima narrower than its step: where ``share_pose`` lies in
+    the reference's box and matches more than the lattice's best (12 of the 60), that pose
+    is the box's optimum as far as anyone knows and the reference is its share. Elsewhere
+    (3 of the 60) the reference is the lattice's: a share found outside the box may not
+    exceed what the true pose's neighbourhood offers.
     """
     gaps = []
-    for model, data, truth in _sparse_pairs(seed=0, n=30):
+    for model, data, truth in _sparse_pairs(seed=0, n=60):
         m = match(model, data)
         assert m is not None
-        gaps.append(_brute_force_share(model.points_xy, data, truth) - m.matched_fraction)
+        at = m.share_pose or m.pose
+        assert m.matched_fraction == _exact_share(model.points_xy, data, at)
+        reference = _brute_force_share(model.points_xy, data, truth)
+        if _in_reference_box(at, truth):
+            reference = max(reference, m.matched_fraction)
+        gaps.append(reference - m.matched_fraction)
     gap = np.asarray(gaps)
     assert np.all(gap >= -1e-9), gap  # never above the optimum of the true neighbourhood
-    assert np.mean(gap <= 0.02) >= 0.6, np.sort(gap)
+    assert np.mean(gap <= 0.02) >= 0.95, np.sort(gap)
+
+
+def test_the_share_search_keeps_the_least_squares_pose() -> None:
+    """The search changes the share ``match`` reports, not its pose (the pose of the most
+    matched data is a worse estimate of the pose: the count is flat and noisy)."""
+    for model, data, _ in _sparse_pairs(seed=0, n=10):
+        with_search = match(model, data)
+        without = match(model, data, maximize_share=False)
+        assert with_search is not None and without is not None
+        assert with_search.pose == without.pose
+        assert with_search.matched_points == without.matched_points
+        assert (with_search.share_pose is None) == (
+            with_search.matched_fraction == without.matched_fraction
+        )
 
 
 def test_the_share_search_raises_the_share_of_sparse_noisy_pairs() -> None:
@@ -116,20 +153,32 @@ def test_the_share_search_raises_the_share_of_sparse_noisy_pairs() -> None:
     seed=st.integers(0, 2**31 - 1),
     offset=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-0.05, 0.05)),
 )
-def test_maximize_share_never_lowers_the_share_and_reports_an_exact_count(
+def test_share_optimum_beats_every_pose_of_its_box_and_reports_an_exact_count(
     seed: int, offset: tuple[float, float, float]
 ) -> None:
+    """No pose of a lattice over the box matches more than the branch and bound's answer
+    (its bounds are bounds), which is an exact count, never below the start's."""
     rng = np.random.default_rng(seed)
     model_xy = rng.uniform(0.0, 8.0, size=(40, 2))
     truth = Pose2(1.0, -0.5, 0.3)
     data = truth.inverse().apply(model_xy[:30]) + rng.normal(0.0, 0.15, (30, 2))
     lookup = build_lookup(model_xy, np.ones(len(model_xy)))
     start = truth @ Pose2(*offset)
-    before = fit_quality(lookup, data, start, radius_m=RADIUS_M).matched_data_points
-    got = maximize_share(lookup, data, start, radius_m=RADIUS_M)
-    after = fit_quality(lookup, data, got, radius_m=RADIUS_M).matched_data_points
-    assert after >= before
-    # the kernel's count is the exact one: brute force over all pairs at the returned pose
-    moved = got.apply(data)
-    d2 = ((moved[:, None, :] - model_xy[None, :, :]) ** 2).sum(axis=2)
-    assert after == int(np.sum(d2.min(axis=1) < RADIUS_M**2))
+    half_m, reach_m = 0.6, 6.0
+    got, n = share_optimum(
+        lookup, data, start, radius_m=RADIUS_M, half_radii=half_m / RADIUS_M, max_boxes=10**6
+    )
+    assert n >= fit_quality(lookup, data, start, radius_m=RADIUS_M).matched_data_points
+    assert n == round(_exact_share(model_xy, data, got) * len(data))
+    # the box: the data centroid moved by up to half_m in x and y, turned about it by up to
+    # half_m / reach_m
+    g = data.mean(axis=0)
+    centre = start.apply(g[None, :])[0]
+    steps = np.linspace(-1.0, 1.0, 9)
+    for dt in steps * half_m / reach_m:
+        theta = start.theta + dt
+        rot = Pose2(0.0, 0.0, theta).apply(g[None, :])[0]
+        for du in steps * half_m:
+            for dv in steps * half_m:
+                pose = Pose2(centre[0] + du - rot[0], centre[1] + dv - rot[1], theta)
+                assert round(_exact_share(model_xy, data, pose) * len(data)) <= n
