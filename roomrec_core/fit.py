@@ -309,6 +309,87 @@ def polish_pose(
     return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
 
 
+SHARE_SEARCH_HALF_STEPS = 2
+SHARE_SEARCH_LEVELS = 5
+SHARE_SEARCH_MAX_MOVES = 6
+# the first step of each search, in match radii: one cell, to reach a neighbouring optimum;
+# a third of it, to climb the optimum the polish is in
+SHARE_SEARCH_FIRST_STEPS = (1.0, 1.0 / 3.0)
+SHARE_SEARCH_CONFIDENCE_Z = 3.0
+
+
+def maximize_share(
+    lookup: ModelLookup,
+    data_xy: FloatArray,
+    pose: Pose2,
+    *,
+    radius_m: float = 0.3,
+    reach_m: float = 6.0,
+    levels: int = SHARE_SEARCH_LEVELS,
+    half_steps: int = SHARE_SEARCH_HALF_STEPS,
+    max_moves: int = SHARE_SEARCH_MAX_MOVES,
+    confidence_z: float = SHARE_SEARCH_CONFIDENCE_Z,
+) -> Pose2:
+    """The pose near ``pose`` that matches the most data points: the memo's quantity.
+
+    Least squares minimizes the distances of the matched pairs, not the number of data
+    points matched, which is what the threshold is applied to; on sparse, noisy data the two
+    optima differ. This is a pattern search (:func:`roomrec_core.kernels.share_search`) over
+    ``(x, y, theta)`` lattices of ``(2 half_steps + 1)^3`` poses around the pose, coarsest
+    first, then halved ``levels - 1`` times: twice from the polished pose, first with steps
+    of one match radius (a neighbouring optimum), then of a third of it (the optimum the
+    polish is in), each rotation step moving a point at ``reach_m`` as far as the
+    translation step; the better end wins. Counts are exact (:func:`fit_quality`'s
+    ``matched_data_points``), ties go to the least sum of squared distances, and the pose
+    only moves to a strictly better one, so the share at the returned pose is never below
+    the share at ``pose``.
+    """
+    x = np.ascontiguousarray(data_xy[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(data_xy[:, 1], dtype=np.float64)
+    start = np.array([pose.x, pose.y, pose.theta])
+    bound_m, bound_rad = pose_confidence(lookup, data_xy, pose, radius_m=radius_m)
+    best, best_n = start, -1
+    for first in SHARE_SEARCH_FIRST_STEPS:
+        scales = first * radius_m * 0.5 ** np.arange(levels)
+        p, n = kernels.share_search(
+            x,
+            y,
+            np.ascontiguousarray(lookup.points_xy[:, 0]),
+            np.ascontiguousarray(lookup.points_xy[:, 1]),
+            (lookup.cell_dist_m.ravel(), lookup.nearest.ravel(), *grid_args(lookup)),
+            start,
+            float(radius_m),
+            scales,
+            scales / reach_m,
+            int(half_steps),
+            int(max_moves),
+            confidence_z * bound_m,
+            confidence_z * bound_rad,
+        )
+        if n > best_n:
+            best, best_n = p, n
+    p = best
+    return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
+
+
+def pose_confidence(
+    lookup: ModelLookup, data_xy: FloatArray, pose: Pose2, *, radius_m: float
+) -> tuple[float, float]:
+    """Standard errors of a least-squares pose, translation (m, per axis) and rotation (rad).
+
+    The residual spread ``sigma`` of the matched pairs over the square root of their number
+    ``n`` for the translation, and over ``sqrt(n)`` times the data's spread about its centroid
+    for the rotation (the textbook errors of a rigid fit with isotropic noise).
+    """
+    q = fit_quality(lookup, data_xy, pose, radius_m=radius_m)
+    if q.matched_model_points < 3 or not math.isfinite(q.variance_m2):
+        return radius_m, radius_m / max(float(np.max(np.hypot(data_xy[:, 0], data_xy[:, 1]))), 1.0)
+    sigma = math.sqrt(q.variance_m2)
+    n = q.matched_model_points
+    spread = float(np.sqrt(np.mean(np.sum((data_xy - data_xy.mean(axis=0)) ** 2, axis=1))))
+    return sigma / math.sqrt(n), sigma / (math.sqrt(n) * max(spread, 1e-3))
+
+
 # the neighbourhood of the share optimum about a pose: three match radii of translation either
 # way (the brute-force reference of tests/core/test_share_search.py spans two about the true
 # pose, and least-squares fits of sparse stereo views land up to one more away) and the rotation
@@ -341,13 +422,12 @@ def share_optimum(
     the best found). The count is exact (:func:`fit_quality`'s ``matched_data_points`` at
     the returned pose) and never below the count at ``pose``.
 
-    Least squares minimizes the distances of the matched pairs, not the number of data
-    points matched, which is what the memo's threshold is applied to; on sparse, noisy data
-    the two optima differ. The count is flat and noisy in the pose, so the pose that
-    maximizes it is a worse estimate of the pose than the least-squares one (measured on the
-    intel pairs of ``bench.core_match``: median error 0.027 -> 0.104 m when ``match``
-    reported it): ``match`` reports this count as the share, at its own pose, and keeps
-    the least-squares pose.
+    The neighbourhood reaches beyond :func:`maximize_share`'s confidence box: on sparse,
+    noisy views the pose matching the most data often lies 0.1-0.4 m from the least-squares
+    one. That pose is a worse estimate of the pose (the count is flat and noisy; on the
+    intel pairs of ``bench.core_match``: median error 0.12 m, against 0.037 m for
+    :func:`maximize_share`'s pose): ``match`` reports this count as the share, at its own
+    pose, and keeps the bounded pose.
     """
     half_m = half_radii * radius_m
     p, n = kernels.share_optimum(

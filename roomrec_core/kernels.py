@@ -790,6 +790,65 @@ def _share_at(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def share_search(
+    x: FloatArray,
+    y: FloatArray,
+    px: FloatArray,
+    py: FloatArray,
+    lookup: tuple[np.ndarray, np.ndarray, float, float, float, int, int],
+    pose: FloatArray,
+    radius_m: float,
+    steps_m: FloatArray,
+    steps_rad: FloatArray,
+    half_steps: int,
+    max_moves: int,
+    bound_m: float,
+    bound_rad: float,
+) -> tuple[FloatArray, int]:
+    """Pattern search for the pose matching the most data points (:func:`_share_at`).
+
+    ``lookup`` is a :class:`~roomrec_core.fit.ModelLookup`'s ``cell_dist_m`` and
+    ``nearest`` (flat) and grid geometry. At each scale ``(steps_m[k], steps_rad[k])``,
+    every pose of the ``(2 half_steps + 1)^3`` lattice around the current one is evaluated;
+    the search moves to the best one (most matched data points, then the least sum of
+    squared distances) while that improves, at most ``max_moves`` times, then goes to the
+    next (finer) scale. Poses farther from ``pose`` than ``bound_m`` in x or y, or
+    ``bound_rad`` in angle, are not considered. Returns the pose (3,), angle not wrapped,
+    and its matched count.
+    """
+    buckets = _bucket_points(px, py, np.array([0, len(px)], dtype=np.int64), radius_m)
+    tx, ty, th = pose[0], pose[1], pose[2]
+    best_n, best_sq = _share_at(x, y, px, py, lookup, buckets, (tx, ty, th), radius_m, 0)
+    for level in range(len(steps_m)):
+        dm, dr = steps_m[level], steps_rad[level]
+        for _ in range(max_moves):
+            cx, cy, ct = tx, ty, th
+            moved = False
+            for a in range(-half_steps, half_steps + 1):
+                for i in range(-half_steps, half_steps + 1):
+                    for j in range(-half_steps, half_steps + 1):
+                        if a == 0 and i == 0 and j == 0:
+                            continue
+                        q = (cx + j * dm, cy + i * dm, ct + a * dr)
+                        if (
+                            abs(q[0] - pose[0]) > bound_m
+                            or abs(q[1] - pose[1]) > bound_m
+                            or abs(q[2] - pose[2]) > bound_rad
+                        ):
+                            continue
+                        n, sq = _share_at(x, y, px, py, lookup, buckets, q, radius_m, best_n)
+                        if n > best_n or (n == best_n and sq < best_sq - 1e-12):
+                            best_n, best_sq = n, sq
+                            tx, ty, th = q
+                            moved = True
+            if not moved:
+                break
+    out = np.empty(3)
+    out[0], out[1], out[2] = tx, ty, th
+    return out, best_n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _share_bound(
     x: FloatArray,
     y: FloatArray,
@@ -884,8 +943,7 @@ def share_optimum(
     u0, v0 = pose[0] + c0 * gx - s0 * gy, pose[1] + s0 * gx + c0 * gy
     best_n, _ = _share_at(rx, ry, px, py, lookup, buckets, (u0, v0, pose[2]), radius_m, 0)
     bu, bv, bt = u0, v0, pose[2]
-    cap = 8 * max_boxes + 1
-    box = np.empty((cap, 5))
+    box = np.empty((256, 5))  # boxes (centre, half-widths), grown as needed
     box[0] = (u0, v0, pose[2], half_m, half_rad)
     heap = [(-n - 1, 0)]
     used, taken = 1, 0
@@ -929,7 +987,9 @@ def share_optimum(
                     if m > best_n:
                         best_n, bu, bv, bt = m, q[0], q[1], q[2]
                     leaf = 1.4143 * a2 + far * b2 <= resolution_m
-                    if not leaf and used < cap and ub > best_n:
+                    if not leaf and ub > best_n:
+                        if used == len(box):
+                            box = np.concatenate((box, np.empty_like(box)))
                         box[used] = (q[0], q[1], q[2], a2, b2)
                         heapq.heappush(heap, (-ub, used))
                         used += 1

@@ -268,9 +268,9 @@ def match_hypotheses(
     data_lines : Lines, optional
         The data's Hough lines when already computed (``decide``: one data set, many rooms).
     maximize_share : bool
-        The best fit's share is the best its pose's neighbourhood offers
-        (:func:`roomrec_core.fit.share_optimum`, counted at ``Match.share_pose``); its pose
-        stays the least-squares one.
+        Move the two best fits to the nearby pose matching most data (``fit.maximize_share``);
+        the best fit's share is the best its pose's wider neighbourhood offers
+        (:func:`roomrec_core.fit.share_optimum`, counted at ``Match.share_pose``).
 
     Returns
     -------
@@ -361,14 +361,17 @@ def _optima(
 def _finished(
     lookup: fit.ModelLookup, data: FloatArray, kept: list[FloatArray], knobs: _Knobs
 ) -> tuple[Match, ...]:
-    """The kept optima with their exact quality (the two best polished first), one per
-    optimum, ordered by the memo's rule; with ``knobs.maximize_share`` the best one's share
-    is the best its pose's neighbourhood offers (:func:`_share_searched`)."""
+    """The kept optima with their exact quality (the two best polished first, and moved to
+    the pose of their confidence box matching the most data with ``knobs.maximize_share``),
+    one per optimum, ordered by the memo's rule; with ``knobs.maximize_share`` the best
+    one's share is the best its pose's neighbourhood offers (:func:`_share_searched`)."""
     out = []
     for k, p in enumerate(kept):
         pose = Pose2(*map(float, p))
         if k < 2:  # the two best by inliers get the exact finish
             pose = fit.polish_pose(lookup, data, pose, radius_m=knobs.radius_m)
+            if knobs.maximize_share:
+                pose = fit.maximize_share(lookup, data, pose, radius_m=knobs.radius_m)
         out.append(_to_match(fit.fit_quality(lookup, data, pose, radius_m=knobs.radius_m), pose))
     # the exact finish can bring two refined poses to the same optimum: keep the one that
     # matches more of the data (what decide ranks by)
@@ -389,7 +392,7 @@ def _finished(
 def _share_searched(lookup: fit.ModelLookup, data: FloatArray, m: Match, radius_m: float) -> Match:
     """``m`` with the share the neighbourhood of its pose offers, counted at ``share_pose``
     (:func:`roomrec_core.fit.share_optimum`); the pose, its matched model points and
-    variance stay the least-squares fit's."""
+    variance stay ``m``'s."""
     share_pose, n = fit.share_optimum(lookup, data, m.pose, radius_m=radius_m)
     if n > round(m.matched_fraction * m.data_points):
         return replace(m, matched_fraction=n / m.data_points, share_pose=share_pose)
@@ -414,11 +417,14 @@ def match(
     radius_m : float
         Match radius of a model-data pair.
     maximize_share : bool
-        After the least-squares polish, search the pose's neighbourhood (0.9 m, 8.6 deg)
-        for the pose matching the most data points, the quantity the memo's threshold is
-        applied to (:func:`roomrec_core.fit.share_optimum`, a branch and bound): the
-        reported share is that pose's (``Match.share_pose``); the reported pose, matched
-        model points and variance stay the least-squares fit's, the better pose estimate.
+        After the least-squares polish, move the pose within its 3-sigma confidence box to
+        the pose matching the most data points, the quantity the memo's threshold is
+        applied to (:func:`roomrec_core.fit.maximize_share`); then search the wider
+        neighbourhood of that pose (0.9 m, 8.6 deg) for the most matched data points
+        (:func:`roomrec_core.fit.share_optimum`, a branch and bound): the reported share is
+        the count there, at ``Match.share_pose``; the reported pose, matched model points
+        and variance stay the bounded pose's, the better pose estimate. A merge at the
+        pose is better decided on the share at the pose itself.
 
     Returns
     -------

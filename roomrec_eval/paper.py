@@ -38,17 +38,19 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from roomrec_core.fit import fit_quality, model_lookup
 from roomrec_core.geometry import FloatArray, Pose2
 from roomrec_core.grid import occupied_cells
 from roomrec_core.model import RoomModel, merge_scan, prune
 from roomrec_core.recognize import (
     DEFAULT_RECOGNITION,
     Decision,
+    Match,
     RecognitionConfig,
     decide,
     match,
@@ -390,6 +392,8 @@ class _Trial:
             left = []
             for j in pending:
                 m = match(model, self.scans[j])
+                if m is not None:
+                    m = _share_at_its_pose(model, m, self.scans[j])
                 if m is not None and self.setup.viewpoints:
                     cells = occupied_cells(self.scans[j], cell_size_m=model.cell_size_m)
                     m = viewpoint_scored(model, m, cells, radius_m=DEFAULT_RECOGNITION.radius_m)
@@ -650,6 +654,18 @@ def add_parser(sub: Any) -> None:
         help="models know where their data sets were taken: shares over what each side saw",
     )
     p.set_defaults(func=run)
+
+
+def _share_at_its_pose(model: RoomModel, found: Match, points_xy: FloatArray) -> Match:
+    """``found`` with the share it has at its own pose: a merge at that pose is decided on
+    what the data matches there, not on the best share of the pose's neighbourhood
+    (``Match.share_pose``, which raises wrong fits' shares too: with it the weighted models
+    of ``--noise stereo`` took 2 wrong-pose recognitions)."""
+    if found.share_pose is None:
+        return found
+    cells = occupied_cells(points_xy, cell_size_m=model.cell_size_m)
+    q = fit_quality(model_lookup(model), cells, found.pose, radius_m=DEFAULT_RECOGNITION.radius_m)
+    return replace(found, matched_fraction=q.matched_fraction, share_pose=None)
 
 
 def _decide_maximizing(

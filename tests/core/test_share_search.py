@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from roomrec_core import Pose2, RoomModel, match
-from roomrec_core.fit import build_lookup, fit_quality, share_optimum
+from roomrec_core.fit import build_lookup, fit_quality, maximize_share, model_lookup, share_optimum
 from roomrec_core.geometry import wrap_angle
 from roomrec_core.grid import occupied_cells
 from roomrec_core.sim import make_room, random_pose_in, scan
@@ -96,12 +96,12 @@ def _in_reference_box(pose: Pose2, truth: Pose2) -> bool:
 
 
 def test_match_reaches_the_brute_force_share_on_sparse_noisy_pairs() -> None:
-    """Within 0.02 of the reference optimum in at least 95 % of 60 pairs (measured: 59;
-    the least-squares fit alone: 1), never above it.
+    """Within 0.02 of the reference optimum in at least 95 % of 60 pairs (measured: 57, the
+    bar; 58 of 60 pairs of seed 1; the least-squares fit alone: 1), never above it.
 
     The share ``match`` reports is an exact count at ``share_pose`` (checked here with all
     pairs). The lattice misses optima narrower than its step: where ``share_pose`` lies in
-    the reference's box and matches more than the lattice's best (12 of the 60), that pose
+    the reference's box and matches more than the lattice's best (9 of the 60), that pose
     is the box's optimum as far as anyone knows and the reference is its share. Elsewhere
     (3 of the 60) the reference is the lattice's: a share found outside the box may not
     exceed what the true pose's neighbourhood offers.
@@ -121,18 +121,19 @@ def test_match_reaches_the_brute_force_share_on_sparse_noisy_pairs() -> None:
     assert np.mean(gap <= 0.02) >= 0.95, np.sort(gap)
 
 
-def test_the_share_search_keeps_the_least_squares_pose() -> None:
-    """The search changes the share ``match`` reports, not its pose (the pose of the most
-    matched data is a worse estimate of the pose: the count is flat and noisy)."""
+def test_the_share_is_counted_at_share_pose_and_the_pose_keeps_its_own_quality() -> None:
+    """The search reports the neighbourhood's share at ``share_pose``, not at the pose (the
+    pose of the most matched data is a worse estimate of the pose: the count is flat and
+    noisy); the matched model points and variance are the pose's."""
     for model, data, _ in _sparse_pairs(seed=0, n=10):
-        with_search = match(model, data)
-        without = match(model, data, maximize_share=False)
-        assert with_search is not None and without is not None
-        assert with_search.pose == without.pose
-        assert with_search.matched_points == without.matched_points
-        assert (with_search.share_pose is None) == (
-            with_search.matched_fraction == without.matched_fraction
-        )
+        m = match(model, data)
+        assert m is not None
+        q = fit_quality(model_lookup(model), data, m.pose, radius_m=RADIUS_M)
+        assert (m.matched_points, m.variance) == (q.matched_model_points, q.variance_m2)
+        if m.share_pose is None:
+            assert m.matched_fraction == q.matched_fraction
+        else:
+            assert m.matched_fraction > q.matched_fraction
 
 
 def test_the_share_search_raises_the_share_of_sparse_noisy_pairs() -> None:
@@ -182,3 +183,27 @@ def test_share_optimum_beats_every_pose_of_its_box_and_reports_an_exact_count(
             for dv in steps * half_m:
                 pose = Pose2(centre[0] + du - rot[0], centre[1] + dv - rot[1], theta)
                 assert round(_exact_share(model_xy, data, pose) * len(data)) <= n
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    offset=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-0.05, 0.05)),
+)
+def test_maximize_share_never_lowers_the_share_and_reports_an_exact_count(
+    seed: int, offset: tuple[float, float, float]
+) -> None:
+    rng = np.random.default_rng(seed)
+    model_xy = rng.uniform(0.0, 8.0, size=(40, 2))
+    truth = Pose2(1.0, -0.5, 0.3)
+    data = truth.inverse().apply(model_xy[:30]) + rng.normal(0.0, 0.15, (30, 2))
+    lookup = build_lookup(model_xy, np.ones(len(model_xy)))
+    start = truth @ Pose2(*offset)
+    before = fit_quality(lookup, data, start, radius_m=RADIUS_M).matched_data_points
+    got = maximize_share(lookup, data, start, radius_m=RADIUS_M)
+    after = fit_quality(lookup, data, got, radius_m=RADIUS_M).matched_data_points
+    assert after >= before
+    # the kernel's count is the exact one: brute force over all pairs at the returned pose
+    moved = got.apply(data)
+    d2 = ((moved[:, None, :] - model_xy[None, :, :]) ** 2).sum(axis=2)
+    assert after == int(np.sum(d2.min(axis=1) < RADIUS_M**2))
