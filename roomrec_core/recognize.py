@@ -268,9 +268,7 @@ def match_hypotheses(
     data_lines : Lines, optional
         The data's Hough lines when already computed (``decide``: one data set, many rooms).
     maximize_share : bool
-        Move the two best fits to the nearby pose matching most data (``fit.maximize_share``);
-        the best fit's share is the best its pose's wider neighbourhood offers
-        (:func:`roomrec_core.fit.share_optimum`, counted at ``Match.share_pose``).
+        The share searches of :func:`match` (the two best fits moved, the best one's share).
 
     Returns
     -------
