@@ -390,6 +390,63 @@ def pose_confidence(
     return sigma / math.sqrt(n), sigma / (math.sqrt(n) * max(spread, 1e-3))
 
 
+# the neighbourhood of the share optimum about a pose: three match radii of translation either
+# way (the brute-force reference of tests/core/test_share_search.py spans two about the true
+# pose, and least-squares fits of sparse stereo views land up to one more away) and the rotation
+# that moves a point at 6 m as far; boxes moving no point more than a thirtieth of a radius
+# are not halved; at most 1000 boxes halved (about 8 ms on a 110-cell view)
+SHARE_OPTIMUM_RADII = 3.0
+SHARE_OPTIMUM_RESOLUTION_RADII = 1.0 / 30.0
+SHARE_OPTIMUM_MAX_BOXES = 1000
+
+
+def share_optimum(
+    lookup: ModelLookup,
+    data_xy: FloatArray,
+    pose: Pose2,
+    *,
+    radius_m: float = 0.3,
+    reach_m: float = 6.0,
+    half_radii: float = SHARE_OPTIMUM_RADII,
+    resolution_radii: float = SHARE_OPTIMUM_RESOLUTION_RADII,
+    max_boxes: int = SHARE_OPTIMUM_MAX_BOXES,
+) -> tuple[Pose2, int]:
+    """The pose of the neighbourhood of ``pose`` matching the most data points, and that count.
+
+    The neighbourhood is ``half_radii`` match radii of translation of the data's centroid
+    either way and as much rotation about it as moves a point at ``reach_m`` that far. A
+    branch and bound (:func:`roomrec_core.kernels.share_optimum`): boxes of poses are
+    bounded by the data points their poses could bring within the radius, best first, and
+    halved until none can beat the best count found, or down to boxes that move no point
+    more than ``resolution_radii`` radii; at most ``max_boxes`` are split (the count is then
+    the best found). The count is exact (:func:`fit_quality`'s ``matched_data_points`` at
+    the returned pose) and never below the count at ``pose``.
+
+    The neighbourhood reaches beyond :func:`maximize_share`'s confidence box: on sparse,
+    noisy views the pose matching the most data often lies 0.1-0.4 m from the least-squares
+    one. That pose is a worse estimate of the pose (the count is flat and noisy; on the
+    intel pairs of ``bench.core_match``: median error 0.12 m, against 0.037 m for
+    :func:`maximize_share`'s pose): ``match`` reports this count as the share, at its own
+    pose, and keeps the bounded pose.
+    """
+    half_m = half_radii * radius_m
+    p, n = kernels.share_optimum(
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(lookup.points_xy[:, 0]),
+        np.ascontiguousarray(lookup.points_xy[:, 1]),
+        (lookup.cell_dist_m.ravel(), lookup.nearest.ravel(), *grid_args(lookup)),
+        np.array([pose.x, pose.y, pose.theta]),
+        float(radius_m),
+        float(lookup.reach_m),
+        float(half_m),
+        float(half_m / reach_m),
+        float(resolution_radii * radius_m),
+        int(max_boxes),
+    )
+    return Pose2(float(p[0]), float(p[1]), wrap_angle(float(p[2]))), int(n)
+
+
 @dataclass(frozen=True)
 class FitQuality:
     """The memo's quality of one fit.

@@ -142,6 +142,14 @@ class Match:
         When the share is viewpoint-aware: the memo's share of the same fit, over all
         ``data_points`` (what the same-place test's overlap is comparable with); ``None``
         when ``matched_fraction`` is that share.
+    share_pose : Pose2 or None
+        When the share search found more matched data near ``pose`` than at it
+        (:func:`match`'s ``maximize_share``): the pose at which ``matched_fraction`` is
+        counted. ``pose`` stays the better pose estimate and ``matched_points`` and
+        ``variance`` are its. ``None``: the share is counted at ``pose``.
+    pose_fraction : float or None
+        With ``share_pose``: the share counted at ``pose`` itself (what a merge at ``pose``
+        rests on, :meth:`at_pose`).
     """
 
     pose: Pose2
@@ -151,6 +159,18 @@ class Match:
     variance: float
     comparable_points: int | None = None
     memo_fraction: float | None = None
+    share_pose: Pose2 | None = None
+    pose_fraction: float | None = None
+
+    def at_pose(self) -> Match:
+        """This fit with the share counted at ``pose`` (itself when it is): a merge at
+        ``pose`` is decided on what the data matches there, not on the best share of the
+        pose's neighbourhood, which raises wrong fits' shares too."""
+        if self.share_pose is None or self.pose_fraction is None:
+            return self
+        return replace(
+            self, matched_fraction=self.pose_fraction, share_pose=None, pose_fraction=None
+        )
 
 
 @dataclass(frozen=True)
@@ -267,7 +287,7 @@ def match_hypotheses(
     data_lines : Lines, optional
         The data's Hough lines when already computed (``decide``: one data set, many rooms).
     maximize_share : bool
-        Move the two best fits to the nearby pose matching most data (``fit.maximize_share``).
+        The share searches of :func:`match` (the two best fits moved, the best one's share).
 
     Returns
     -------
@@ -358,8 +378,10 @@ def _optima(
 def _finished(
     lookup: fit.ModelLookup, data: FloatArray, kept: list[FloatArray], knobs: _Knobs
 ) -> tuple[Match, ...]:
-    """The kept optima with their exact quality (the two best polished first), one per
-    optimum, ordered by the memo's rule."""
+    """The kept optima with their exact quality (the two best polished first, and moved to
+    the pose of their confidence box matching the most data with ``knobs.maximize_share``),
+    one per optimum, ordered by the memo's rule; with ``knobs.maximize_share`` the best
+    one's share is the best its pose's neighbourhood offers (:func:`_share_searched`)."""
     out = []
     for k, p in enumerate(kept):
         pose = Pose2(*map(float, p))
@@ -378,7 +400,25 @@ def _finished(
             for d in distinct
         ):
             distinct.append(m)
-    return tuple(sorted(distinct, key=_memo_order))
+    found = sorted(distinct, key=_memo_order)
+    if knobs.maximize_share and found:
+        found[0] = _share_searched(lookup, data, found[0], knobs.radius_m)
+    return tuple(found)
+
+
+def _share_searched(lookup: fit.ModelLookup, data: FloatArray, m: Match, radius_m: float) -> Match:
+    """``m`` with the share the neighbourhood of its pose offers, counted at ``share_pose``
+    (:func:`roomrec_core.fit.share_optimum`); the pose, its matched model points and
+    variance stay ``m``'s."""
+    share_pose, n = fit.share_optimum(lookup, data, m.pose, radius_m=radius_m)
+    if n > round(m.matched_fraction * m.data_points):
+        return replace(
+            m,
+            matched_fraction=n / m.data_points,
+            share_pose=share_pose,
+            pose_fraction=m.matched_fraction,
+        )
+    return m
 
 
 def match(
@@ -399,10 +439,14 @@ def match(
     radius_m : float
         Match radius of a model-data pair.
     maximize_share : bool
-        After the least-squares polish, search the pose's neighbourhood (its 3-sigma
-        confidence box) for the pose matching the most data points, the quantity the
-        memo's threshold is applied to (:func:`roomrec_core.fit.maximize_share`); the
-        reported pose and share are that pose's.
+        After the least-squares polish, move the pose within its 3-sigma confidence box to
+        the pose matching the most data points, the quantity the memo's threshold is
+        applied to (:func:`roomrec_core.fit.maximize_share`); then search the wider
+        neighbourhood of that pose (0.9 m, 8.6 deg) for the most matched data points
+        (:func:`roomrec_core.fit.share_optimum`, a branch and bound): the reported share is
+        the count there, at ``Match.share_pose``; the reported pose, matched model points
+        and variance stay the bounded pose's, the better pose estimate. A merge at the
+        pose is better decided on the share at the pose itself.
 
     Returns
     -------

@@ -402,6 +402,8 @@ class _Trial:
             left = []
             for j in pending:
                 m = match(model, self.scans[j])
+                if m is not None:
+                    m = m.at_pose()  # merged at its pose: the share there decides
                 if m is not None and self.setup.knows_viewpoints:
                     cells = occupied_cells(self.scans[j], cell_size_m=model.cell_size_m)
                     m = viewpoint_scored(model, m, cells, radius_m=DEFAULT_RECOGNITION.radius_m)

@@ -325,7 +325,8 @@ class Pipeline:
         t = time.perf_counter()
         m = None
         if len(occupied_cells(points)):
-            m = self.workers.match(state.model, points, radius_m=self.settings.match_radius_m)
+            found = self.workers.match(state.model, points, radius_m=self.settings.match_radius_m)
+            m = None if found is None else found.at_pose()  # merged at its pose: gated there
         timings["recognize_ms"] = (time.perf_counter() - t) * 1000.0
         self.metrics.recognition_seconds.observe(time.perf_counter() - t)
         if m is None or m.matched_fraction < self.settings.extend_min_fraction:
