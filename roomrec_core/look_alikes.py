@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -48,7 +48,7 @@ from roomrec_core.recognize import (
     match_hypotheses,
     told_apart,
 )
-from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
+from roomrec_core.same_place import LookAlike, RoomMap, SamePlace, same_place_at
 from roomrec_core.tracking import EdgeTransform, neighbours
 
 
@@ -90,7 +90,7 @@ def find_look_alikes(
     """
     if not 0.0 < min_overlap <= 1.0:
         raise ValueError(f"min_overlap must be in (0, 1], got {min_overlap}")
-    known = _Known(building_from_room or {}, map_of)
+    known = RoomMap(building_from_room or {}, map_of)
     found: dict[int, list[LookAlike]] = {}
     same_place = partial(
         same_place_at, threshold=threshold, min_view_agreement=min_view_agreement, radius_m=radius_m
@@ -110,20 +110,6 @@ def find_look_alikes(
     return {
         a: tuple(sorted(kept, key=lambda k: (-k.overlap, k.room_id))) for a, kept in found.items()
     }
-
-
-@dataclass(frozen=True)
-class _Known:
-    """The rooms the map relates: their frames, and which connected map each is in."""
-
-    building_from_room: Mapping[int, Pose2]
-    map_of: Mapping[int, int] | None
-
-    def related(self, a: int, b: int) -> bool:
-        known = self.building_from_room
-        if a not in known or b not in known:
-            return False
-        return self.map_of is None or self.map_of.get(a) == self.map_of.get(b)
 
 
 def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[int, int]]:
@@ -147,7 +133,7 @@ def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[i
     return frames, map_of
 
 
-def _same(a: int, b: int, a_from_b: Pose2, known: _Known, tol: tuple[float, float]) -> bool:
+def _same(a: int, b: int, a_from_b: Pose2, known: RoomMap, tol: tuple[float, float]) -> bool:
     """Whether the map says the fit is the same place: a room and itself at the identity, or
     two rooms it relates at its transform."""
     if a == b:
@@ -207,7 +193,7 @@ def overrule_same_place(
     """
     if decision.outcome != "recognized" or decision.match is None or decision.room_id is None:
         return decision
-    known = _Known(building_from_room, map_of)
+    known = RoomMap(building_from_room, map_of)
     frames = known.building_from_room
     apart = [
         p

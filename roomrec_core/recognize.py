@@ -52,7 +52,7 @@ from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
 from roomrec_core.grid import occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
-from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
+from roomrec_core.same_place import LookAlike, RoomMap, SamePlace, same_place_at
 
 MIN_COMPARABLE_SHARE = 0.5
 """Least number of comparable points on each side, as a share of the data's points, for the
@@ -465,6 +465,7 @@ def decide(
     same_place_view_agreement: float = DEFAULT_RECOGNITION.same_place_view_agreement,
     config: RecognitionConfig | None = None,
     look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
+    room_map: RoomMap | None = None,
 ) -> Decision:
     """Recognize the data among ``candidates`` (room id -> model); the steps are in the
     module docstring.
@@ -482,6 +483,9 @@ same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
         Every knob at once, the separate arguments left at their defaults (else ``TypeError``).
     look_alikes : mapping of int to sequence of LookAlike, optional
         Each room's known look-alikes (step 5); those not among ``candidates`` are ignored.
+    room_map : RoomMap, optional
+        The map's frames of the rooms it relates: it says whether fits of two such rooms are
+        one place (steps 4 and 5), and, with ``look_alikes``, which places look alike (step 6).
 
     Returns
     -------
@@ -508,7 +512,14 @@ same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
         ids = prerank(candidates, data, keep=config.prerank_keep)
     # 2. all distinct fits of every kept room; 3 and 4: judge them
     hyps = _all_fits(candidates, ids, data, cell, config)
-    return _judge(hyps, models=candidates, data=data, config=config, look_alikes=look_alikes)
+    return _judge(
+        hyps,
+        models=candidates,
+        data=data,
+        config=config,
+        look_alikes=look_alikes,
+        room_map=room_map,
+    )
 
 
 def _all_fits(
@@ -722,8 +733,9 @@ def _judge(
     data: FloatArray,
     config: RecognitionConfig,
     look_alikes: Mapping[int, Sequence[LookAlike]] | None = None,
+    room_map: RoomMap | None = None,
 ) -> Decision:
-    """Steps 3 to 5 of :func:`decide` on the collected fits."""
+    """Steps 3 to 6 of :func:`decide` on the collected fits."""
     if not hyps:
         return Decision("unrecognized", None, None)
     hyps.sort(key=lambda h: (-h.match.matched_fraction, -h.match.matched_points, h.match.variance))
@@ -738,10 +750,13 @@ def _judge(
     if best.match.matched_fraction < config.threshold:
         return Decision("unrecognized", None, None, ranked, fits=fits)
 
-    # 4. is it pinned down? 5. is it told apart from its known look-alikes?
-    rivals, same = _rivals(hyps, models=models, data=data, config=config)
+    # 4. is it pinned down? 5. is it told apart from its known look-alikes? 6. and places?
+    rivals, same = _rivals(hyps, models=models, data=data, config=config, room_map=room_map)
     if not rivals and look_alikes:
-        rivals = _look_alike_rivals(best, look_alikes.get(best.room_id, ()), models, data, config)
+        alikes = look_alikes.get(best.room_id, ())
+        rivals = _look_alike_rivals(best, alikes, models, data, config, room_map)
+    if not rivals and look_alikes and room_map is not None:
+        rivals = _look_alike_places(hyps, look_alikes, len(data), config, room_map)
     if rivals:
         # where the hypotheses predict different features, anywhere in the models, mapped
         # into the data frame (the robot may have to move to look)
@@ -822,10 +837,12 @@ def _rivals(
     models: Mapping[int, RoomModel],
     data: FloatArray,
     config: RecognitionConfig,
+    room_map: RoomMap | None = None,
 ) -> tuple[list[_Hypothesis], tuple[SamePlace, ...]]:
     """Step 4 of :func:`decide`: the fits as good as the best one, ``hyps[0]`` (``hyps``
     sorted best first), that are not the same place, and the best fit slid along a corridor
-    when it scores nearly as well; with the other rooms' fits found to be the same place."""
+    when it scores nearly as well; with the other rooms' fits found to be the same place. For
+    two rooms ``room_map`` relates, the map says whether a fit is the winner's place."""
     best = hyps[0]
     rivals = []
     same: dict[int, SamePlace] = {}
@@ -838,6 +855,9 @@ def _rivals(
             dt, dr = h.match.pose.distance_to(best.match.pose)
             if dt <= config.same_pose_m and dr <= config.same_pose_rad:
                 continue
+        elif room_map is not None and room_map.related(best.room_id, h.room_id):
+            if _one_place(room_map, best, h, config):
+                continue  # the map says it is the winner's place
         elif (pair := _same_place(best, h, models, config, len(data))) is not None:
             same.setdefault(h.room_id, pair)
             continue
@@ -862,13 +882,15 @@ def _look_alike_rivals(
     models: Mapping[int, RoomModel],
     data: FloatArray,
     config: RecognitionConfig,
+    room_map: RoomMap | None = None,
 ) -> list[_Hypothesis]:
     """Step 5 of :func:`decide`: the known look-alikes of the winner the data cannot tell
     from it.
 
     Each look-alike puts the data at the winner's pose carried into its own frame, settled
     by least squares (one settled back onto the winner's own fit, or onto its place by the
-    same-place test of step 4, is no alternative). Of the data cells one fit matches and the
+    same-place test of step 4, or by ``room_map`` for two rooms it relates, is no
+    alternative). Of the data cells one fit matches and the
     other does not (the discriminating places the data saw), the winner's must outnumber the
     look-alike's by ``rival_z`` standard errors of a sign test (``n_win - n_other >= z
     sqrt(n_win + n_other)``); a look-alike that is not told apart, and that fits the data
@@ -895,10 +917,101 @@ def _look_alike_rivals(
             continue  # not a recognition by the memo's rule: no alternative
         view = _predicted_view(other, pose, data, 2 * win_model.cell_size_m)
         h = _Hypothesis(alike.room_id, _to_match(q, pose), view)
-        if alike.room_id != best.room_id and _same_place(best, h, models, config) is not None:
+        if alike.room_id != best.room_id and _settled_onto(best, h, models, config, room_map):
             continue  # the data settled it onto the winner's place (the record was a slide)
         out.append(h)
     return out
+
+
+def _one_place(
+    room_map: RoomMap, a: _Hypothesis, b: _Hypothesis, config: RecognitionConfig
+) -> bool:
+    """Whether the map puts the data of fits ``a`` and ``b`` (of rooms it relates) at one place."""
+    return room_map.one_place(
+        a.room_id, a.match.pose, b.room_id, b.match.pose, config.same_pose_m, config.same_pose_rad
+    )
+
+
+def _settled_onto(
+    best: _Hypothesis,
+    h: _Hypothesis,
+    models: Mapping[int, RoomModel],
+    config: RecognitionConfig,
+    room_map: RoomMap | None,
+) -> bool:
+    """Whether the fit ``h`` of another room is the winner's place: the map's word for two rooms
+    it relates, else the same-place test of step 4."""
+    if room_map is not None and room_map.related(best.room_id, h.room_id):
+        return _one_place(room_map, best, h, config)
+    return _same_place(best, h, models, config) is not None
+
+
+def _look_alike_places(
+    hyps: list[_Hypothesis],
+    look_alikes: Mapping[int, Sequence[LookAlike]],
+    n_cells: int,
+    config: RecognitionConfig,
+    room_map: RoomMap,
+) -> list[_Hypothesis]:
+    """Step 6 of :func:`decide`: the places of the map known to look like the winner's that the
+    data fits about as well.
+
+    The map groups the fits (``hyps``, best first) by the place they put the data at. A place
+    other than the winner's with a fit above ``threshold`` looks like it when a known look-alike
+    (``look_alikes``) relates a room of the winner's place to a room of that place at the
+    transform their fits imply (within twice ``same_pose_m`` / ``same_pose_rad``: each fit
+    within that of its optimum). Both shares are then estimates of how well the data fits one
+    of two places known to look alike: the winner's must exceed the other's by ``rival_z``
+    standard errors of the difference (``sqrt(p (1 - p) / N + q (1 - q) / N)``), not only of
+    its own share as the plain margin of step 4 asks of a place nothing is known about.
+    """
+    best = hyps[0]
+    share = best.match.matched_fraction
+    mine = [h for h in hyps if _at(room_map, best, h, config)]
+    out = []
+    for h in hyps:
+        other = h.match.matched_fraction
+        if other < config.threshold:
+            break
+        if not room_map.related(best.room_id, h.room_id) or _at(room_map, best, h, config):
+            continue
+        spread = max(share * (1.0 - share), 0.01) + max(other * (1.0 - other), 0.01)
+        if share - other >= config.rival_z * math.sqrt(spread / max(n_cells, 1)):
+            continue  # told apart
+        place = [g for g in hyps if _at(room_map, h, g, config)]
+        if _alike(mine, place, look_alikes, config):
+            out.append(h)
+            break
+    return out
+
+
+def _at(room_map: RoomMap, ref: _Hypothesis, h: _Hypothesis, config: RecognitionConfig) -> bool:
+    """Whether fit ``h`` puts the data at the place of the map where ``ref`` puts it."""
+    if h.room_id == ref.room_id:
+        return h.match.pose.within(ref.match.pose, config.same_pose_m, config.same_pose_rad)
+    return room_map.related(ref.room_id, h.room_id) and _one_place(room_map, ref, h, config)
+
+
+def _alike(
+    mine: Sequence[_Hypothesis],
+    place: Sequence[_Hypothesis],
+    look_alikes: Mapping[int, Sequence[LookAlike]],
+    config: RecognitionConfig,
+) -> bool:
+    """Whether a known look-alike relates a fit in ``mine`` to one in ``place`` at the
+    transform the two fits imply (within twice ``same_pose_m`` / ``same_pose_rad``)."""
+    rooms = {g.room_id for g in place}
+    for a in mine:
+        for alike in look_alikes.get(a.room_id, ()):
+            if alike.room_id not in rooms:
+                continue
+            for b in place:
+                implied = a.match.pose @ b.match.pose.inverse()
+                if b.room_id == alike.room_id and alike.room_from_other.within(
+                    implied, 2.0 * config.same_pose_m, 2.0 * config.same_pose_rad
+                ):
+                    return True
+    return False
 
 
 def cells_hit(model: RoomModel, pose: Pose2, data: FloatArray, radius_m: float) -> np.ndarray:

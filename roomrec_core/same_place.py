@@ -15,11 +15,16 @@ Models that overlap but are not the same place are *look-alikes* (:class:`LookAl
 corridor arm that looks like the opposite arm turned round, a room that fits itself turned
 180 degrees. :mod:`roomrec_core.look_alikes` finds them in advance; ``decide`` then asks a lost
 query to tell a room from its look-alikes.
+
+Where a robot's map relates two rooms (:class:`RoomMap`: the rooms of one connected map in one
+frame) it settles the question without a test: two fits are the same place when they put the
+data at the same place of the map.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,3 +163,35 @@ class SamePlace:
     room_id: int
     other_id: int
     room_from_other: Pose2
+
+
+@dataclass(frozen=True)
+class RoomMap:
+    """What a robot's map says about its rooms.
+
+    Attributes
+    ----------
+    building_from_room : mapping of int to Pose2
+        The rooms the map relates, each in the frame of its connected map
+        (:func:`roomrec_core.look_alikes.map_frames`).
+    map_of : mapping of int to int or None
+        Which connected map each room is in; ``None``: all in one.
+    """
+
+    building_from_room: Mapping[int, Pose2]
+    map_of: Mapping[int, int] | None = None
+
+    def related(self, a: int, b: int) -> bool:
+        """Whether the map relates rooms ``a`` and ``b`` (both in it, in one connected map)."""
+        known = self.building_from_room
+        if a not in known or b not in known:
+            return False
+        return self.map_of is None or self.map_of.get(a) == self.map_of.get(b)
+
+    def one_place(
+        self, a: int, a_from_data: Pose2, b: int, b_from_data: Pose2, max_m: float, max_rad: float
+    ) -> bool:
+        """Whether fits of one data set to rooms ``a`` and ``b`` (which the map must relate)
+        put the data at one place of the map: within ``max_m`` / ``max_rad``."""
+        frames = self.building_from_room
+        return (frames[a] @ a_from_data).within(frames[b] @ b_from_data, max_m, max_rad)

@@ -41,6 +41,7 @@ from roomrec_core import RoomModel, decide
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.geometry import Pose2
 from roomrec_core.look_alikes import find_look_alikes
+from roomrec_core.same_place import RoomMap
 from roomrec_eval.truth import (
     COVERS_PLACE,
     TRUE_MATCH_COVERAGE,
@@ -224,6 +225,7 @@ def evaluate(
     if look_alikes:
         world_from_model = {v.index: v.world_from_scan for v in model_views}
         options["look_alikes"] = find_look_alikes(models, building_from_room=world_from_model)
+        options["room_map"] = RoomMap(world_from_model)
 
     results = []
     t0 = time.perf_counter()
