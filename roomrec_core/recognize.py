@@ -34,6 +34,14 @@ two fits matches (the discriminating places the data saw), those matching the wi
 outnumber the others by ``rival_z`` standard errors of a sign test, else, when the look-alike
 itself fits the data above ``threshold``, the answer is ``ambiguous`` with the places where the
 two differ.
+
+With the robot's map (``room_map``, :class:`roomrec_core.same_place.RoomMap`), the map settles
+whether fits of two rooms it relates are one place (they put the data at one place of the map,
+within ``same_pose_m`` / ``same_pose_rad``), in steps 4 and 5, instead of the tests above; and
+(6) a place of the map known to look like the winner's (a look-alike relates a room of the one
+to a room of the other at the transform their fits imply) whose best fit reaches ``threshold``
+must be beaten by ``rival_z`` standard errors of the difference of the two shares, else the
+answer is ``ambiguous``.
 """
 
 from __future__ import annotations

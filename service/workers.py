@@ -33,7 +33,7 @@ from roomrec_core import (
     tracking,
 )
 from roomrec_core.look_alikes import map_frames, overrule_same_place
-from roomrec_core.same_place import LookAlike
+from roomrec_core.same_place import LookAlike, RoomMap
 from roomrec_core.stereo import Camera, StereoView
 
 log = logging.getLogger("roomrec.workers")
@@ -78,10 +78,17 @@ def _decide_on_map(
     look_alikes: Mapping[int, Sequence[LookAlike]] | None,
     edges: tuple[tracking.EdgeTransform, ...],
 ) -> Decision:
-    """``decide``, then the map's overrule of its same-place pairs (in the pool: both fit)."""
-    decision = roomrec_core.decide(models, points_xy, config=config, look_alikes=look_alikes)
-    if edges and decision.same_place:
-        frames, map_of = map_frames(edges)
+    """``decide`` knowing the map the ``edges`` make (which fits of two rooms it relates are
+    one place, which places look alike), then the map's overrule of any same-place pair left
+    (none of two rooms it relates: kept for the pairs of models decided without it)."""
+    room_map = None
+    if edges:
+        room_map = RoomMap(*map_frames(edges))
+    decision = roomrec_core.decide(
+        models, points_xy, config=config, look_alikes=look_alikes, room_map=room_map
+    )
+    if room_map is not None and decision.same_place:
+        frames, map_of = room_map.building_from_room, room_map.map_of
         decision = overrule_same_place(decision, points_xy, models, frames, map_of, config)
     return decision
 

@@ -1,5 +1,6 @@
 """Same place or only alike: the duplicate test at a transform, look-alikes found in advance,
-and decide's step 5 (a lost query must tell its room from the room's known look-alikes)."""
+decide's step 5 (a lost query must tell its room from the room's known look-alikes), and
+decide with the map (steps 4 to 6)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 
 from roomrec_core import Pose2, RoomModel, decide
 from roomrec_core.look_alikes import find_look_alikes, map_frames, overrule_same_place
-from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
+from roomrec_core.same_place import LookAlike, RoomMap, SamePlace, same_place_at
 from roomrec_core.tracking import EdgeTransform
 from tests.core.test_recognize import ROOM, TRUTH, room
 
@@ -189,3 +190,48 @@ def test_two_places_the_data_tells_apart_leave_the_recognition() -> None:
     with_pair = replace(plain, same_place=(SamePlace(1, 2, Pose2(0.0, 0.0, 0.0)),))
     apart = {1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE}
     assert overrule_same_place(with_pair, query, models, apart).outcome == "recognized"
+
+
+def test_the_room_map_relates_rooms_of_one_connected_map() -> None:
+    frames = {1: Pose2(0.0, 0.0, 0.0), 2: Pose2(2.0, 0.0, math.pi / 2), 3: ELSEWHERE}
+    whole = RoomMap(frames)
+    assert whole.related(1, 3) and not whole.related(1, 9)
+    assert not RoomMap(frames, {1: 1, 2: 1, 3: 3}).related(1, 3)
+    # a data set 1 m in front of room 1's origin is at room 2's origin, turned by -90 degrees
+    one_from_data, two_from_data = Pose2(1.0, 0.0, 0.0), Pose2(-1.0, 0.0, -math.pi / 2)
+    assert not whole.one_place(1, one_from_data, 2, two_from_data, 0.5, math.radians(5.0))
+    two_from_data = Pose2(0.0, 1.0, -math.pi / 2)
+    assert whole.one_place(1, one_from_data, 2, two_from_data, 0.5, math.radians(5.0))
+
+
+def test_decide_with_the_map_keeps_copies_it_puts_apart_as_rivals() -> None:
+    """Exact copies of one room: decide's own test calls them one place; the map says."""
+    models = {1: RoomModel.from_points(ROOM), 2: RoomModel.from_points(ROOM)}
+    query = TRUTH.inverse().apply(ROOM)
+    apart = RoomMap({1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE})
+    d = decide(models, query, room_map=apart)
+    assert d.outcome == "ambiguous" and d.same_place == ()
+    one = RoomMap({1: Pose2(0.0, 0.0, 0.0), 2: Pose2(0.1, 0.0, 0.01)})
+    d = decide(models, query, room_map=one)
+    assert d.outcome == "recognized" and d.same_place == ()  # the map's, not the merge job's
+    unlinked = RoomMap({1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE}, {1: 1, 2: 2})
+    d = decide(models, query, room_map=unlinked)
+    assert d.outcome == "recognized" and len(d.same_place) == 1  # decide's own test
+
+
+@pytest.mark.parametrize(("dropped", "outcome"), [(3, "ambiguous"), (6, "recognized")])
+def test_a_known_look_alike_place_must_be_beaten_by_the_difference_of_two_shares(
+    dropped: int, outcome: str
+) -> None:
+    """Room 2, which the map puts far away and the look-alikes relate to room 1, lacks a few of
+    room 1's 49 points: 0.94 of the query against 1.0 is outside the plain margin of step 4
+    (two standard errors of the winner's share) but within two of the difference; 0.88 is not."""
+    models = {1: RoomModel.from_points(ROOM), 2: RoomModel.from_points(ROOM[dropped:])}
+    query = TRUTH.inverse().apply(ROOM)
+    look_alikes = {1: (LookAlike(2, Pose2(0.0, 0.0, 0.0), 0.9),)}
+    apart = RoomMap({1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE})
+    assert decide(models, query, look_alikes=look_alikes).outcome == "recognized"
+    assert decide(models, query, room_map=apart).outcome == "recognized"  # alike: not known
+    d = decide(models, query, look_alikes=look_alikes, room_map=apart)
+    assert d.outcome == outcome and d.room_id == 1
+    assert (len(d.discriminating) > 0) == (outcome == "ambiguous")
