@@ -38,10 +38,10 @@ two differ.
 With the robot's map (``room_map``, :class:`roomrec_core.same_place.RoomMap`), the map settles
 whether fits of two rooms it relates are one place (they put the data at one place of the map,
 within ``same_pose_m`` / ``same_pose_rad``), in steps 4 and 5, instead of the tests above; and
-(6) a place of the map known to look like the winner's (a look-alike relates a room of the one
-to a room of the other at the transform their fits imply) whose best fit reaches ``threshold``
-must be beaten by ``rival_z`` standard errors of the difference of the two shares, else the
-answer is ``ambiguous``.
+(6) a place of the map known to look like the winner's (a look-alike sharing ``threshold`` of
+the smaller view relates a room of the one to a room of the other at the transform their fits
+imply) whose best fit reaches ``threshold`` must be beaten by ``rival_z`` standard errors of the
+difference of the two shares, else the answer is ``ambiguous``.
 """
 
 from __future__ import annotations
@@ -966,9 +966,11 @@ def _look_alike_places(
 
     The map groups the fits (``hyps``, best first) by the place they put the data at. A place
     other than the winner's with a fit above ``threshold`` looks like it when a known look-alike
-    (``look_alikes``) relates a room of the winner's place to a room of that place at the
-    transform their fits imply (within twice ``same_pose_m`` / ``same_pose_rad``: each fit
-    within that of its optimum). Both shares are then estimates of how well the data fits one
+    (``look_alikes``) sharing ``threshold`` of the smaller view's points (one view would be
+    recognized in the other place by the memo's rule; a lesser record is left to step 5's sign
+    test) relates a room of the winner's place to a room of that place at the transform their
+    fits imply (within twice ``same_pose_m`` / ``same_pose_rad``: each fit within that of its
+    optimum). Both shares are then estimates of how well the data fits one
     of two places known to look alike: the winner's must exceed the other's by ``rival_z``
     standard errors of the difference (``sqrt(p (1 - p) / N + q (1 - q) / N)``), not only of
     its own share as the plain margin of step 4 asks of a place nothing is known about.
@@ -1006,12 +1008,14 @@ def _alike(
     look_alikes: Mapping[int, Sequence[LookAlike]],
     config: RecognitionConfig,
 ) -> bool:
-    """Whether a known look-alike relates a fit in ``mine`` to one in ``place`` at the
-    transform the two fits imply (within twice ``same_pose_m`` / ``same_pose_rad``)."""
+    """Whether a known look-alike that shares ``threshold`` of the smaller view's points (one
+    view would be recognized in the other place by the memo's rule) relates a fit in ``mine``
+    to one in ``place`` at the transform the two fits imply (within twice ``same_pose_m`` /
+    ``same_pose_rad``)."""
     rooms = {g.room_id for g in place}
     for a in mine:
         for alike in look_alikes.get(a.room_id, ()):
-            if alike.room_id not in rooms:
+            if alike.room_id not in rooms or alike.overlap < config.threshold:
                 continue
             for b in place:
                 implied = a.match.pose @ b.match.pose.inverse()
