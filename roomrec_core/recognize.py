@@ -864,8 +864,10 @@ def _rivals(
             if dt <= config.same_pose_m and dr <= config.same_pose_rad:
                 continue
         elif room_map is not None and room_map.related(best.room_id, h.room_id):
-            if _one_place(room_map, best, h, config):
-                continue  # the map says it is the winner's place
+            if _one_place(room_map, best, h, config):  # the map says: the winner's place
+                a_from_b = best.match.pose @ h.match.pose.inverse()
+                same.setdefault(h.room_id, SamePlace(best.room_id, h.room_id, a_from_b))
+                continue
         elif (pair := _same_place(best, h, models, config, len(data))) is not None:
             same.setdefault(h.room_id, pair)
             continue

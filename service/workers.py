@@ -32,7 +32,7 @@ from roomrec_core import (
     kernels,
     tracking,
 )
-from roomrec_core.look_alikes import map_frames, overrule_same_place
+from roomrec_core.look_alikes import map_frames
 from roomrec_core.same_place import LookAlike, RoomMap
 from roomrec_core.stereo import Camera, StereoView
 
@@ -78,19 +78,13 @@ def _decide_on_map(
     look_alikes: Mapping[int, Sequence[LookAlike]] | None,
     edges: tuple[tracking.EdgeTransform, ...],
 ) -> Decision:
-    """``decide`` knowing the map the ``edges`` make (which fits of two rooms it relates are
-    one place, which places look alike), then the map's overrule of any same-place pair left
-    (none of two rooms it relates: kept for the pairs of models decided without it)."""
-    room_map = None
-    if edges:
-        room_map = RoomMap(*map_frames(edges))
-    decision = roomrec_core.decide(
+    """``decide`` knowing the map the ``edges`` make: it says which fits of two rooms it
+    relates are one place and which places look alike (so ``overrule_same_place``, for a
+    decision made without the map, has nothing left to overrule)."""
+    room_map = RoomMap(*map_frames(edges)) if edges else None
+    return roomrec_core.decide(
         models, points_xy, config=config, look_alikes=look_alikes, room_map=room_map
     )
-    if room_map is not None and decision.same_place:
-        frames, map_of = room_map.building_from_room, room_map.map_of
-        decision = overrule_same_place(decision, points_xy, models, frames, map_of, config)
-    return decision
 
 
 class Workers:
@@ -189,8 +183,8 @@ class Workers:
         edges: Sequence[tracking.EdgeTransform] = (),
     ) -> Decision:
         """``roomrec_core.decide`` among ``models`` with every knob of ``config`` and, in lost
-        mode, the rooms' known look-alikes; the map's edge transforms ``edges`` overrule its
-        same-place test (``roomrec_core.look_alikes.overrule_same_place``)."""
+        mode, the rooms' known look-alikes and the map the edge transforms ``edges`` make
+        (which fits are one place, which places look alike)."""
         return self._pool.submit(
             _decide_on_map, dict(models), points_xy, config, look_alikes or None, tuple(edges)
         ).result()

@@ -213,7 +213,7 @@ def test_decide_with_the_map_keeps_copies_it_puts_apart_as_rivals() -> None:
     assert d.outcome == "ambiguous" and d.same_place == ()
     one = RoomMap({1: Pose2(0.0, 0.0, 0.0), 2: Pose2(0.1, 0.0, 0.01)})
     d = decide(models, query, room_map=one)
-    assert d.outcome == "recognized" and d.same_place == ()  # the map's, not the merge job's
+    assert d.outcome == "recognized" and len(d.same_place) == 1  # for the merge job to check
     unlinked = RoomMap({1: Pose2(0.0, 0.0, 0.0), 2: ELSEWHERE}, {1: 1, 2: 2})
     d = decide(models, query, room_map=unlinked)
     assert d.outcome == "recognized" and len(d.same_place) == 1  # decide's own test
