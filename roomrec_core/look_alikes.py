@@ -115,8 +115,14 @@ def find_look_alikes(
 def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[int, int]]:
     """Each room the edge transforms link, in the frame of its connected map
     (``building_from_room``; the map's lowest room id is its origin, reached along a
-    breadth-first tree of edges), and which map it is in (that lowest id)."""
-    rooms = sorted({r for e in edges for r in (e.a, e.b)})
+    breadth-first tree of edges), and which map it is in (that lowest id). Linear in the
+    edges (lost-mode ``decide`` gets the map on every scan)."""
+    touching: dict[int, list[EdgeTransform]] = {}
+    for e in edges:
+        touching.setdefault(e.a, []).append(e)
+        if e.b != e.a:
+            touching.setdefault(e.b, []).append(e)
+    rooms = sorted(touching)
     frames: dict[int, Pose2] = {}
     map_of: dict[int, int] = {}
     for root in rooms:
@@ -126,7 +132,7 @@ def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[i
         queue = deque([root])
         while queue:
             r = queue.popleft()
-            for nb, nb_from_r in neighbours(edges, r):
+            for nb, nb_from_r in neighbours(touching[r], r):
                 if nb not in frames:
                     frames[nb], map_of[nb] = frames[r] @ nb_from_r.inverse(), root
                     queue.append(nb)
