@@ -57,7 +57,7 @@ from scipy.spatial import cKDTree
 
 from roomrec_core import align, fit, kernels, viewpoints
 from roomrec_core.geometry import FloatArray, Pose2, as_points, wrap_angle
-from roomrec_core.grid import occupied_cells
+from roomrec_core.grid import CELL_SIZE_M, occupied_cells
 from roomrec_core.index import prerank
 from roomrec_core.model import RoomModel
 from roomrec_core.same_place import LookAlike, RoomMap, SamePlace, same_place_at
@@ -492,8 +492,7 @@ same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
     look_alikes : mapping of int to sequence of LookAlike, optional
         Each room's known look-alikes (step 5); those not among ``candidates`` are ignored.
     room_map : RoomMap, optional
-        The map's frames of the rooms it relates: it says whether fits of two such rooms are
-        one place (steps 4 and 5), and, with ``look_alikes``, which places look alike (step 6).
+        The map's frames of the rooms it relates (one place or not, steps 4-5; places, 6).
 
     Returns
     -------
@@ -504,15 +503,12 @@ same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
     loose = RecognitionConfig(
         *knobs, same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
     )
-    if config is None:
-        config = loose
-    elif loose != DEFAULT_RECOGNITION:
+    if config is not None and loose != DEFAULT_RECOGNITION:
         raise TypeError("give decide its knobs either as arguments or as config, not both")
-    if not candidates:
-        return Decision("unrecognized", None, None)
-    cell = next(iter(candidates.values())).cell_size_m
+    config = loose if config is None else config
+    cell = next(iter(candidates.values())).cell_size_m if candidates else CELL_SIZE_M
     data = occupied_cells(as_points(data_points_xy, name="data_points_xy"), cell_size_m=cell)
-    if len(data) < 3:
+    if not candidates or len(data) < 3:
         return Decision("unrecognized", None, None)
     # 1. lost mode: pre-rank with the cheap index, fit only the most promising rooms
     ids = list(candidates)
@@ -520,14 +516,7 @@ same_pose_rad, slide_ratio, maximize_share, same_place_view_agreement
         ids = prerank(candidates, data, keep=config.prerank_keep)
     # 2. all distinct fits of every kept room; 3 and 4: judge them
     hyps = _all_fits(candidates, ids, data, cell, config)
-    return _judge(
-        hyps,
-        models=candidates,
-        data=data,
-        config=config,
-        look_alikes=look_alikes,
-        room_map=room_map,
-    )
+    return _judge(hyps, candidates, data, config, look_alikes, room_map)
 
 
 def _all_fits(
@@ -736,7 +725,6 @@ def _pinned_relation(
 
 def _judge(
     hyps: list[_Hypothesis],
-    *,
     models: Mapping[int, RoomModel],
     data: FloatArray,
     config: RecognitionConfig,

@@ -226,7 +226,6 @@ def evaluate(
         world_from_model = {v.index: v.world_from_scan for v in model_views}
         options["look_alikes"] = find_look_alikes(models, building_from_room=world_from_model)
         options["room_map"] = RoomMap(world_from_model)
-
     results = []
     t0 = time.perf_counter()
     for n, q in enumerate(query_views):

@@ -44,19 +44,21 @@ def test_a_view_of_an_aces_hall_turned_round_is_ambiguous_with_the_map(
     carmen_log: Callable[[str], Path],
 ) -> None:
     views = {v.index: v for v in load_station_views(carmen_log("aces"))}
-    # view 96 fits views 141, 140 and 142 of the hall turned 180 degrees (6.6 m off) at 0.78,
-    # 0.76 and 0.73, and view 140 at its true pose at 0.71: outside the plain margin of 0.78
-    query, ids = views[96], (141, 140, 119, 142)
+    # view 96 fits views 141 and 140 of the hall turned 180 degrees (6.6 m off) at 0.78 and
+    # 0.76, and view 140 at its true pose at 0.71: outside the plain margin of 0.78 (0.72);
+    # view 120 sees the true place (0.53 of the query) and looks like 141 turned round
+    query, ids = views[96], (141, 140, 120)
     models = {i: RoomModel.from_points(views[i].points_xy) for i in ids}
     world_from_room = {i: views[i].world_from_scan for i in ids}
     look_alikes = find_look_alikes(models, building_from_room=world_from_room)
+    assert any(k.room_id == 120 and k.overlap >= 0.7 for k in look_alikes[141])
     alone = decide(models, query.points_xy, look_alikes=look_alikes)
     assert alone.outcome == "recognized" and alone.room_id == 141 and alone.match is not None
     truth = views[141].world_from_scan.inverse() @ query.world_from_scan
     assert is_wrong(alone.match.pose, truth)
-    # the map puts 141, 140 and 142's turned fits at one place, and 140's other fit at a place
-    # the look-alikes relate to it: 0.78 against 0.71 is within two standard errors of the
-    # difference (209 cells)
+    # the map puts 141's and 140's turned fits at one place, and 140's other fit with 120's at
+    # a place the look-alikes relate to it: 0.78 against 0.71 is within two standard errors of
+    # the difference (209 cells)
     d = decide(models, query.points_xy, look_alikes=look_alikes, room_map=RoomMap(world_from_room))
     assert d.outcome == "ambiguous"
     assert len(d.discriminating) > 0
