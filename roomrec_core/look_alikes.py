@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -48,7 +48,7 @@ from roomrec_core.recognize import (
     match_hypotheses,
     told_apart,
 )
-from roomrec_core.same_place import LookAlike, SamePlace, same_place_at
+from roomrec_core.same_place import LookAlike, RoomMap, SamePlace, same_place_at
 from roomrec_core.tracking import EdgeTransform, neighbours
 
 
@@ -90,7 +90,7 @@ def find_look_alikes(
     """
     if not 0.0 < min_overlap <= 1.0:
         raise ValueError(f"min_overlap must be in (0, 1], got {min_overlap}")
-    known = _Known(building_from_room or {}, map_of)
+    known = RoomMap(building_from_room or {}, map_of)
     found: dict[int, list[LookAlike]] = {}
     same_place = partial(
         same_place_at, threshold=threshold, min_view_agreement=min_view_agreement, radius_m=radius_m
@@ -112,25 +112,17 @@ def find_look_alikes(
     }
 
 
-@dataclass(frozen=True)
-class _Known:
-    """The rooms the map relates: their frames, and which connected map each is in."""
-
-    building_from_room: Mapping[int, Pose2]
-    map_of: Mapping[int, int] | None
-
-    def related(self, a: int, b: int) -> bool:
-        known = self.building_from_room
-        if a not in known or b not in known:
-            return False
-        return self.map_of is None or self.map_of.get(a) == self.map_of.get(b)
-
-
 def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[int, int]]:
     """Each room the edge transforms link, in the frame of its connected map
     (``building_from_room``; the map's lowest room id is its origin, reached along a
-    breadth-first tree of edges), and which map it is in (that lowest id)."""
-    rooms = sorted({r for e in edges for r in (e.a, e.b)})
+    breadth-first tree of edges), and which map it is in (that lowest id). Linear in the
+    edges (lost-mode ``decide`` gets the map on every scan)."""
+    touching: dict[int, list[EdgeTransform]] = {}
+    for e in edges:
+        touching.setdefault(e.a, []).append(e)
+        if e.b != e.a:
+            touching.setdefault(e.b, []).append(e)
+    rooms = sorted(touching)
     frames: dict[int, Pose2] = {}
     map_of: dict[int, int] = {}
     for root in rooms:
@@ -140,14 +132,14 @@ def map_frames(edges: Sequence[EdgeTransform]) -> tuple[dict[int, Pose2], dict[i
         queue = deque([root])
         while queue:
             r = queue.popleft()
-            for nb, nb_from_r in neighbours(edges, r):
+            for nb, nb_from_r in neighbours(touching[r], r):
                 if nb not in frames:
                     frames[nb], map_of[nb] = frames[r] @ nb_from_r.inverse(), root
                     queue.append(nb)
     return frames, map_of
 
 
-def _same(a: int, b: int, a_from_b: Pose2, known: _Known, tol: tuple[float, float]) -> bool:
+def _same(a: int, b: int, a_from_b: Pose2, known: RoomMap, tol: tuple[float, float]) -> bool:
     """Whether the map says the fit is the same place: a room and itself at the identity, or
     two rooms it relates at its transform."""
     if a == b:
@@ -207,7 +199,7 @@ def overrule_same_place(
     """
     if decision.outcome != "recognized" or decision.match is None or decision.room_id is None:
         return decision
-    known = _Known(building_from_room, map_of)
+    known = RoomMap(building_from_room, map_of)
     frames = known.building_from_room
     apart = [
         p

@@ -32,8 +32,8 @@ from roomrec_core import (
     kernels,
     tracking,
 )
-from roomrec_core.look_alikes import map_frames, overrule_same_place
-from roomrec_core.same_place import LookAlike
+from roomrec_core.look_alikes import map_frames
+from roomrec_core.same_place import LookAlike, RoomMap
 from roomrec_core.stereo import Camera, StereoView
 
 log = logging.getLogger("roomrec.workers")
@@ -78,12 +78,13 @@ def _decide_on_map(
     look_alikes: Mapping[int, Sequence[LookAlike]] | None,
     edges: tuple[tracking.EdgeTransform, ...],
 ) -> Decision:
-    """``decide``, then the map's overrule of its same-place pairs (in the pool: both fit)."""
-    decision = roomrec_core.decide(models, points_xy, config=config, look_alikes=look_alikes)
-    if edges and decision.same_place:
-        frames, map_of = map_frames(edges)
-        decision = overrule_same_place(decision, points_xy, models, frames, map_of, config)
-    return decision
+    """``decide`` knowing the map the ``edges`` make: it says which fits of two rooms it
+    relates are one place and which places look alike (so ``overrule_same_place``, for a
+    decision made without the map, has nothing left to overrule)."""
+    room_map = RoomMap(*map_frames(edges)) if edges else None
+    return roomrec_core.decide(
+        models, points_xy, config=config, look_alikes=look_alikes, room_map=room_map
+    )
 
 
 class Workers:
@@ -182,8 +183,8 @@ class Workers:
         edges: Sequence[tracking.EdgeTransform] = (),
     ) -> Decision:
         """``roomrec_core.decide`` among ``models`` with every knob of ``config`` and, in lost
-        mode, the rooms' known look-alikes; the map's edge transforms ``edges`` overrule its
-        same-place test (``roomrec_core.look_alikes.overrule_same_place``)."""
+        mode, the rooms' known look-alikes and the map the edge transforms ``edges`` make
+        (which fits are one place, which places look alike)."""
         return self._pool.submit(
             _decide_on_map, dict(models), points_xy, config, look_alikes or None, tuple(edges)
         ).result()
