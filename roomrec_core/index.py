@@ -21,7 +21,7 @@ pair has no order) are accumulated, with bilinear soft binning, into an
 Stages
 ------
 0. Above ``descriptor_shortlist`` rooms (2,000), only that many (or ``descriptor_fraction``
-   of the rooms, 5 %, when more: 5,000 of 100,000) go on to stage one: the rooms nearest
+   of the rooms, 10 %, when more: 10,000 of 100,000) go on to stage one: the rooms nearest
    to the data by a rotation-invariant descriptor (the magnitudes of the histogram's
    Fourier coefficients along ``phi``, whose inner product bounds stage one's correlation
    from above), found by an HNSW graph without looking at the others
@@ -32,7 +32,7 @@ Stages
    along ``phi``. One ``einsum`` over a (room, frequency, radial bin) array scores the
    rooms. The best shift is also a rotation estimate, modulo pi (refined to sub-bin by a
    parabola).
-2. The best ``shortlist_fraction`` of the rooms of stage one (at least ``shortlist_min``): a
+2. The best ``shortlist_fraction`` (30 %) of the rooms of stage one (at least ``shortlist_min``): a
    translation vote under that rotation and under it plus pi (the best
    ``second_rotation_rooms`` also under their second correlation peak, since a
    corridor or a Manhattan room can correlate best at a wrong turn). Every model
@@ -90,7 +90,13 @@ class IndexConfig:
         ``pi / angle_bins``.
     shortlist_min, shortlist_fraction : int, float
         Stage one keeps ``max(keep, shortlist_min, shortlist_fraction * rooms)`` rooms
-        for the translation vote of stage two.
+        for the translation vote of stage two. The correlation ranks a partial view's
+        room low while the vote, which counts the data points that agree at one pose,
+        ranks it first: on ``bench.campus`` at 10,000 rooms (a pool of 2,000) the right room
+        of 3 of 35 queries that fitting every model recognizes stood at 103-1,798 of the
+        2,000 by correlation; handing on 5 % recognized 26 of 35, 30 % 29 (40 % and every
+        room also 29), for 28 ms more CPU a query. Up to 333 rooms the 100 of
+        ``shortlist_min`` are more, so a building's own rooms rank as before.
     vote_points : int
         At most this many data points (evenly spread) vote in stage two.
     vote_cell_m : float
@@ -107,10 +113,13 @@ class IndexConfig:
         Above this many rooms, stage one correlates only the rooms this many nearest by
         descriptor (stage zero).
     descriptor_fraction : float
-        Stage zero keeps at least this share of the rooms (as stage one hands on
-        ``shortlist_fraction`` of its own): with many rooms a partial view's own room is
-        ranked far down by the global descriptor (on ``bench.campus`` at 100,000 rooms, the
-        own room was among the 2,000 nearest for 14 of 35 queries, the 5,000 for 19).
+        Stage zero keeps at least this share of the rooms: with many rooms a partial view's
+        own room is ranked far down by the global descriptor (on ``bench.campus`` at
+        100,000 rooms, by an exact search, the own room was among the 2,000 nearest for 17
+        of 35 queries, the 5,000 for 25, the 10,000 for 29). With stage one handing on
+        30 %, 10 % (10,000 of 100,000) recognized 28 of 35 where 5 % recognized 25 (and
+        8 % 25), at about 2.5 times the CPU of a query (83 -> 231 ms at a load average of
+        12 on 2 cores).
     descriptor_frequencies : int
         The lowest frequencies along direction that the descriptor keeps (the rest carry
         little of a room's shape, and fewer dimensions search faster).
@@ -130,7 +139,7 @@ class IndexConfig:
     pair_bin_m: float = 0.2
     angle_bins: int = 72
     shortlist_min: int = 100
-    shortlist_fraction: float = 0.05
+    shortlist_fraction: float = 0.3
     vote_points: int = 32
     vote_cell_m: float = 0.4
     match_radius_m: float = 0.3
@@ -139,7 +148,7 @@ class IndexConfig:
     verify_points: int = 256
     min_share: float = 0.35
     descriptor_shortlist: int = 2000
-    descriptor_fraction: float = 0.05
+    descriptor_fraction: float = 0.1
     descriptor_frequencies: int = 12
 
     def __post_init__(self) -> None:

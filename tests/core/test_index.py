@@ -148,6 +148,17 @@ def test_config_rejects_bad_options() -> None:
         IndexConfig(min_pair_m=5.0, max_pair_m=1.0)
 
 
+def test_a_building_votes_its_shortlist_minimum_and_a_campus_a_share_of_its_pool() -> None:
+    config = IndexConfig()
+    # a building's rooms (the real logs hold up to 249 candidates): the 100 of shortlist_min
+    for n_rooms in (100, 249, 333):
+        assert config.shortlist_size(n_rooms, keep=8) == min(n_rooms, config.shortlist_min)
+    # a campus: stage zero's pool of max(2,000, 10 %) rooms, of which 30 % are voted
+    pool = max(config.descriptor_shortlist, math.ceil(config.descriptor_fraction * 100_000))
+    assert pool == 10_000
+    assert config.shortlist_size(pool, keep=8) == 3_000
+
+
 def test_estimated_share_is_one_for_a_moved_copy_of_a_model(building) -> None:
     models, _ = building
     index = RoomIndex(models)
