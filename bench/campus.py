@@ -29,9 +29,11 @@ Per block: median and 90th percentile of the ``decide`` wall time and its median
 time (the machine is shared), the index update time, the share of queries still right
 (recall against "own building alone"), on the first few queries the full loop (every
 model fitted) and the ratio of the two recalls, how often the descriptor stage kept the
-room the own-building decision chose, and memory: the models and the index as traced by
-``tracemalloc`` (numpy arrays) plus the descriptor graph's own size (``faiss`` allocates
-outside Python), and the growth of the process's resident memory.
+room the own-building decision chose, where each missed query's own-building room fell out
+(not in stage zero's pool; in it but not among the rooms the index hands to the full fit;
+handed on, yet another room fitted as well or better), and memory: the models and the
+index as traced by ``tracemalloc`` (numpy arrays) plus the descriptor graph's own size
+(``faiss`` allocates outside Python), and the growth of the process's resident memory.
 """
 
 from __future__ import annotations
@@ -52,9 +54,10 @@ import numpy as np
 import roomrec_core
 from roomrec_core.datasets.carmen import StationView, load_station_views
 from roomrec_core.geometry import Pose2
-from roomrec_core.index import index_for
+from roomrec_core.grid import CELL_SIZE_M, occupied_cells
+from roomrec_core.index import RoomIndex, index_for
 from roomrec_core.model import RoomModel
-from roomrec_core.recognize import Decision, decide
+from roomrec_core.recognize import DEFAULT_RECOGNITION, Decision, decide
 from roomrec_eval.truth import COVERS_PLACE, coverage, error_is_wrong, pose_error
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "carmen"
@@ -175,6 +178,18 @@ def grow(campus: Campus, n_rooms: int, rng: np.random.Generator) -> float:
     return time.perf_counter() - t0
 
 
+def _lost_at(index: RoomIndex, q: Query) -> str:
+    """Where a missed query's own-building room fell out: not in stage zero's pool, not
+    among the rooms the index hands to the full fit, or kept and still not decided right
+    (another room fitted as well or better). The data as ``decide`` sees it (its cells)."""
+    cells = occupied_cells(q.view.points_xy, cell_size_m=CELL_SIZE_M)
+    if q.room_id not in set(index.descriptor_shortlist(cells).tolist()):
+        return "stage zero"
+    if q.room_id not in index.rank(cells, keep=DEFAULT_RECOGNITION.prerank_keep):
+        return "stages one to three"
+    return "the decision"
+
+
 def run_block(campus: Campus, n_full: int) -> None:
     """Time and score lost-mode ``decide`` over every room of the campus; print one block."""
     models = campus.models
@@ -184,6 +199,7 @@ def run_block(campus: Campus, n_full: int) -> None:
     wall, cpu = [], []
     right = kept = 0
     full_right = full_decide_right = 0
+    lost_at = {"stage zero": 0, "stages one to three": 0, "the decision": 0}
     for n, q in enumerate(campus.queries):
         ts, tc = time.perf_counter(), time.process_time()
         dec = decide(models, q.view.points_xy, THRESHOLD)
@@ -192,6 +208,8 @@ def run_block(campus: Campus, n_full: int) -> None:
         ok = _right(dec, q.view, campus.views)
         right += ok
         kept += q.room_id in set(index.descriptor_shortlist(q.view.points_xy).tolist())
+        if not ok:
+            lost_at[_lost_at(index, q)] += 1
         if n < n_full:
             full = decide(models, q.view.points_xy, THRESHOLD, prerank_keep=len(models))
             full_right += _right(full, q.view, campus.views)
@@ -207,6 +225,10 @@ def run_block(campus: Campus, n_full: int) -> None:
     print(
         f"  recall against own building alone: {right}/{n_q} ({right / max(n_q, 1):.2f}); "
         f"descriptor stage kept the own-building room in {kept}/{n_q}"
+    )
+    print(
+        "  misses, by where the own-building room fell out: "
+        + ", ".join(f"{k} {v}" for k, v in lost_at.items())
     )
     if n_full:
         ratio = f"{full_decide_right / full_right:.2f}" if full_right else "n/a"
