@@ -148,14 +148,17 @@ class DescriptorSearch:
 
     def search(self, vector: NDArray[np.float32], k: int) -> NDArray[np.int64]:
         """The (at most) ``k`` slots whose descriptors are most similar to ``vector``,
-        best first (approximately: an HNSW search examining ``2 k`` candidates)."""
+        best first (approximately: an HNSW search examining ``k`` candidates; at 10,000 of
+        100,000 descriptors on ``bench.campus`` it finds 98 % of the exact 10,000 at 25 ms
+        of CPU, where ``2 k`` found 99.6 % at 81 ms, and the own-building room of the same
+        28 of 35 queries either way)."""
         query = np.ascontiguousarray(vector, dtype=np.float32).reshape(1, self.dim)
         with self._lock:
             k = min(k, len(self._label_of_slot))
             if k <= 0:
                 return np.empty(0, np.int64)
             params = faiss.SearchParametersHNSW()
-            params.efSearch = 2 * k
+            params.efSearch = k
             live = self._slot_of_label >= 0
             if not live.all():
                 bitmap = np.packbits(live, bitorder="little")
