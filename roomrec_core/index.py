@@ -93,10 +93,10 @@ class IndexConfig:
         for the translation vote of stage two. The correlation ranks a partial view's
         room low while the vote, which counts the data points that agree at one pose,
         ranks it first: on ``bench.campus`` at 10,000 rooms (a pool of 2,000) the right room
-        of 3 of 35 queries that fitting every model recognizes stood at 103-1,798 of the
-        2,000 by correlation; handing on 5 % recognized 26 of 35, 30 % 29 (40 % and every
-        room also 29), for 28 ms more CPU a query. Up to 333 rooms the 100 of
-        ``shortlist_min`` are more, so a building's own rooms rank as before.
+        of 3 of 35 queries that fitting every model recognizes stood at 164-583 of the
+        2,000 by correlation; handing on 5 % recognized 26 of 35, 25 % 28, 30 % 29 (40 %
+        and every room also 29), for 28 ms more CPU a query (41 -> 69 ms). Up to 333 rooms
+        the 100 of ``shortlist_min`` are more, so a building's own rooms rank as before.
     vote_points : int
         At most this many data points (evenly spread) vote in stage two.
     vote_cell_m : float
@@ -117,9 +117,10 @@ class IndexConfig:
         own room is ranked far down by the global descriptor (on ``bench.campus`` at
         100,000 rooms, by an exact search, the own room was among the 2,000 nearest for 17
         of 35 queries, the 5,000 for 25, the 10,000 for 29). With stage one handing on
-        30 %, 10 % (10,000 of 100,000) recognized 28 of 35 where 5 % recognized 25 (and
-        8 % 25), at about 2.5 times the CPU of a query (83 -> 231 ms at a load average of
-        12 on 2 cores).
+        25 % or 40 %, 10 % (10,000 of 100,000) recognized 28 of 35 where 5 % recognized 25
+        (8 %: 25), at 2.8 times the CPU of a query (83 -> 231 ms at 25 %, at a load average
+        of 12 on 2 cores; stage zero's search took 81 ms of it before it examined ``k``
+        candidates instead of ``2 k``).
     descriptor_frequencies : int
         The lowest frequencies along direction that the descriptor keeps (the rest carry
         little of a room's shape, and fewer dimensions search faster).
