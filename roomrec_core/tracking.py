@@ -89,6 +89,12 @@ class TrackingConfig:
     start_below, keep_ratio : float
         A lost robot's hypotheses are every fit of at least ``start_below`` share and of
         ``keep_ratio`` of the best fit's share.
+    lost_z : float
+        A lost robot's first view, the only place that fits, is answered ``recognized``
+        (pending) only when its share is above the threshold by ``lost_z`` standard errors
+        (``sqrt(p (1 - p) / N)`` of its ``N`` data cells); nearer, ``ambiguous`` until the
+        next scan confirms it: one view a little above the threshold does not tell the place
+        from one the map does not hold yet (issue 9: 0.72 of 160 cells, 21 m off).
     """
 
     threshold: float = 0.7
@@ -112,6 +118,7 @@ class TrackingConfig:
     max_room_extent_m: float = 10.0
     start_below: float = 0.56
     keep_ratio: float = 0.8
+    lost_z: float = 1.0
 
 
 DEFAULT_TRACKING = TrackingConfig()
@@ -1050,8 +1057,13 @@ def _lost(
         [c for c in kept if not _same_place_as_answer(decision, c, edges, config)], serial
     )
     alive = _dedupe(hyps, edges, config)
-    if len(alive) == 1 and decision.outcome == "recognized":
-        # one place fits: the answer, but the model waits for the next scan to confirm it
+    if (
+        len(alive) == 1
+        and decision.outcome == "recognized"
+        and _clear_of_threshold(alive[0].share, decision, config)
+    ):
+        # one place fits, clear of the threshold: the answer, but the model waits for the
+        # next scan to confirm it
         h = alive[0]
         return TrackResult(
             "recognized",
@@ -1065,6 +1077,13 @@ def _lost(
             reason="lost-single",
         )
     return _ambiguous(alive, edges, config, reason="lost", lost=True)
+
+
+def _clear_of_threshold(share: float, decision: Decision, config: TrackingConfig) -> bool:
+    """Whether one view's ``share`` is above the threshold by ``lost_z`` of its standard
+    errors (over the data cells of ``decision``'s match)."""
+    n_cells = decision.match.data_points if decision.match is not None else 0
+    return share - _rival_margin(share, n_cells, config.lost_z) >= config.threshold
 
 
 def _same_place_as_answer(

@@ -12,6 +12,7 @@ import pytest
 from roomrec_core import RoomModel, decide
 from roomrec_core import tracking as tr
 from roomrec_core.geometry import Pose2
+from roomrec_core.recognize import Candidate, Decision, Match
 
 LENGTH_M = 60.0
 
@@ -424,3 +425,31 @@ def test_a_lost_robot_left_alone_in_a_corridor_that_slides_is_not_confirmed():
     seen = view(bare_corridor(rng, side_at_m=None), here, rng)
     res = _step(hyps, odometry(at(18.0), here), seen, {1: model}, [], serial=2)
     assert res.outcome != "recognized"
+
+
+def _one_place_fits(share: float, n_cells: int) -> Decision:
+    """A search of every room that recognized one place, at ``share`` of ``n_cells``."""
+    m = Match(Pose2(1.6, 3.3, 1.7), share, round(share * n_cells), n_cells, 0.01)
+    return Decision("recognized", 8, m, (Candidate(8, m),), fits=(Candidate(8, m),))
+
+
+@pytest.mark.parametrize(("share", "n_cells"), [(0.72, 160), (0.73, 100)])
+def test_a_lost_robots_first_view_near_the_threshold_waits_for_the_next(
+    world, share, n_cells
+):
+    # the share is within one standard error (sqrt(p (1 - p) / N), 0.036 and 0.044) of
+    # the 0.70 threshold: one view does not tell this place from one not in the map yet
+    seen = view(world, at(20.0), np.random.default_rng(23))
+    res = tr.step([], None, seen, {}, [], global_decision=_one_place_fits(share, n_cells))
+    assert res is not None and res.outcome == "ambiguous" and res.lost
+    assert [(h.room_id, h.confirmed) for h in res.hypotheses] == [(8, False)]
+    assert [room for _, room, _ in res.pending] == [8], "its scan waits for the next"
+
+
+def test_a_lost_robots_first_view_clear_of_the_threshold_is_recognized_pending(world):
+    # 0.80 of 160 cells: two standard errors (0.032 each) above the threshold
+    seen = view(world, at(20.0), np.random.default_rng(24))
+    res = tr.step([], None, seen, {}, [], global_decision=_one_place_fits(0.80, 160))
+    assert res is not None and res.outcome == "recognized" and res.room_id == 8 and res.lost
+    assert not res.merge_now and res.confirm is None
+    assert [room for _, room, _ in res.pending] == [8], "the model waits for the next scan"
