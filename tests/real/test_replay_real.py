@@ -54,3 +54,16 @@ def test_a_kidnapped_robot_is_recognized_again(
     assert report.kidnaps > 0
     assert report.recovered >= RECALL * report.kidnaps, (report.recovered, report.kidnaps)
     _check_recall(report)
+
+
+@pytest.mark.slow
+def test_a_robot_kidnapped_every_10_scans_is_never_recognized_wrong(
+    carmen_log: Callable[[str], Path],
+) -> None:
+    # issue 9's sweep: a kidnap every 10 scans put intel's robot where one place, not in the
+    # map yet, fitted its first view at 0.72 of 160 cells, 21 m from where it was
+    report = replay(carmen_log("intel"), kidnap_every=10)
+    assert not report.wrong, [str(w) for w in report.wrong]
+    assert report.false_merges == 0
+    assert report.recovered >= RECALL * report.kidnaps, (report.recovered, report.kidnaps)
+    _check_recall(report)
