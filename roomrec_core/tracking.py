@@ -94,7 +94,10 @@ class TrackingConfig:
         (pending) only when its share is above the threshold by ``lost_z`` standard errors
         (``sqrt(p (1 - p) / N)`` of its ``N`` data cells); nearer, ``ambiguous`` until the
         next scan confirms it: one view a little above the threshold does not tell the place
-        from one the map does not hold yet (issue 9: 0.72 of 160 cells, 21 m off).
+        from one the map does not hold yet (issue 9: 0.72 of 160 cells, 21 m off). 2, the
+        rival rule's z (:func:`_rival_margin`), not a value fitted to that case: any z from
+        0.54 to 1.78 separated the one wrong first view from the right ones of the four logs'
+        kidnap sweeps; 2 also makes two right first views wait for their next scan.
     """
 
     threshold: float = 0.7
@@ -118,7 +121,7 @@ class TrackingConfig:
     max_room_extent_m: float = 10.0
     start_below: float = 0.56
     keep_ratio: float = 0.8
-    lost_z: float = 1.0
+    lost_z: float = 2.0
 
 
 DEFAULT_TRACKING = TrackingConfig()
