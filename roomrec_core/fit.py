@@ -228,6 +228,26 @@ def grid_args(lookup: ModelLookup) -> tuple[float, float, float, int, int]:
     )
 
 
+def _share_args(
+    lookup: ModelLookup, data_xy: FloatArray
+) -> tuple[
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    tuple[np.ndarray, np.ndarray, float, float, float, int, int],
+]:
+    """The data's and the model's coordinates and the lookup table as the share kernels
+    (``kernels.share_search``, ``kernels.share_optimum``) take them."""
+    return (
+        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
+        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
+        np.ascontiguousarray(lookup.points_xy[:, 0]),
+        np.ascontiguousarray(lookup.points_xy[:, 1]),
+        (lookup.cell_dist_m.ravel(), lookup.nearest.ravel(), *grid_args(lookup)),
+    )
+
+
 def count_inliers(
     lookup: ModelLookup, data_xy: FloatArray, poses: FloatArray, *, radius_m: float
 ) -> IntArray:
@@ -344,19 +364,14 @@ def maximize_share(
     only moves to a strictly better one, so the share at the returned pose is never below
     the share at ``pose``.
     """
-    x = np.ascontiguousarray(data_xy[:, 0], dtype=np.float64)
-    y = np.ascontiguousarray(data_xy[:, 1], dtype=np.float64)
+    args = _share_args(lookup, data_xy)
     start = np.array([pose.x, pose.y, pose.theta])
     bound_m, bound_rad = pose_confidence(lookup, data_xy, pose, radius_m=radius_m)
     best, best_n = start, -1
     for first in SHARE_SEARCH_FIRST_STEPS:
         scales = first * radius_m * 0.5 ** np.arange(levels)
         p, n = kernels.share_search(
-            x,
-            y,
-            np.ascontiguousarray(lookup.points_xy[:, 0]),
-            np.ascontiguousarray(lookup.points_xy[:, 1]),
-            (lookup.cell_dist_m.ravel(), lookup.nearest.ravel(), *grid_args(lookup)),
+            *args,
             start,
             float(radius_m),
             scales,
@@ -431,11 +446,7 @@ def share_optimum(
     """
     half_m = half_radii * radius_m
     p, n = kernels.share_optimum(
-        np.ascontiguousarray(data_xy[:, 0], dtype=np.float64),
-        np.ascontiguousarray(data_xy[:, 1], dtype=np.float64),
-        np.ascontiguousarray(lookup.points_xy[:, 0]),
-        np.ascontiguousarray(lookup.points_xy[:, 1]),
-        (lookup.cell_dist_m.ravel(), lookup.nearest.ravel(), *grid_args(lookup)),
+        *_share_args(lookup, data_xy),
         np.array([pose.x, pose.y, pose.theta]),
         float(radius_m),
         float(lookup.reach_m),
